@@ -1,0 +1,1 @@
+//! Anatomy, muscles, the five-step planner and the rapier twin (filled by the twin and planner issues).

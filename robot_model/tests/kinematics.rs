@@ -148,12 +148,8 @@ fn statics_of_a_pure_axial_pull_at_home() {
         .statics(&ik, &Vector6::new(0.0, 0.0, -500.0, 0.0, 0.0, 0.0))
         .unwrap();
     let expected = [0.0, 250.0, 0.0, 0.0, 0.0, 250.0];
-    for k in 0..6 {
-        assert!(
-            (s.actuator_efforts[k] - expected[k]).abs() < 1e-9,
-            "{:?}",
-            s.actuator_efforts
-        );
+    for (got, want) in s.actuator_efforts.iter().zip(expected) {
+        assert!((got - want).abs() < 1e-9, "{:?}", s.actuator_efforts);
     }
 }
 
@@ -242,4 +238,71 @@ fn degenerate_pose_is_an_error() {
         m.inverse_kinematics(&pose),
         Err(KinematicsError::NonFinite { .. })
     ));
+}
+
+#[test]
+fn stroke_violation_names_the_joints_and_range() {
+    // 150 mm along +z stretches every arm to 430 mm, past the 420 mm stroke.
+    let m = model();
+    let ik = m
+        .inverse_kinematics(&pose_from_home(&m, [0.0, 0.0, 0.15], [0.0; 3]))
+        .unwrap();
+    let v = m.limit_violations(&ik.joints);
+    let names: Vec<_> = v.iter().map(|v| v.joint.as_str()).collect();
+    assert_eq!(names, ["arm1_extend", "arm2_extend", "arm3_extend"]);
+    assert!((v[0].value - 0.15).abs() < 1e-12 && v[0].upper == 0.14 && v[0].unit == "m");
+    assert_eq!(
+        v[0].to_string(),
+        "joint \"arm1_extend\": extension 150.000 mm is outside [-80.000, 140.000] mm"
+    );
+    assert!(!m.within_limits(&ik.joints));
+}
+
+#[test]
+fn cone_swing_and_tilt_violations_are_reported() {
+    // 80 degrees about z moves every ball 257 mm along a chord: each arm leans 42.6 degrees,
+    // past its 40-degree ball cone, while its swing (35 degrees) stays inside +-45.
+    let m = model();
+    let ik = m
+        .inverse_kinematics(&pose_from_home(
+            &m,
+            [0.0; 3],
+            [0.0, 0.0, 80f64.to_radians()],
+        ))
+        .unwrap();
+    let v = m.limit_violations(&ik.joints);
+    let names: Vec<_> = v.iter().map(|v| (v.joint.as_str(), v.quantity)).collect();
+    assert_eq!(
+        names,
+        [
+            ("arm1_ball", "cone angle"),
+            ("arm2_ball", "cone angle"),
+            ("arm3_ball", "cone angle")
+        ]
+    );
+    assert!((v[0].value.to_degrees() - 42.55).abs() < 0.05, "{}", v[0]);
+    // 300 mm along +y leans every arm by atan(300/280) = 47 degrees: tangentially for arm 2
+    // (its swing), radially for arms 1 and 3 (their tilt).
+    let ik = m
+        .inverse_kinematics(&pose_from_home(&m, [0.0, 0.3, 0.0], [0.0; 3]))
+        .unwrap();
+    let v = m.limit_violations(&ik.joints);
+    for joint in ["arm1_tilt", "arm2_swing", "arm3_tilt"] {
+        let hit = v.iter().find(|v| v.joint == joint).expect(joint);
+        assert!((hit.value.abs().to_degrees() - 46.97).abs() < 0.01, "{hit}");
+    }
+}
+
+#[test]
+fn within_limits_agrees_with_violations() {
+    let m = model();
+    for (k, t) in [-0.3, -0.1, 0.0, 0.1, 0.25].iter().enumerate() {
+        let pose = pose_from_home(&m, [*t, 0.5 * t, 0.2 * t], [0.3 * t, -t, 2.0 * t]);
+        let ik = m.inverse_kinematics(&pose).unwrap();
+        assert_eq!(
+            m.within_limits(&ik.joints),
+            m.limit_violations(&ik.joints).is_empty(),
+            "case {k}"
+        );
+    }
 }

@@ -297,9 +297,9 @@ fn inertias_match_the_stated_geometry() {
     for inertial in [&m.fixed_ring_inertial, &m.moving_ring_inertial] {
         let (xc, diag) = arc(inertial.mass_kg);
         assert!(close(inertial.p_com_in_link.x, xc));
-        for k in 0..3 {
+        for (k, expected) in diag.iter().enumerate() {
             assert!(
-                close(inertial.inertia_kg_m2[(k, k)], diag[k]),
+                close(inertial.inertia_kg_m2[(k, k)], *expected),
                 "{k}: {}",
                 inertial.inertia_kg_m2
             );

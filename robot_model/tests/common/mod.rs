@@ -4,6 +4,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robot_model::RobotModel;
 
+/// The shipped robot.
 pub fn model() -> RobotModel {
     RobotModel::robossis().expect("the shipped URDF compiles")
 }
@@ -17,6 +18,7 @@ pub fn pose_from_home(model: &RobotModel, t: [f64; 3], r: [f64; 3]) -> Isometry3
     )
 }
 
+/// Translation (m) and rotation (rad) between two poses.
 pub fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     let d = a.inverse() * b;
     (d.translation.vector.norm(), d.rotation.angle())

@@ -48,7 +48,6 @@ pub enum Failure {
     /// The input was malformed or out of range (exit code 2).
     BadInput(anyhow::Error),
     /// The input was fine but a check failed (exit code 1).
-    #[allow(dead_code)] // used by the pipeline commands of later issues
     CheckFailed(anyhow::Error),
 }
 

@@ -1,1 +1,22 @@
-//! Anatomy, muscles, the five-step planner and the rapier twin (filled by the twin and planner issues).
+//! The simulation side of the twin: the fracture and anatomy (fragments and the muscles that
+//! span the break), the five-step reduction planner with its pre-flight checks, and (with the
+//! twin issue) the rapier physics twin.
+//!
+//! SI units inside (m, rad, N, N·m, s). Fragment frames have their origin on the shaft axis at
+//! the fracture end and z along the shaft pointing distally (DESIGN §4).
+
+pub mod anatomy;
+pub mod checks;
+pub mod error;
+pub mod fracture;
+pub mod muscles;
+pub mod plan;
+pub mod pose;
+
+pub use anatomy::{Anatomy, AnatomySpec, FemurGeometry, Fragment};
+pub use checks::{CheckKind, CheckOptions, CheckReport, CheckWorkspace, Violation, check_plan};
+pub use error::{AnatomyError, PlanError};
+pub use fracture::Fracture;
+pub use muscles::{Muscle, MuscleSet, MuscleSpec, MuscleState};
+pub use plan::{Plan, PlanInput, PlanOptions, Sample, Step, StepKind};
+pub use pose::PoseRecord;

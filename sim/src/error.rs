@@ -1,0 +1,54 @@
+//! Error types of the simulation crate.
+
+use robot_model::KinematicsError;
+
+/// Why an anatomy or muscle model could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnatomyError {
+    /// A parameter is outside its allowed range.
+    #[error("{field} = {value} is out of range: {allowed}")]
+    OutOfRange {
+        /// The parameter.
+        field: String,
+        /// Its value, in the parameter's SI unit.
+        value: f64,
+        /// What is allowed.
+        allowed: String,
+    },
+    /// The muscle table could not be read.
+    #[error("muscle table, line {line}: {problem}")]
+    MuscleTable {
+        /// 1-based line in the CSV.
+        line: usize,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A muscle override names a muscle the model does not have.
+    #[error("unknown muscle \"{name}\"; the muscles spanning this fracture are: {known}")]
+    UnknownMuscle {
+        /// The name given.
+        name: String,
+        /// The names available.
+        known: String,
+    },
+}
+
+/// Why a plan could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// An input pose or option is not usable.
+    #[error("invalid planner input: {field}: {problem}")]
+    InvalidInput {
+        /// Which input.
+        field: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The start pose of the moving ring cannot be evaluated.
+    #[error("the moving ring's start pose: {source}")]
+    Start {
+        /// The kinematic failure.
+        #[source]
+        source: KinematicsError,
+    },
+}

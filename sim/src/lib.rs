@@ -7,16 +7,23 @@
 
 pub mod anatomy;
 pub mod checks;
+mod convert;
 pub mod error;
 pub mod fracture;
 pub mod muscles;
+pub mod outcome;
 pub mod plan;
 pub mod pose;
+pub mod trajectory;
+pub mod twin;
 
 pub use anatomy::{Anatomy, AnatomySpec, FemurGeometry, Fragment};
 pub use checks::{CheckKind, CheckOptions, CheckReport, CheckWorkspace, Violation, check_plan};
 pub use error::{AnatomyError, PlanError};
 pub use fracture::Fracture;
 pub use muscles::{Muscle, MuscleSet, MuscleSpec, MuscleState};
+pub use outcome::AlignmentError;
 pub use plan::{Plan, PlanInput, PlanOptions, Sample, Step, StepKind};
 pub use pose::PoseRecord;
+pub use trajectory::{ActuatorTrajectory, TrajectoryError};
+pub use twin::{RunSummary, Twin, TwinError, TwinModel, TwinObserver, TwinOptions, TwinState};

@@ -1,0 +1,163 @@
+//! Twin settings table (issue: physics twin benchmark). For each step size and substep count:
+//! - real-time factor on one core driving the default plan, held to 60 s, under the default
+//!   muscles and gravity (median of repeated runs);
+//! - the worst ball-closure residual during that run;
+//! - the actuator-effort error against `robot_model` statics during a 2 s hold under a known
+//!   wrench (gravity and muscles off): the worst error relative to each actuator's own statics
+//!   value, and relative to the largest statics effort of its kind.
+//!
+//! Run: `cargo bench -p sim --bench twin_settings` (set `TWIN_BENCH_QUICK=1` for one repeat).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::print_stdout,
+    missing_docs
+)]
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Vector3, Vector6};
+use robot_model::RobotModel;
+use sim::{
+    ActuatorTrajectory, Anatomy, AnatomySpec, CheckOptions, CheckWorkspace, Plan, PlanInput,
+    PlanOptions, Twin, TwinModel, TwinOptions, check_plan,
+};
+
+fn hold_error(robot: &Arc<RobotModel>, options: TwinOptions) -> (f64, f64) {
+    let mut spec = AnatomySpec::default();
+    spec.muscles.total_pretension_n = 0.0;
+    spec.muscles.total_stiffness_n_per_m = 0.0;
+    spec.muscles.total_damping_n_s_per_m = 0.0;
+    spec.gravity_in_base = Vector3::zeros();
+    let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
+    let mut pose = robot.base_from_ring_home;
+    pose.translation.vector += Vector3::new(0.01, -0.02, 0.03);
+    let model = Arc::new(TwinModel::new(robot.clone(), anatomy, &pose, options).unwrap());
+    let mut twin = Twin::new(model, &pose).unwrap();
+    let load = (
+        Vector3::new(30.0, -40.0, -450.0),
+        Vector3::new(2.0, -3.0, 5.0),
+    );
+    twin.set_extra_load(Some(load));
+    let ik = robot.inverse_kinematics(&pose).unwrap();
+    let q = ik.joints.actuated();
+    for _ in 0..(2.0 / options.dt_s).round() as usize {
+        if twin.step(&q, &[0.0; 6]).is_err() {
+            return (f64::INFINITY, f64::INFINITY);
+        }
+    }
+    let statics = robot
+        .statics(
+            &ik,
+            &Vector6::new(load.0.x, load.0.y, load.0.z, load.1.x, load.1.y, load.1.z),
+        )
+        .unwrap()
+        .actuator_efforts;
+    let got = twin.state().actuator_efforts;
+    let kind_max = |k: usize| {
+        (k % 2..6)
+            .step_by(2)
+            .map(|j| statics[j].abs())
+            .fold(0.0, f64::max)
+    };
+    let mut own: f64 = 0.0;
+    let mut of_kind: f64 = 0.0;
+    for k in 0..6 {
+        let e = (got[k] - statics[k]).abs();
+        own = own.max(e / statics[k].abs().max(1e-9));
+        of_kind = of_kind.max(e / kind_max(k));
+    }
+    (own, of_kind)
+}
+
+fn main() {
+    let quick = std::env::var("TWIN_BENCH_QUICK").is_ok();
+    let repeats = if quick { 1 } else { 3 };
+    let robot = Arc::new(RobotModel::robossis().unwrap());
+    let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
+    let input = PlanInput {
+        marker_from_proximal: anatomy.base_from_proximal,
+        marker_from_distal: anatomy.base_from_proximal * anatomy.proximal_from_distal_start,
+        base_from_marker: Isometry3::identity(),
+        base_from_ring_start: robot.base_from_ring_home,
+    };
+    let plan = Plan::new(&robot, &input, &PlanOptions::default()).unwrap();
+    assert!(
+        check_plan(
+            &robot,
+            &anatomy,
+            &plan,
+            &CheckOptions::default(),
+            &mut CheckWorkspace::default()
+        )
+        .passed()
+    );
+    let trajectory = ActuatorTrajectory::from_plan(&plan).unwrap();
+    let duration = 60.0;
+    println!(
+        "default plan {:.1} s, driven and held to {duration} s; one core; median of {repeats}",
+        plan.duration_s()
+    );
+    println!(
+        "| dt (ms) | substeps | real-time factor | worst closure gap (mm) | hold error, own value | hold error, of kind max |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|");
+    let mut grid: Vec<(f64, usize)> = [0.5, 1.0, 2.0, 5.0]
+        .iter()
+        .flat_map(|&dt| [4, 8, 16, 32].map(|n| (dt, n)))
+        .collect();
+    let default = TwinOptions::default();
+    grid.push((default.dt_s * 1e3, default.substeps));
+    for (dt_ms, substeps) in grid {
+        {
+            let options = TwinOptions {
+                dt_s: dt_ms * 1e-3,
+                substeps,
+                ..TwinOptions::default()
+            };
+            let (own, of_kind) = hold_error(&robot, options);
+            let mut factors = Vec::new();
+            let mut gap: f64 = 0.0;
+            let mut failure = None;
+            for _ in 0..repeats {
+                let model = Arc::new(
+                    TwinModel::new(
+                        robot.clone(),
+                        anatomy.clone(),
+                        &robot.base_from_ring_home,
+                        options,
+                    )
+                    .unwrap(),
+                );
+                let mut twin = Twin::new(model, &robot.base_from_ring_home).unwrap();
+                let start = Instant::now();
+                match twin.run(&trajectory, duration, &mut ()) {
+                    Ok(summary) => {
+                        factors.push(duration / start.elapsed().as_secs_f64());
+                        gap = gap.max(summary.worst_loop_residual_m);
+                    }
+                    Err(e) => {
+                        failure = Some(e.to_string());
+                        break;
+                    }
+                }
+            }
+            factors.sort_by(f64::total_cmp);
+            match failure {
+                Some(e) => println!(
+                    "| {dt_ms} | {substeps} | failed: {e} | | {:.2} % | {:.2} % |",
+                    own * 100.0,
+                    of_kind * 100.0
+                ),
+                None => println!(
+                    "| {dt_ms} | {substeps} | {:.1} | {:.4} | {:.2} % | {:.2} % |",
+                    factors[factors.len() / 2],
+                    gap * 1e3,
+                    own * 100.0,
+                    of_kind * 100.0
+                ),
+            }
+        }
+    }
+}

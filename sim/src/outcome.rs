@@ -1,0 +1,40 @@
+//! Outcome metrics: the alignment error of the distal fragment against the true proximal one.
+
+use nalgebra::{Isometry3, Vector3};
+use serde::Serialize;
+
+/// How far the fragments are from anatomical alignment (DESIGN §9), from the distal fragment's
+/// pose in the proximal fragment's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct AlignmentError {
+    /// Offset of the distal fracture end from the proximal axis, m.
+    pub translation_m: f64,
+    /// Angle between the two shaft axes, rad.
+    pub angulation_rad: f64,
+    /// Axial rotation (the twist about the proximal axis), rad, signed.
+    pub rotation_rad: f64,
+    /// Distal fracture end along the proximal axis, m: negative is shortening (overlap),
+    /// positive a gap.
+    pub length_m: f64,
+}
+
+impl AlignmentError {
+    /// The error of the distal fragment at `proximal_from_distal`.
+    pub fn of(proximal_from_distal: &Isometry3<f64>) -> Self {
+        let p = proximal_from_distal.translation.vector;
+        let r = proximal_from_distal.rotation;
+        let axis = r * Vector3::z();
+        // Swing-twist decomposition about z: the twist is the rotation left once the axis is
+        // swung back onto z.
+        let q = r.quaternion();
+        let twist = 2.0 * q.k.atan2(q.w);
+        let rotation_rad =
+            (twist + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        Self {
+            translation_m: p.x.hypot(p.y),
+            angulation_rad: axis.z.clamp(-1.0, 1.0).acos(),
+            rotation_rad,
+            length_m: p.z,
+        }
+    }
+}

@@ -1,0 +1,212 @@
+//! Building the rapier world of the twin from the robot model and the anatomy: bodies with the
+//! URDF's masses and inertias at their start poses, the arm joints and the three ball closures as
+//! impulse joints, the actuated joints as force-limited position servos.
+
+use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::{
+    GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MassProperties, MotorModel,
+    PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
+};
+use robot_model::{ARM_COUNT, IkSolution, Inertial, JointKind, JointSpec};
+
+use crate::convert::{mat_to_glam, point_to_glam, pose_to_glam};
+use crate::twin::TwinModel;
+
+/// Rapier handles of one arm.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ArmHandles {
+    /// Cardan cross, cylinder, rod.
+    pub bodies: [RigidBodyHandle; 3],
+    /// Swing, tilt, extend, ball.
+    pub joints: [ImpulseJointHandle; 4],
+}
+
+/// The rapier world and where everything is in it.
+pub(crate) struct Built {
+    pub world: PhysicsWorld,
+    pub ring: RigidBodyHandle,
+    /// The body carrying the distal fragment: the ring itself when the pins are rigid.
+    pub fragment: RigidBodyHandle,
+    /// The pins' joint when they are compliant.
+    pub pins: Option<ImpulseJointHandle>,
+    pub arms: [ArmHandles; ARM_COUNT],
+}
+
+/// Mass properties of an inertial expressed in a body frame `body_from_link`.
+fn mass_properties(inertial: &Inertial, body_from_link: &Isometry3<f64>) -> MassProperties {
+    let rotation = body_from_link.rotation.to_rotation_matrix();
+    let inertia = rotation.matrix() * inertial.inertia_kg_m2 * rotation.matrix().transpose();
+    MassProperties::with_inertia_matrix(
+        point_to_glam(&(body_from_link * inertial.p_com_in_link)),
+        inertial.mass_kg,
+        mat_to_glam(&inertia),
+    )
+}
+
+/// Inertial of a hollow cylindrical fragment about its centre of mass, fragment frame.
+pub(crate) fn fragment_inertial(model: &TwinModel) -> Inertial {
+    let anatomy = &model.anatomy;
+    let f = &anatomy.distal;
+    let (ro, ri) = (anatomy.femur.outer_radius_m, anatomy.femur.canal_radius_m);
+    let radial = ro * ro + ri * ri;
+    let across = f.mass_kg * (3.0 * radial + f.length_m * f.length_m) / 12.0;
+    Inertial {
+        mass_kg: f.mass_kg,
+        p_com_in_link: f.p_com_in_fragment,
+        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(
+            across,
+            across,
+            f.mass_kg * radial / 2.0,
+        )),
+    }
+}
+
+/// A joint frame whose x axis is the URDF joint axis: `joint_from_frame`.
+pub(crate) fn axis_frame(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
+}
+
+/// The rapier joint for one URDF joint: `frame1` in the parent body, `frame2` in the child, both
+/// with x along the joint axis, so rapier's joint coordinate is the URDF joint value.
+fn arm_joint(spec: &JointSpec, model: &TwinModel) -> rapier3d_f64::prelude::GenericJoint {
+    let frame = axis_frame(&spec.axis);
+    let frame1 =
+        spec.parent_from_joint * Isometry3::from_parts(nalgebra::Translation3::identity(), frame);
+    let frame2 = Isometry3::from_parts(nalgebra::Translation3::identity(), frame);
+    let (locked, axis) = match spec.kind {
+        JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+        JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+    };
+    let mut builder = GenericJointBuilder::new(locked)
+        .local_frame1(pose_to_glam(&frame1))
+        .local_frame2(pose_to_glam(&frame2))
+        .contacts_enabled(false);
+    if spec.actuated {
+        let (stiffness, damping) = model.servo_gains(spec.kind);
+        builder = builder
+            .motor_model(axis, MotorModel::ForceBased)
+            .set_motor(axis, 0.0, 0.0, stiffness, damping)
+            .motor_max_force(axis, spec.effort_rating);
+    }
+    builder.build()
+}
+
+/// Build the world with the moving ring at `start` (its inverse kinematics).
+pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
+    let robot = &model.robot;
+    let options = &model.options;
+    let mut world = PhysicsWorld::new();
+    world.gravity = crate::convert::vec_to_glam(&model.anatomy.gravity_in_base);
+    world.integration_parameters.dt = options.dt_s;
+    world.integration_parameters.num_solver_iterations = options.substeps;
+    world.integration_parameters.num_internal_pgs_iterations = options.pgs_iterations;
+    let fixed_ring = world.bodies.insert(RigidBodyBuilder::fixed());
+    let dynamic = |pose: &Isometry3<f64>, props: MassProperties| {
+        RigidBodyBuilder::dynamic()
+            .pose(pose_to_glam(pose))
+            .additional_mass_properties(props)
+            .can_sleep(false)
+    };
+    let identity = Isometry3::identity();
+    let base_from_ring = start.base_from_ring;
+    let ring_from_distal = model.ring_from_distal;
+    let fragment_props = mass_properties(&fragment_inertial(model), &identity);
+    let ring_props = mass_properties(&robot.moving_ring_inertial, &identity);
+    let (ring, fragment, pins) = match options.pin_stiffness_n_per_m {
+        None => {
+            let carried = mass_properties(&fragment_inertial(model), &ring_from_distal);
+            let ring = world
+                .bodies
+                .insert(dynamic(&base_from_ring, ring_props + carried));
+            (ring, ring, None)
+        }
+        Some(stiffness) => {
+            let ring = world.bodies.insert(dynamic(&base_from_ring, ring_props));
+            let fragment = world.bodies.insert(dynamic(
+                &(base_from_ring * ring_from_distal),
+                fragment_props,
+            ));
+            // The pins as an implicit six-axis spring between ring and fragment: force-based
+            // motors on a free joint, targets zero, so the stiffness is exactly the given one.
+            // It is anchored on the distal axis level with the moving ring, where the pins
+            // enter the bone.
+            let p_ring_in_distal = ring_from_distal.inverse().translation.vector;
+            let at_pins = Isometry3::translation(0.0, 0.0, p_ring_in_distal.z);
+            let rotational = options.pin_rotational_stiffness_nm_per_rad;
+            let mut builder = GenericJointBuilder::new(JointAxesMask::empty())
+                .local_frame1(pose_to_glam(&(ring_from_distal * at_pins)))
+                .local_frame2(pose_to_glam(&at_pins))
+                .contacts_enabled(false);
+            let mass = model.anatomy.distal.mass_kg;
+            for (axis, k, m) in [
+                (JointAxis::LinX, stiffness, mass),
+                (JointAxis::LinY, stiffness, mass),
+                (JointAxis::LinZ, stiffness, mass),
+                (JointAxis::AngX, rotational, 1e-3),
+                (JointAxis::AngY, rotational, 1e-3),
+                (JointAxis::AngZ, rotational, 1e-4),
+            ] {
+                // Critical damping for the fragment's mass or a nominal inertia.
+                builder = builder.motor_model(axis, MotorModel::ForceBased).set_motor(
+                    axis,
+                    0.0,
+                    0.0,
+                    k,
+                    2.0 * (k * m).sqrt(),
+                );
+            }
+            let joint = builder.build();
+            let pins = world.impulse_joints.insert(ring, fragment, joint, true);
+            (ring, fragment, Some(pins))
+        }
+    };
+    let link_poses = robot.arm_link_poses(&start.joints);
+    let arms = std::array::from_fn(|i| {
+        let arm = &robot.arms[i];
+        let bodies: [RigidBodyHandle; 3] = std::array::from_fn(|k| {
+            let mut props = mass_properties(&arm.links.inertials[k], &identity);
+            if k == 0 {
+                // The swing motor's reflected inertia. The cardan cross turns only about the
+                // swing axis (its other axes are locked to the fixed ring), so adding it on all
+                // three axes is the same as adding it about the swing axis.
+                props += MassProperties::new(
+                    rapier3d_f64::math::Vector::ZERO,
+                    0.0,
+                    rapier3d_f64::math::Vector::splat(options.swing_armature_kg_m2),
+                );
+            }
+            world.bodies.insert(dynamic(&link_poses[i][k], props))
+        });
+        let swing =
+            world
+                .impulse_joints
+                .insert(fixed_ring, bodies[0], arm_joint(&arm.swing, model), true);
+        let tilt =
+            world
+                .impulse_joints
+                .insert(bodies[0], bodies[1], arm_joint(&arm.tilt, model), true);
+        let extend =
+            world
+                .impulse_joints
+                .insert(bodies[1], bodies[2], arm_joint(&arm.extend, model), true);
+        let ball = GenericJointBuilder::new(JointAxesMask::LOCKED_SPHERICAL_AXES)
+            .local_frame1(pose_to_glam(&arm.ball.rod_from_ball))
+            .local_frame2(pose_to_glam(&arm.ball.ring_from_ball))
+            .contacts_enabled(false)
+            .build();
+        let ball = world.impulse_joints.insert(bodies[2], ring, ball, true);
+        ArmHandles {
+            bodies,
+            joints: [swing, tilt, extend, ball],
+        }
+    });
+    Built {
+        world,
+        ring,
+        fragment,
+        pins,
+        arms,
+    }
+}

@@ -1,0 +1,230 @@
+//! The twin's per-step state, its run summary, the observer that sinks plug in, and its errors.
+
+use nalgebra::{Isometry3, Vector3};
+use robot_model::{ACTUATOR_COUNT, ARM_COUNT, KinematicsError};
+use serde::Serialize;
+
+use crate::outcome::AlignmentError;
+use crate::twin::TwinModel;
+
+/// Everything the twin knows after a step (the `mjData` of this project).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TwinState {
+    /// Steps taken.
+    pub step: usize,
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// The moving ring's pose.
+    pub base_from_ring: Isometry3<f64>,
+    /// The distal fragment's pose.
+    pub base_from_distal: Isometry3<f64>,
+    /// Per arm: swing rad, tilt rad, extend m, measured from the bodies.
+    pub joint_values: [[f64; 3]; ARM_COUNT],
+    /// Per arm: angle between the ball's cone axes, rad.
+    pub cone_rad: [f64; ARM_COUNT],
+    /// The setpoints of this step (swing rad, extend m, per arm).
+    pub setpoints: [f64; ACTUATOR_COUNT],
+    /// Actuator efforts (swing N·m, extend N, per arm): the servo impulses of the last substep
+    /// over its duration.
+    pub actuator_efforts: [f64; ACTUATOR_COUNT],
+    /// Per arm: force of the ball joint on the moving ring, base frame, N.
+    pub ball_forces_n: [Vector3<f64>; ARM_COUNT],
+    /// Per arm: force of the fixed ring on the arm through the universal joint, base frame, N.
+    pub universal_forces_n: [Vector3<f64>; ARM_COUNT],
+    /// Per muscle, m.
+    pub muscle_lengths_m: Vec<f64>,
+    /// Per muscle, N.
+    pub muscle_tensions_n: Vec<f64>,
+    /// Widest gap of the three ball closures, m.
+    pub loop_residual_m: f64,
+    /// Alignment error against the true anatomy.
+    pub alignment: AlignmentError,
+}
+
+impl TwinState {
+    pub(crate) fn empty(model: &TwinModel) -> Self {
+        let muscles = model.anatomy.muscles.muscles.len();
+        Self {
+            step: 0,
+            time_s: 0.0,
+            base_from_ring: Isometry3::identity(),
+            base_from_distal: Isometry3::identity(),
+            joint_values: [[0.0; 3]; ARM_COUNT],
+            cone_rad: [0.0; ARM_COUNT],
+            setpoints: [0.0; ACTUATOR_COUNT],
+            actuator_efforts: [0.0; ACTUATOR_COUNT],
+            ball_forces_n: [Vector3::zeros(); ARM_COUNT],
+            universal_forces_n: [Vector3::zeros(); ARM_COUNT],
+            muscle_lengths_m: vec![0.0; muscles],
+            muscle_tensions_n: vec![0.0; muscles],
+            loop_residual_m: 0.0,
+            alignment: AlignmentError::default(),
+        }
+    }
+
+    /// Sum of the muscle tensions, N.
+    pub fn total_muscle_tension_n(&self) -> f64 {
+        self.muscle_tensions_n.iter().sum()
+    }
+
+    /// Whether every number in the state is finite.
+    pub fn is_finite(&self) -> bool {
+        let pose_ok = |p: &Isometry3<f64>| {
+            p.translation
+                .vector
+                .iter()
+                .chain(p.rotation.coords.iter())
+                .all(|v| v.is_finite())
+        };
+        pose_ok(&self.base_from_ring)
+            && pose_ok(&self.base_from_distal)
+            && self.joint_values.iter().flatten().all(|v| v.is_finite())
+            && self.actuator_efforts.iter().all(|v| v.is_finite())
+            && self
+                .ball_forces_n
+                .iter()
+                .chain(&self.universal_forces_n)
+                .all(|v| v.iter().all(|x| x.is_finite()))
+            && self.muscle_tensions_n.iter().all(|v| v.is_finite())
+            && self.loop_residual_m.is_finite()
+    }
+}
+
+/// Receives the twin's states as it runs: the sinks (rerun, CSV) implement it in the root crate.
+pub trait TwinObserver {
+    /// A recorded state (every `record_every` steps, the first and the last).
+    fn on_state(&mut self, state: &TwinState);
+    /// Progress: `done` of `total` steps.
+    fn on_progress(&mut self, done: usize, total: usize) {
+        let _ = (done, total);
+    }
+}
+
+/// An observer that keeps nothing.
+impl TwinObserver for () {
+    fn on_state(&mut self, _: &TwinState) {}
+}
+
+/// Every recorded state, kept in memory.
+impl TwinObserver for Vec<TwinState> {
+    fn on_state(&mut self, state: &TwinState) {
+        self.push(state.clone());
+    }
+}
+
+/// Peaks over every step of a run (not only the recorded ones).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSummary {
+    /// Steps taken.
+    pub steps: usize,
+    /// Largest |effort| per actuator, N·m or N.
+    pub peak_efforts: [f64; ACTUATOR_COUNT],
+    /// Largest total muscle tension, N.
+    pub peak_muscle_total_n: f64,
+    /// Widest closure gap, m.
+    pub worst_loop_residual_m: f64,
+    /// The last state.
+    pub final_state: Option<TwinState>,
+}
+
+impl RunSummary {
+    pub(crate) fn new(_: &TwinModel) -> Self {
+        Self {
+            steps: 0,
+            peak_efforts: [0.0; ACTUATOR_COUNT],
+            peak_muscle_total_n: 0.0,
+            worst_loop_residual_m: 0.0,
+            final_state: None,
+        }
+    }
+
+    pub(crate) fn absorb(&mut self, s: &TwinState) {
+        self.steps += 1;
+        for (peak, e) in self.peak_efforts.iter_mut().zip(&s.actuator_efforts) {
+            *peak = peak.max(e.abs());
+        }
+        self.peak_muscle_total_n = self.peak_muscle_total_n.max(s.total_muscle_tension_n());
+        self.worst_loop_residual_m = self.worst_loop_residual_m.max(s.loop_residual_m);
+    }
+}
+
+/// Why the twin could not start, or stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TwinError {
+    /// An option is out of range.
+    #[error("twin option {field} = {value} must be a positive number")]
+    InvalidOption {
+        /// The option.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The start pose has no inverse kinematics.
+    #[error("the moving ring's start pose: {source}")]
+    Start {
+        /// Why.
+        #[source]
+        source: KinematicsError,
+    },
+    /// A value became NaN or infinite.
+    #[error(
+        "diverged at step {step} (t = {time_s:.3} s): a state value is not finite; try a smaller step or more substeps"
+    )]
+    NonFinite {
+        /// Step.
+        step: usize,
+        /// s.
+        time_s: f64,
+    },
+    /// A ball closure opened.
+    #[error(
+        "diverged at step {step} (t = {time_s:.3} s): a ball closure opened by {:.3} mm (tolerance {:.3} mm); \
+         try more substeps or a smaller step", residual_m * 1e3, tolerance_m * 1e3
+    )]
+    LoopOpened {
+        /// Step.
+        step: usize,
+        /// s.
+        time_s: f64,
+        /// Gap, m.
+        residual_m: f64,
+        /// Tolerance, m.
+        tolerance_m: f64,
+    },
+    /// An actuator stayed at its rating too long.
+    #[error(
+        "stopped at step {step} (t = {time_s:.3} s): actuator \"{actuator}\" has been at its rating {rating} \
+         for {duration_s:.3} s: the load exceeds what it can hold"
+    )]
+    Saturated {
+        /// Step.
+        step: usize,
+        /// s.
+        time_s: f64,
+        /// Actuator joint.
+        actuator: String,
+        /// N·m or N.
+        rating: f64,
+        /// s.
+        duration_s: f64,
+    },
+    /// A joint left its range.
+    #[error(
+        "stopped at step {step} (t = {time_s:.3} s): joint \"{joint}\" at {value:.5} is outside \
+         [{lower:.5}, {upper:.5}] (rad or m)"
+    )]
+    JointOutOfRange {
+        /// Step.
+        step: usize,
+        /// s.
+        time_s: f64,
+        /// Joint or ball.
+        joint: String,
+        /// rad or m.
+        value: f64,
+        /// rad or m.
+        lower: f64,
+        /// rad or m.
+        upper: f64,
+    },
+}

@@ -1,1 +1,24 @@
-//! C-arm imaging: X-ray rendering, marker and shaft detection, two-view triangulation (filled by the imaging issue).
+//! C-arm imaging for the Robossis twin: view geometry and image sidecars, synthetic radiographs
+//! of a femur phantom, detection of the coin marker and the shaft centrelines, and two-view
+//! triangulation of the shaft axes in the marker frame. No physics here.
+
+pub mod attenuation;
+pub mod detect;
+pub mod ellipse;
+pub mod error;
+pub mod geometry;
+pub mod io;
+pub mod marker;
+pub mod phantom;
+pub mod render;
+pub mod scene;
+pub mod thinning;
+pub mod triangulate;
+
+pub use detect::{Centreline, Detection, detect};
+pub use error::ImagingError;
+pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};
+pub use marker::MarkerDetection;
+pub use phantom::{FragmentShape, Phantom};
+pub use render::{Image16, RenderOptions, render};
+pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};

@@ -1,0 +1,473 @@
+//! Detection in one radiograph (the paper's chain): circular mask, background removal,
+//! segmentation of metal and bone, connected components, morphological clean-up, skeletons,
+//! centreline fits refined on sub-pixel bone edges, and the fragments' fracture ends.
+
+use image::{GrayImage, Luma};
+use imageproc::distance_transform::Norm;
+use imageproc::morphology::{Mask, close, grayscale_open, open};
+use imageproc::region_labelling::{Connectivity, connected_components};
+use serde::Serialize;
+
+use crate::attenuation::{Attenuation, Circle, find_field};
+use crate::error::ImagingError;
+use crate::geometry::{ProximalSide, ViewGeometry};
+use crate::marker::{MarkerDetection, fit_marker};
+use crate::render::Image16;
+use crate::thinning::{Binary, thin};
+
+/// Downsampling of the segmentation stage.
+const FACTOR: usize = 4;
+/// Quantisation of attenuation for the grayscale opening (u8 levels per unit).
+const LEVELS_PER_UNIT: f32 = 40.0;
+/// Residual attenuation above the background that counts as metal.
+const METAL_RESIDUAL: f32 = 1.5;
+
+/// One fragment's centreline in the image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Centreline {
+    /// The fracture end on the centreline, px.
+    pub end_px: [f64; 2],
+    /// A point towards the fragment's far end (inside the field), px.
+    pub far_px: [f64; 2],
+    /// RMS distance of the edge midpoints from the line, px.
+    pub rms_px: f64,
+    /// Edge midpoints used.
+    pub samples: usize,
+}
+
+/// Everything detected in one view.
+#[derive(Debug, Clone, Serialize)]
+pub struct Detection {
+    /// The circular field used.
+    pub field: Circle,
+    /// The marker.
+    pub marker: MarkerDetection,
+    /// The hip-side fragment.
+    pub proximal: Centreline,
+    /// The knee-side fragment.
+    pub distal: Centreline,
+}
+
+struct Component {
+    pixels: Vec<(usize, usize)>,
+}
+
+impl Component {
+    fn centroid(&self) -> [f64; 2] {
+        let n = self.pixels.len() as f64;
+        let sx: f64 = self.pixels.iter().map(|p| p.0 as f64).sum();
+        let sy: f64 = self.pixels.iter().map(|p| p.1 as f64).sum();
+        [sx / n, sy / n]
+    }
+
+    /// Second-moment eigenvalues (largest first).
+    fn spread(&self) -> (f64, f64) {
+        let c = self.centroid();
+        let n = self.pixels.len() as f64;
+        let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+        for p in &self.pixels {
+            let (dx, dy) = (p.0 as f64 - c[0], p.1 as f64 - c[1]);
+            xx += dx * dx;
+            xy += dx * dy;
+            yy += dy * dy;
+        }
+        let (xx, xy, yy) = (xx / n, xy / n, yy / n);
+        let mean = 0.5 * (xx + yy);
+        let root = (0.25 * (xx - yy).powi(2) + xy * xy).sqrt();
+        (mean + root, (mean - root).max(0.0))
+    }
+}
+
+fn components(binary: &GrayImage, min_pixels: usize) -> Vec<Component> {
+    let labels = connected_components(binary, Connectivity::Eight, Luma([0u8]));
+    let mut by_label: std::collections::BTreeMap<u32, Vec<(usize, usize)>> = Default::default();
+    for (x, y, p) in labels.enumerate_pixels() {
+        if p[0] > 0 {
+            by_label
+                .entry(p[0])
+                .or_default()
+                .push((x as usize, y as usize));
+        }
+    }
+    let mut out: Vec<Component> = by_label
+        .into_values()
+        .filter(|v| v.len() >= min_pixels)
+        .map(|pixels| Component { pixels })
+        .collect();
+    out.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()));
+    out
+}
+
+/// Total-least-squares line through points: centroid and unit direction.
+fn fit_line(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let c = [
+        points.iter().map(|p| p[0]).sum::<f64>() / n,
+        points.iter().map(|p| p[1]).sum::<f64>() / n,
+    ];
+    let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        xx += dx * dx;
+        xy += dx * dy;
+        yy += dy * dy;
+    }
+    let angle = 0.5 * (2.0 * xy).atan2(xx - yy);
+    let d = [angle.cos(), angle.sin()];
+    (xx + yy > 0.0).then_some((c, d))
+}
+
+/// The outer edges of a bone across the line at `p` (direction `d`), as a sub-pixel midpoint.
+fn edge_midpoint(att: &Attenuation, p: [f64; 2], d: [f64; 2], half_width: f64) -> Option<[f64; 2]> {
+    let normal = [-d[1], d[0]];
+    let reach = 2.0 * half_width;
+    let step = 0.5;
+    let n = (2.0 * reach / step) as usize;
+    let profile: Vec<f64> = (0..=n)
+        .map(|k| {
+            let s = -reach + k as f64 * step;
+            att.sample(p[0] + s * normal[0], p[1] + s * normal[1])
+        })
+        .collect();
+    let edge = 6.min(n / 4).max(1);
+    let background = 0.5
+        * (profile[..edge].iter().sum::<f64>() / edge as f64
+            + profile[n + 1 - edge..].iter().sum::<f64>() / edge as f64);
+    let peak = profile.iter().copied().fold(f64::MIN, f64::max);
+    if peak - background < 0.1 {
+        return None;
+    }
+    let level = background + 0.5 * (peak - background);
+    let first = (0..n).find(|&k| profile[k] < level && profile[k + 1] >= level)?;
+    let last = (0..n)
+        .rev()
+        .find(|&k| profile[k] >= level && profile[k + 1] < level)?;
+    let f1 = (level - profile[first]) / (profile[first + 1] - profile[first]);
+    let f2 = (profile[last] - level) / (profile[last] - profile[last + 1]);
+    let s1 = -reach + (first as f64 + f1) * step;
+    let s2 = -reach + (last as f64 + f2) * step;
+    let width = s2 - s1;
+    if !(0.5 * half_width..=3.0 * half_width).contains(&width) {
+        return None;
+    }
+    let s = 0.5 * (s1 + s2);
+    Some([p[0] + s * normal[0], p[1] + s * normal[1]])
+}
+
+/// Skeleton points of a component, full-resolution coordinates.
+fn skeleton_points(att: &Attenuation, component: &Component) -> Vec<[f64; 2]> {
+    let mut skeleton = Binary::new(att.width / FACTOR, att.height / FACTOR);
+    for &(x, y) in &component.pixels {
+        skeleton.pixels[y * skeleton.width + x] = true;
+    }
+    thin(&mut skeleton);
+    skeleton
+        .points()
+        .into_iter()
+        .map(|p| to_full(p.0 as f64, p.1 as f64))
+        .collect()
+}
+
+fn to_full(x: f64, y: f64) -> [f64; 2] {
+    [
+        x * FACTOR as f64 + 0.5 * FACTOR as f64,
+        y * FACTOR as f64 + 0.5 * FACTOR as f64,
+    ]
+}
+
+/// A fragment's centreline from the skeleton points that belong to it alone (`own`), refined on
+/// sub-pixel edge midpoints over that part; its fracture end is the sharpest fall of the mean
+/// attenuation along the line, walking from its own part towards `towards` (where the bone ends,
+/// the attenuation drops by the bone's share whether or not the other fragment continues
+/// alongside in projection).
+fn centreline(
+    att: &Attenuation,
+    own: &[[f64; 2]],
+    half_width: f64,
+    towards: [f64; 2],
+    reach: f64,
+) -> Option<Centreline> {
+    let (c, d) = fit_line(own)?;
+    let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
+    let (lo, hi) = own.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+        (lo.min(along(*p)), hi.max(along(*p)))
+    });
+    let mut mids = Vec::new();
+    let mut s = lo + half_width;
+    while s <= hi - half_width {
+        let p = [c[0] + s * d[0], c[1] + s * d[1]];
+        if att.field.contains(p[0], p[1], 2.0 * half_width) {
+            if let Some(m) = edge_midpoint(att, p, d, half_width) {
+                mids.push(m);
+            }
+        }
+        s += 6.0;
+    }
+    // Trim outliers (3 median absolute deviations) and refit.
+    let (c, d) = if mids.len() >= 5 {
+        let (c0, d0) = fit_line(&mids)?;
+        let dist: Vec<f64> = mids
+            .iter()
+            .map(|m| ((m[0] - c0[0]) * -d0[1] + (m[1] - c0[1]) * d0[0]).abs())
+            .collect();
+        let mut sorted = dist.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mad = sorted[sorted.len() / 2].max(0.05);
+        let kept: Vec<[f64; 2]> = mids
+            .iter()
+            .zip(&dist)
+            .filter(|(_, e)| **e <= 3.0 * mad + 0.5)
+            .map(|(m, _)| *m)
+            .collect();
+        mids = kept;
+        fit_line(&mids)?
+    } else {
+        (c, d)
+    };
+    let rms = if mids.is_empty() {
+        0.0
+    } else {
+        (mids
+            .iter()
+            .map(|m| ((m[0] - c[0]) * -d[1] + (m[1] - c[1]) * d[0]).powi(2))
+            .sum::<f64>()
+            / mids.len() as f64)
+            .sqrt()
+    };
+    let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
+    let (lo, hi) = own.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+        (lo.min(along(*p)), hi.max(along(*p)))
+    });
+    let middle = 0.5 * (lo + hi);
+    let facing = if along(towards) >= middle { 1.0 } else { -1.0 };
+    let (start_s, far_s) = if facing > 0.0 {
+        (middle, lo)
+    } else {
+        (middle, hi)
+    };
+    // Mean attenuation across the central half of the shaft, every 0.5 px along the line.
+    let band = |s: f64| {
+        let normal = [-d[1], d[0]];
+        let p = [c[0] + s * d[0], c[1] + s * d[1]];
+        let n = 9;
+        (0..n)
+            .map(|k| {
+                let o = (k as f64 / (n - 1) as f64 - 0.5) * half_width;
+                att.sample(p[0] + o * normal[0], p[1] + o * normal[1])
+            })
+            .sum::<f64>()
+            / n as f64
+    };
+    let step = 0.5;
+    let count = (reach / step) as usize;
+    let profile: Vec<f64> = (0..count)
+        .map(|k| band(start_s + facing * k as f64 * step))
+        .collect();
+    let lag = (0.25 * half_width / step).max(2.0) as usize;
+    let mut best = None;
+    for k in 0..profile.len().saturating_sub(lag) {
+        let s = start_s + facing * k as f64 * step;
+        if !att
+            .field
+            .contains(c[0] + s * d[0], c[1] + s * d[1], 0.5 * half_width)
+        {
+            break;
+        }
+        let drop = profile[k] - profile[k + lag];
+        if best.is_none_or(|(_, b)| drop > b) {
+            best = Some((k, drop));
+        }
+    }
+    let (k, drop) = best?;
+    if drop < 0.05 {
+        return None;
+    }
+    // The half-way crossing between the levels before and after the fall.
+    let before = profile[k];
+    let after = profile[k + lag];
+    let level = 0.5 * (before + after);
+    let mut end_k = k as f64 + 0.5 * lag as f64;
+    for j in k..k + lag {
+        if profile[j] >= level && profile[j + 1] < level {
+            end_k = j as f64 + (profile[j] - level) / (profile[j] - profile[j + 1]);
+            break;
+        }
+    }
+    let end = start_s + facing * end_k * step;
+    Some(Centreline {
+        end_px: [c[0] + end * d[0], c[1] + end * d[1]],
+        far_px: [c[0] + far_s * d[0], c[1] + far_s * d[1]],
+        rms_px: rms,
+        samples: mids.len(),
+    })
+}
+
+/// Run the whole chain on one image with its geometry.
+pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, ImagingError> {
+    if image.width() != geometry.width_px || image.height() != geometry.height_px {
+        return Err(ImagingError::SizeMismatch {
+            image: [image.width(), image.height()],
+            sidecar: [geometry.width_px, geometry.height_px],
+        });
+    }
+    let field = match geometry.field_of_view_diameter_mm {
+        Some(d) => Circle {
+            centre_px: geometry.principal_point_px,
+            radius_px: 0.5 * d / geometry.pixel_pitch_mm,
+        },
+        None => find_field(image).ok_or(ImagingError::NoField)?,
+    };
+    let att = Attenuation::new(image, field);
+    // Background: a grayscale opening wider than the coin and the shafts, at 1/4 resolution.
+    let (w, h, low) = att.downsample(FACTOR);
+    let quantised = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        Luma([(low[y as usize * w + x as usize] * LEVELS_PER_UNIT).clamp(0.0, 255.0) as u8])
+    });
+    let magnified_mm_per_px = geometry.pixel_pitch_mm / geometry.magnification();
+    let coin_radius_low = 0.5 * geometry.marker.diameter_mm / magnified_mm_per_px / FACTOR as f64;
+    let opening_radius = (coin_radius_low * 1.6).clamp(6.0, 120.0) as u8;
+    let background = grayscale_open(&quantised, &Mask::disk(opening_radius));
+    let residual: Vec<f32> = (0..w * h)
+        .map(|k| low[k] - f32::from(background.as_raw()[k]) / LEVELS_PER_UNIT)
+        .collect();
+    let in_field_low = |x: usize, y: usize| {
+        field.contains(
+            (x * FACTOR) as f64 + 2.0,
+            (y * FACTOR) as f64 + 2.0,
+            3.0 * FACTOR as f64,
+        )
+    };
+    // Metal: the coin is the compact one among the dense blobs.
+    let metal = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        let k = y as usize * w + x as usize;
+        Luma([
+            if in_field_low(x as usize, y as usize) && residual[k] > METAL_RESIDUAL {
+                255
+            } else {
+                0
+            },
+        ])
+    });
+    let expected_area = std::f64::consts::PI * coin_radius_low * coin_radius_low;
+    let coin = components(&metal, 6)
+        .into_iter()
+        .filter(|c| {
+            let (major, minor) = c.spread();
+            let area = c.pixels.len() as f64;
+            minor > 0.0
+                && (minor / major).sqrt() > 0.25
+                && area > 0.1 * expected_area
+                && area < 2.0 * expected_area
+        })
+        .max_by(|a, b| {
+            let score = |c: &Component| {
+                let (major, minor) = c.spread();
+                (minor / major).sqrt() * (c.pixels.len() as f64).min(expected_area)
+            };
+            score(a).total_cmp(&score(b))
+        })
+        .ok_or(ImagingError::NoMarker {
+            reason: "no compact dense blob of the coin's size in the field".into(),
+        })?;
+    let coin_centre = coin.centroid();
+    let seed = [
+        coin_centre[0] * FACTOR as f64 + 2.0,
+        coin_centre[1] * FACTOR as f64 + 2.0,
+    ];
+    let marker = fit_marker(&att, geometry, seed, coin_radius_low * FACTOR as f64)?;
+    // Bone: above the background, not metal (with a margin), cleaned up.
+    let metal_margin = close(&metal, Norm::LInf, 1);
+    let metal_margin = imageproc::morphology::dilate(&metal_margin, Norm::LInf, 3);
+    let bone = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        let k = y as usize * w + x as usize;
+        let keep = in_field_low(x as usize, y as usize)
+            && residual[k] > 0.15
+            && metal_margin.as_raw()[k] == 0;
+        Luma([if keep { 255 } else { 0 }])
+    });
+    let bone = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
+    let half_width_px = 13.5 / magnified_mm_per_px;
+    let min_area = (half_width_px / FACTOR as f64).powi(2) * 8.0;
+    let mut fragments = components(&bone, min_area as usize);
+    fragments.retain(|c| {
+        let (major, minor) = c.spread();
+        major > 4.0 * minor.max(1e-9)
+    });
+    // Skeleton points of each fragment alone: two components, or one merged component (the
+    // fragments overlap in projection) split into its top and bottom thirds.
+    let (mut top, mut bottom): (Vec<[f64; 2]>, Vec<[f64; 2]>) = match fragments.len() {
+        0 => return Err(ImagingError::Fragments { found: 0 }),
+        1 => {
+            let mut points = skeleton_points(&att, &fragments[0]);
+            points.sort_by(|a, b| a[1].total_cmp(&b[1]));
+            let third = points.len() * 35 / 100;
+            if third < 5 {
+                return Err(ImagingError::Fragments { found: 1 });
+            }
+            (
+                points[..third].to_vec(),
+                points[points.len() - third..].to_vec(),
+            )
+        }
+        _ => {
+            let a = skeleton_points(&att, &fragments[0]);
+            let b = skeleton_points(&att, &fragments[1]);
+            let mean_row =
+                |p: &[[f64; 2]]| p.iter().map(|q| q[1]).sum::<f64>() / p.len().max(1) as f64;
+            if mean_row(&a) <= mean_row(&b) {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        }
+    };
+    // Drop the skeleton's end spurs: a fragment's points within a shaft width of its ends.
+    for points in [&mut top, &mut bottom] {
+        points.sort_by(|a, b| a[1].total_cmp(&b[1]));
+        let (first, last) = (
+            points.first().map_or(0.0, |p| p[1]),
+            points.last().map_or(0.0, |p| p[1]),
+        );
+        points.retain(|p| p[1] > first + half_width_px && p[1] < last - half_width_px);
+        if points.len() < 5 {
+            return Err(ImagingError::Fragments { found: 1 });
+        }
+    }
+    let (prox_points, dist_points) = match geometry.proximal_side {
+        ProximalSide::Top => (top, bottom),
+        ProximalSide::Bottom => (bottom, top),
+    };
+    let centroid = |p: &[[f64; 2]]| {
+        let n = p.len() as f64;
+        [
+            p.iter().map(|q| q[0]).sum::<f64>() / n,
+            p.iter().map(|q| q[1]).sum::<f64>() / n,
+        ]
+    };
+    let reach = 2.0 * field.radius_px;
+    let proximal = centreline(
+        &att,
+        &prox_points,
+        half_width_px,
+        centroid(&dist_points),
+        reach,
+    )
+    .ok_or(ImagingError::Fragments { found: 1 })?;
+    let distal = centreline(
+        &att,
+        &dist_points,
+        half_width_px,
+        centroid(&prox_points),
+        reach,
+    )
+    .ok_or(ImagingError::Fragments { found: 1 })?;
+    Ok(Detection {
+        field,
+        marker,
+        proximal,
+        distal,
+    })
+}

@@ -1,0 +1,253 @@
+//! C-arm view geometry: the image sidecar's fields, the pose of a view in the marker frame, and
+//! the exact pixel <-> ray mapping (cone-beam or parallel).
+//!
+//! Marker frame: origin at the coin's centre, coin in its X-Y plane, Y along the C-arm's
+//! rotation axis. At view angle 0 the source is at `c + (0, 0, -SOD)`, the detector plane is
+//! perpendicular to Z at `c + (0, 0, SID - SOD)`, detector `u` runs along +X and `v` along -Y;
+//! at angle theta the rig is rotated about the axis through the isocentre `c` parallel to Y by
+//! `Ry(theta)`. Pixel centres: column i, row j at `((i + 0.5 - pu) p, (j + 0.5 - pv) p)` mm along
+//! (u, v) from the principal point. Continuous pixel coordinates here put pixel centres at
+//! `i + 0.5`. SI units (m) inside the code; the sidecar is in mm.
+
+use nalgebra::{Point3, Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Cone-beam or parallel projection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Projection {
+    /// Rays from a point source (a real C-arm).
+    Perspective,
+    /// Rays parallel to the central ray; the detector maps 1:1 to object millimetres.
+    Parallel,
+}
+
+/// Where the hip is in the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProximalSide {
+    /// Towards row 0.
+    Top,
+    /// Towards the last row.
+    Bottom,
+}
+
+/// The marker coin's size, as the sidecar gives it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MarkerSize {
+    /// Coin diameter, mm.
+    pub diameter_mm: f64,
+    /// Coin thickness, mm.
+    pub thickness_mm: f64,
+}
+
+/// The geometry of one view as the image sidecar (`<image>.json`) states it: everything
+/// detection may know about the C-arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewGeometry {
+    /// `perspective` or `parallel`.
+    pub projection: Projection,
+    /// Source to detector, mm.
+    pub source_to_detector_mm: f64,
+    /// Source to isocentre, mm.
+    pub source_to_isocenter_mm: f64,
+    /// Detector pixel pitch, mm.
+    pub pixel_pitch_mm: f64,
+    /// Columns.
+    pub width_px: u32,
+    /// Rows.
+    pub height_px: u32,
+    /// Where the central ray meets the detector, pixels `[u, v]` (continuous coordinates).
+    pub principal_point_px: [f64; 2],
+    /// Diameter of the circular field at the detector, mm (absent: found in the image).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_of_view_diameter_mm: Option<f64>,
+    /// +1 or -1: the direction the C-arm turned (the marker tells the magnitude).
+    pub angle_sign: i8,
+    /// The coin.
+    pub marker: MarkerSize,
+    /// Where the hip is.
+    pub proximal_side: ProximalSide,
+    /// Pixel meaning; only `transmission` (pixel = round(65535 I / I0)) is defined.
+    pub intensity: String,
+    /// Pixel-centre convention; only `i+0.5` is defined.
+    pub pixel_center_convention: String,
+}
+
+impl ViewGeometry {
+    /// Check the fields against what is allowed; `Err` names the field.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((name.to_string(), format!("{v} must be a positive number")))
+            }
+        };
+        positive("source_to_detector_mm", self.source_to_detector_mm)?;
+        positive("source_to_isocenter_mm", self.source_to_isocenter_mm)?;
+        positive("pixel_pitch_mm", self.pixel_pitch_mm)?;
+        positive("marker.diameter_mm", self.marker.diameter_mm)?;
+        if !(self.marker.thickness_mm.is_finite() && self.marker.thickness_mm >= 0.0) {
+            return Err(("marker.thickness_mm".into(), "must be a number >= 0".into()));
+        }
+        if self.source_to_isocenter_mm >= self.source_to_detector_mm {
+            return Err((
+                "source_to_isocenter_mm".into(),
+                format!(
+                    "{} must be less than source_to_detector_mm ({})",
+                    self.source_to_isocenter_mm, self.source_to_detector_mm
+                ),
+            ));
+        }
+        if self.width_px < 16
+            || self.height_px < 16
+            || self.width_px > 16384
+            || self.height_px > 16384
+        {
+            return Err((
+                "width_px/height_px".into(),
+                "each must be 16 to 16384".into(),
+            ));
+        }
+        if !self.principal_point_px.iter().all(|v| v.is_finite()) {
+            return Err((
+                "principal_point_px".into(),
+                "must be two finite numbers".into(),
+            ));
+        }
+        if let Some(d) = self.field_of_view_diameter_mm {
+            positive("field_of_view_diameter_mm", d)?;
+        }
+        if self.angle_sign != 1 && self.angle_sign != -1 {
+            return Err((
+                "angle_sign".into(),
+                format!("{} must be +1 or -1", self.angle_sign),
+            ));
+        }
+        if self.intensity != "transmission" {
+            return Err((
+                "intensity".into(),
+                format!("\"{}\": only \"transmission\" is supported", self.intensity),
+            ));
+        }
+        if self.pixel_center_convention != "i+0.5" {
+            return Err((
+                "pixel_center_convention".into(),
+                format!(
+                    "\"{}\": only \"i+0.5\" is supported",
+                    self.pixel_center_convention
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Pixel pitch, m.
+    pub fn pitch_m(&self) -> f64 {
+        self.pixel_pitch_mm * 1e-3
+    }
+
+    /// Source to detector, m.
+    pub fn sid_m(&self) -> f64 {
+        self.source_to_detector_mm * 1e-3
+    }
+
+    /// Source to isocentre, m.
+    pub fn sod_m(&self) -> f64 {
+        self.source_to_isocenter_mm * 1e-3
+    }
+
+    /// Magnification at the isocentre (1 in parallel projection).
+    pub fn magnification(&self) -> f64 {
+        match self.projection {
+            Projection::Perspective => self.source_to_detector_mm / self.source_to_isocenter_mm,
+            Projection::Parallel => 1.0,
+        }
+    }
+}
+
+/// The pose of a view in the marker frame: source (or, in parallel projection, the isocentre)
+/// and the detector's axes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ViewPose {
+    /// Perspective: the source; parallel: the isocentre (the rays' reference point), m.
+    pub origin_in_marker: Point3<f64>,
+    /// Detector u axis, unit.
+    pub u: Vector3<f64>,
+    /// Detector v axis, unit.
+    pub v: Vector3<f64>,
+    /// Central-ray direction (source towards detector), unit.
+    pub w: Vector3<f64>,
+}
+
+impl ViewPose {
+    /// The C-arm at angle `theta_rad` about the axis through `isocenter_in_marker` parallel to Y.
+    pub fn from_angle(
+        geometry: &ViewGeometry,
+        isocenter_in_marker: &Point3<f64>,
+        theta_rad: f64,
+    ) -> Self {
+        let ry = Rotation3::from_axis_angle(&Vector3::y_axis(), theta_rad);
+        let origin = match geometry.projection {
+            Projection::Perspective => {
+                isocenter_in_marker + ry * Vector3::new(0.0, 0.0, -geometry.sod_m())
+            }
+            Projection::Parallel => *isocenter_in_marker,
+        };
+        Self {
+            origin_in_marker: origin,
+            u: ry * Vector3::x(),
+            v: -Vector3::y(),
+            w: ry * Vector3::z(),
+        }
+    }
+
+    /// The ray through continuous pixel coordinates `(x, y)`: origin and unit direction, marker
+    /// frame.
+    pub fn ray(&self, geometry: &ViewGeometry, x: f64, y: f64) -> (Point3<f64>, Vector3<f64>) {
+        let p = geometry.pitch_m();
+        let a = (x - geometry.principal_point_px[0]) * p;
+        let b = (y - geometry.principal_point_px[1]) * p;
+        match geometry.projection {
+            Projection::Perspective => {
+                let d = self.w * geometry.sid_m() + self.u * a + self.v * b;
+                (self.origin_in_marker, d.normalize())
+            }
+            Projection::Parallel => {
+                // Start well behind the object so that every body lies ahead of the ray.
+                let o = self.origin_in_marker + self.u * a + self.v * b - self.w * 2.0;
+                (o, self.w)
+            }
+        }
+    }
+
+    /// Continuous pixel coordinates of a point, or `None` behind the source.
+    pub fn project(&self, geometry: &ViewGeometry, p_in_marker: &Point3<f64>) -> Option<[f64; 2]> {
+        let d = p_in_marker - self.origin_in_marker;
+        let pitch = geometry.pitch_m();
+        let (a, b) = match geometry.projection {
+            Projection::Perspective => {
+                let z = d.dot(&self.w);
+                if z <= 1e-9 {
+                    return None;
+                }
+                let s = geometry.sid_m() / z;
+                (d.dot(&self.u) * s, d.dot(&self.v) * s)
+            }
+            Projection::Parallel => (d.dot(&self.u), d.dot(&self.v)),
+        };
+        Some([
+            geometry.principal_point_px[0] + a / pitch,
+            geometry.principal_point_px[1] + b / pitch,
+        ])
+    }
+
+    /// The source position for back-projection (perspective), or `None` in parallel.
+    pub fn source(&self, geometry: &ViewGeometry) -> Option<Point3<f64>> {
+        match geometry.projection {
+            Projection::Perspective => Some(self.origin_in_marker),
+            Projection::Parallel => None,
+        }
+    }
+}

@@ -1,0 +1,296 @@
+//! The coin marker: find it, trace its outline to sub-pixel accuracy, fit the ellipse (the
+//! paper's angle, acos(minor / major)), then fit the coin's pose by synthesis: the C-arm angle
+//! and the coin's position that reproduce the measured outline through the exact projection of a
+//! coin of the sidecar's diameter and thickness. That corrects the thickness bias (the paper's
+//! 13 % at 30 degrees), the tilt of the coin against its own ray in perspective, and the offset
+//! of the ellipse centre from the projected coin centre.
+
+use nalgebra::{DMatrix, DVector, Point3, Vector3};
+use serde::Serialize;
+
+use crate::attenuation::Attenuation;
+use crate::ellipse::{Ellipse, fit_ellipse};
+use crate::error::ImagingError;
+use crate::geometry::{Projection, ViewGeometry, ViewPose};
+use crate::scene::Cylinder;
+
+/// Number of outline rays.
+const RAYS: usize = 180;
+
+/// What the marker tells about a view.
+#[derive(Debug, Clone, Serialize)]
+pub struct MarkerDetection {
+    /// The ellipse fitted to the outline (direct least squares).
+    pub ellipse: Ellipse,
+    /// The paper's angle, acos(minor / major), deg (unsigned).
+    pub theta_paper_deg: f64,
+    /// The C-arm angle from the coin's pose fit, with the sidecar's sign, deg.
+    pub theta_deg: f64,
+    /// The paper's scale (eq. 1): coin diameter over the major axis, mm per pixel.
+    pub scale_mm_per_px: f64,
+    /// The coin centre in the view's camera coordinates (along u, v, w from the source; in
+    /// parallel projection w is 0), m.
+    pub coin_in_camera_m: [f64; 3],
+    /// The view's pose in the marker frame from the fit.
+    pub pose: ViewPose,
+    /// Sub-pixel outline points `[u, v]`, px.
+    pub outline_px: Vec<[f64; 2]>,
+    /// RMS distance between measured and fitted outline, px.
+    pub fit_rms_px: f64,
+}
+
+/// The view pose of a coin at camera coordinates `c` (m) seen at C-arm angle `theta`.
+fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
+    let (s, co) = theta.sin_cos();
+    let u = Vector3::new(co, 0.0, -s);
+    let v = -Vector3::y();
+    let w = Vector3::new(s, 0.0, co);
+    let origin = match projection {
+        Projection::Perspective => -(u * c.x + v * c.y + w * c.z),
+        Projection::Parallel => -(u * c.x + v * c.y),
+    };
+    ViewPose {
+        origin_in_marker: Point3::from(origin),
+        u,
+        v,
+        w,
+    }
+}
+
+/// Where, along the image ray from `centre` at angle `phi`, the chord through the coin falls
+/// to half its value at `centre`: the model's outline radius, px (`None` if the centre misses).
+fn model_radius(
+    coin: &Cylinder,
+    geometry: &ViewGeometry,
+    pose: &ViewPose,
+    centre: [f64; 2],
+    phi: f64,
+    max_r: f64,
+) -> Option<f64> {
+    let chord_at = |r: f64| {
+        let (o, d) = pose.ray(
+            geometry,
+            centre[0] + r * phi.cos(),
+            centre[1] + r * phi.sin(),
+        );
+        coin.chord_outer(&o, &d)
+    };
+    let half = 0.5 * chord_at(0.0);
+    if half <= 0.0 {
+        return None;
+    }
+    // March out, then bisect the crossing.
+    let step = 0.5;
+    let mut inside = 0.0;
+    let mut r = step;
+    while r <= max_r {
+        if chord_at(r) < half {
+            let mut outside = r;
+            for _ in 0..40 {
+                let mid = 0.5 * (inside + outside);
+                if chord_at(mid) >= half {
+                    inside = mid;
+                } else {
+                    outside = mid;
+                }
+            }
+            return Some(0.5 * (inside + outside));
+        }
+        inside = r;
+        r += step;
+    }
+    None
+}
+
+/// Measured outline: along each ray from `centre`, the half-way crossing between the coin's
+/// plateau and the background just outside, by linear interpolation (px).
+fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(RAYS);
+    let step = 0.25;
+    for k in 0..RAYS {
+        let phi = std::f64::consts::TAU * k as f64 / RAYS as f64;
+        let (c, s) = (phi.cos(), phi.sin());
+        let samples: Vec<f64> = (0..((2.0 * radius_guess / step) as usize))
+            .map(|n| {
+                att.sample(
+                    centre[0] + n as f64 * step * c,
+                    centre[1] + n as f64 * step * s,
+                )
+            })
+            .collect();
+        if samples.len() < 8 {
+            continue;
+        }
+        let plateau_end = (0.3 * radius_guess / step) as usize;
+        let mut inner: Vec<f64> = samples[..plateau_end.max(1)].to_vec();
+        inner.sort_by(f64::total_cmp);
+        let plateau = inner[inner.len() / 2];
+        let tail = &samples[samples.len() - (0.2 * radius_guess / step) as usize..];
+        let far = tail.iter().sum::<f64>() / tail.len() as f64;
+        if plateau - far < 0.3 {
+            continue;
+        }
+        // First pass with the far background; then the level between the plateau and the
+        // background just outside the edge (the coin may sit on the thigh's sloping shadow).
+        let crossing = |level: f64| {
+            (plateau_end..samples.len() - 1)
+                .find(|&n| samples[n] >= level && samples[n + 1] < level)
+                .map(|n| n as f64 + (samples[n] - level) / (samples[n] - samples[n + 1]))
+        };
+        let Some(first) = crossing(0.5 * (plateau + far)) else {
+            continue;
+        };
+        let gap = (3.0 / step) as usize;
+        let width = (4.0 / step) as usize;
+        let from = first as usize + gap;
+        if from + width >= samples.len() {
+            continue;
+        }
+        let outside = samples[from..from + width].iter().sum::<f64>() / width as f64;
+        if let Some(n) = crossing(0.5 * (plateau + outside)) {
+            out.push((phi, n * step));
+        }
+    }
+    out
+}
+
+/// Detect and fit the marker in one view. `seed_px` is the coin's approximate centre and
+/// `radius_px` its approximate radius (from the segmentation).
+pub fn fit_marker(
+    att: &Attenuation,
+    geometry: &ViewGeometry,
+    seed_px: [f64; 2],
+    radius_px: f64,
+) -> Result<MarkerDetection, ImagingError> {
+    // Two passes of outline tracing: the second from the fitted ellipse's centre.
+    let mut centre = seed_px;
+    let mut outline = Vec::new();
+    let mut ellipse = None;
+    for _ in 0..2 {
+        outline = measure_outline(att, centre, radius_px * 1.4);
+        let points: Vec<[f64; 2]> = outline
+            .iter()
+            .map(|(phi, r)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
+            .collect();
+        ellipse = fit_ellipse(&points);
+        match ellipse {
+            Some(e) => centre = e.centre_px,
+            None => break,
+        }
+    }
+    let Some(ellipse) = ellipse else {
+        return Err(ImagingError::NoMarker {
+            reason: format!(
+                "could not fit an ellipse to {} outline points",
+                outline.len()
+            ),
+        });
+    };
+    if outline.len() < RAYS / 2 {
+        return Err(ImagingError::NoMarker {
+            reason: format!(
+                "only {} of {RAYS} outline rays found the coin's edge",
+                outline.len()
+            ),
+        });
+    }
+    let d_mm = geometry.marker.diameter_mm;
+    let ratio = (ellipse.minor_px / ellipse.major_px).clamp(0.0, 1.0);
+    let theta_paper = ratio.acos();
+    let scale_mm_per_px = d_mm / ellipse.major_px;
+    let sign = f64::from(geometry.angle_sign);
+    let coin = Cylinder {
+        base: Point3::new(0.0, 0.0, -0.5e-3 * geometry.marker.thickness_mm),
+        axis: Vector3::z(),
+        length: 1e-3 * geometry.marker.thickness_mm.max(1e-6),
+        radius: 0.5e-3 * d_mm,
+        inner_radius: 0.0,
+        cuts: Vec::new(),
+    };
+    // Initial pose: the paper's angle and the centre back-projected at the magnification the
+    // major axis implies.
+    let pitch = geometry.pitch_m();
+    let a = (centre[0] - geometry.principal_point_px[0]) * pitch;
+    let b = (centre[1] - geometry.principal_point_px[1]) * pitch;
+    let mut params: Vec<f64> = match geometry.projection {
+        Projection::Perspective => {
+            let z = geometry.sid_m() * d_mm * 1e-3 / (ellipse.major_px * pitch);
+            let s = z / geometry.sid_m();
+            vec![theta_paper.max(0.05), a * s, b * s, z]
+        }
+        Projection::Parallel => vec![theta_paper.max(0.05), a, b],
+    };
+    let residuals = |p: &[f64]| -> Option<Vec<f64>> {
+        let c = Vector3::new(p[1], p[2], p.get(3).copied().unwrap_or(0.0));
+        let pose = pose_from(sign * p[0], &c, geometry.projection);
+        outline
+            .iter()
+            .map(|(phi, r)| {
+                model_radius(&coin, geometry, &pose, centre, *phi, 3.0 * radius_px).map(|m| r - m)
+            })
+            .collect()
+    };
+    let mut current = residuals(&params).ok_or_else(|| ImagingError::NoMarker {
+        reason: "the initial coin pose does not cover the outline's centre".into(),
+    })?;
+    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
+    // Gauss-Newton with numeric derivatives and step halving.
+    for _ in 0..25 {
+        let n = params.len();
+        let steps: Vec<f64> = (0..n).map(|k| if k == 0 { 1e-5 } else { 1e-7 }).collect();
+        let mut jac = DMatrix::zeros(current.len(), n);
+        for k in 0..n {
+            let mut p = params.clone();
+            p[k] += steps[k];
+            let Some(r) = residuals(&p) else { continue };
+            for (row, (rk, r0)) in r.iter().zip(&current).enumerate() {
+                jac[(row, k)] = (rk - r0) / steps[k];
+            }
+        }
+        let rhs = DVector::from_column_slice(&current);
+        let jt = jac.transpose();
+        let Some(delta) = (&jt * &jac).lu().solve(&(-(&jt * rhs))) else {
+            break;
+        };
+        let base_cost = cost(&current);
+        let mut scale = 1.0;
+        let mut improved = false;
+        for _ in 0..12 {
+            let trial: Vec<f64> = params
+                .iter()
+                .zip(delta.iter())
+                .map(|(p, d)| p + scale * d)
+                .collect();
+            if let Some(r) = residuals(&trial) {
+                if cost(&r) < base_cost {
+                    params = trial;
+                    current = r;
+                    improved = true;
+                    break;
+                }
+            }
+            scale *= 0.5;
+        }
+        if !improved || delta.norm() * scale < 1e-10 {
+            break;
+        }
+    }
+    // The sidecar says which way the C-arm turned; the magnitude is the marker's.
+    let theta = sign * params[0].abs();
+    let c = Vector3::new(params[1], params[2], params.get(3).copied().unwrap_or(0.0));
+    let pose = pose_from(theta, &c, geometry.projection);
+    let fit_rms_px = (cost(&current) / current.len() as f64).sqrt();
+    Ok(MarkerDetection {
+        outline_px: outline
+            .iter()
+            .map(|(phi, r)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
+            .collect(),
+        ellipse,
+        theta_paper_deg: theta_paper.to_degrees(),
+        theta_deg: theta.to_degrees(),
+        scale_mm_per_px,
+        coin_in_camera_m: [c.x, c.y, c.z],
+        pose,
+        fit_rms_px,
+    })
+}

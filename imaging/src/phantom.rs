@@ -1,0 +1,113 @@
+//! A femur phantom for the renderer: two hollow cortical fragments with plane-cut fracture ends,
+//! the soft tissue of the thigh, the coin and steel half-pins, in the marker frame.
+
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+
+use crate::geometry::MarkerSize;
+use crate::scene::{Body, Cylinder, HalfSpace, Scene, mu};
+
+/// One fragment: its axis from the fracture end, and the fracture plane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FragmentShape {
+    /// The fracture end on the axis, marker frame, m.
+    pub end_in_marker: Point3<f64>,
+    /// Unit axis pointing away from the fracture, into the fragment.
+    pub into_fragment: Vector3<f64>,
+    /// Length, m.
+    pub length_m: f64,
+    /// Normal of the fracture plane, pointing out of the fragment (unit).
+    pub cut_normal: Vector3<f64>,
+}
+
+/// Everything the renderer needs, in the marker frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Phantom {
+    /// Proximal and distal fragments.
+    pub fragments: [FragmentShape; 2],
+    /// Outer radius of the shaft, m.
+    pub outer_radius_m: f64,
+    /// Canal radius, m.
+    pub canal_radius_m: f64,
+    /// The thigh as a cylinder around the anatomical axis: a point on it and its direction.
+    pub thigh_axis: (Point3<f64>, Vector3<f64>),
+    /// Thigh radius, m.
+    pub thigh_radius_m: f64,
+    /// Thigh length, m.
+    pub thigh_length_m: f64,
+    /// The coin (centred at the marker origin, normal along marker Z).
+    pub marker: MarkerSize,
+    /// Half-pins: from a point at the bone to a point outside, and the radius, m.
+    pub pins: Vec<(Point3<f64>, Point3<f64>, f64)>,
+}
+
+impl Phantom {
+    /// The bodies, with attenuation net of what each displaces (bone and pins displace muscle).
+    pub fn scene(&self) -> Scene {
+        let mut bodies = Vec::new();
+        let (tp, td) = self.thigh_axis;
+        bodies.push(Body {
+            name: "thigh".into(),
+            shape: Cylinder {
+                base: tp - td * (0.5 * self.thigh_length_m),
+                axis: td,
+                length: self.thigh_length_m,
+                radius: self.thigh_radius_m,
+                inner_radius: 0.0,
+                cuts: Vec::new(),
+            },
+            mu: mu::MUSCLE,
+            inner_mu: 0.0,
+        });
+        for (name, f) in ["proximal", "distal"].iter().zip(&self.fragments) {
+            bodies.push(Body {
+                name: format!("{name} fragment"),
+                shape: Cylinder {
+                    // The cylinder runs from a little beyond the cut so the plane does the cutting.
+                    base: f.end_in_marker - f.into_fragment * (2.0 * self.outer_radius_m),
+                    axis: f.into_fragment,
+                    length: f.length_m + 2.0 * self.outer_radius_m,
+                    radius: self.outer_radius_m,
+                    inner_radius: self.canal_radius_m,
+                    cuts: vec![HalfSpace {
+                        point: f.end_in_marker,
+                        normal: f.cut_normal,
+                    }],
+                },
+                mu: mu::CORTICAL_BONE - mu::MUSCLE,
+                inner_mu: mu::MARROW - mu::MUSCLE,
+            });
+        }
+        let t = 1e-3 * self.marker.thickness_mm;
+        bodies.push(Body {
+            name: "coin".into(),
+            shape: Cylinder {
+                base: Point3::new(0.0, 0.0, -0.5 * t),
+                axis: Vector3::z(),
+                length: t,
+                radius: 0.5e-3 * self.marker.diameter_mm,
+                inner_radius: 0.0,
+                cuts: Vec::new(),
+            },
+            mu: mu::CUPRONICKEL,
+            inner_mu: 0.0,
+        });
+        for (k, (a, b, r)) in self.pins.iter().enumerate() {
+            let span = b - a;
+            bodies.push(Body {
+                name: format!("pin {k}"),
+                shape: Cylinder {
+                    base: *a,
+                    axis: span.normalize(),
+                    length: span.norm(),
+                    radius: *r,
+                    inner_radius: 0.0,
+                    cuts: Vec::new(),
+                },
+                mu: mu::STEEL - mu::MUSCLE,
+                inner_mu: 0.0,
+            });
+        }
+        Scene { bodies }
+    }
+}

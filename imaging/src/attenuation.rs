@@ -105,11 +105,12 @@ pub fn find_field(image: &Image16) -> Option<Circle> {
     let mut points = Vec::new();
     for y in 0..h {
         let row: Vec<u32> = (0..w).filter(|&x| image.get_pixel(x, y)[0] > 0).collect();
-        if let (Some(&first), Some(&last)) = (row.first(), row.last()) {
-            if first > 0 && last + 1 < w {
-                points.push([f64::from(first), f64::from(y) + 0.5]);
-                points.push([f64::from(last) + 1.0, f64::from(y) + 0.5]);
-            }
+        if let (Some(&first), Some(&last)) = (row.first(), row.last())
+            && first > 0
+            && last + 1 < w
+        {
+            points.push([f64::from(first), f64::from(y) + 0.5]);
+            points.push([f64::from(last) + 1.0, f64::from(y) + 0.5]);
         }
     }
     if points.len() < 10 {

@@ -94,7 +94,7 @@ fn components(binary: &GrayImage, min_pixels: usize) -> Vec<Component> {
         .filter(|v| v.len() >= min_pixels)
         .map(|pixels| Component { pixels })
         .collect();
-    out.sort_by(|a, b| b.pixels.len().cmp(&a.pixels.len()));
+    out.sort_by_key(|c| std::cmp::Reverse(c.pixels.len()));
     out
 }
 
@@ -199,10 +199,10 @@ fn centreline(
     let mut s = lo + half_width;
     while s <= hi - half_width {
         let p = [c[0] + s * d[0], c[1] + s * d[1]];
-        if att.field.contains(p[0], p[1], 2.0 * half_width) {
-            if let Some(m) = edge_midpoint(att, p, d, half_width) {
-                mids.push(m);
-            }
+        if att.field.contains(p[0], p[1], 2.0 * half_width)
+            && let Some(m) = edge_midpoint(att, p, d, half_width)
+        {
+            mids.push(m);
         }
         s += 6.0;
     }

@@ -33,7 +33,7 @@ pub fn fit_conic(points: &[[f64; 2]]) -> Option<[f64; 6]> {
         .sum::<f64>()
         / n)
         .sqrt();
-    if !(s > 0.0) {
+    if s.is_nan() || s <= 0.0 {
         return None;
     }
     let mut s1 = Matrix3::zeros();
@@ -156,6 +156,7 @@ pub fn fit_ellipse(points: &[[f64; 2]]) -> Option<Ellipse> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

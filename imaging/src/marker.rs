@@ -261,13 +261,13 @@ pub fn fit_marker(
                 .zip(delta.iter())
                 .map(|(p, d)| p + scale * d)
                 .collect();
-            if let Some(r) = residuals(&trial) {
-                if cost(&r) < base_cost {
-                    params = trial;
-                    current = r;
-                    improved = true;
-                    break;
-                }
+            if let Some(r) = residuals(&trial)
+                && cost(&r) < base_cost
+            {
+                params = trial;
+                current = r;
+                improved = true;
+                break;
             }
             scale *= 0.5;
         }

@@ -77,9 +77,9 @@ pub fn thin(image: &mut Binary) {
                     }
                     let (p2, p4, p6, p8) = (p[0], p[2], p[4], p[6]);
                     let ok = if pass == 0 {
-                        !(p2 && p4 && p6) && !(p4 && p6 && p8)
+                        !(p4 && p6 && (p2 || p8))
                     } else {
-                        !(p2 && p4 && p8) && !(p2 && p6 && p8)
+                        !(p2 && p8 && (p4 || p6))
                     };
                     if ok {
                         delete.push((y * w + x) as usize);

@@ -15,7 +15,10 @@ pub fn geometry(projection: Projection, angle_sign: i8) -> ViewGeometry {
         principal_point_px: [512.0, 512.0],
         field_of_view_diameter_mm: Some(300.0),
         angle_sign,
-        marker: MarkerSize { diameter_mm: 24.26, thickness_mm: 1.75 },
+        marker: MarkerSize {
+            diameter_mm: 24.26,
+            thickness_mm: 1.75,
+        },
         proximal_side: ProximalSide::Top,
         intensity: "transmission".into(),
         pixel_center_convention: "i+0.5".into(),
@@ -56,15 +59,28 @@ pub fn phantom(proximal_from_distal: &Isometry3<f64>) -> Phantom {
     let zd = md.rotation * Vector3::z();
     Phantom {
         fragments: [
-            FragmentShape { end_in_marker: Point3::from(mp.translation.vector), into_fragment: -zp, length_m: 0.256, cut_normal: zp },
-            FragmentShape { end_in_marker: Point3::from(md.translation.vector), into_fragment: zd, length_m: 0.194, cut_normal: -zd },
+            FragmentShape {
+                end_in_marker: Point3::from(mp.translation.vector),
+                into_fragment: -zp,
+                length_m: 0.256,
+                cut_normal: zp,
+            },
+            FragmentShape {
+                end_in_marker: Point3::from(md.translation.vector),
+                into_fragment: zd,
+                length_m: 0.194,
+                cut_normal: -zd,
+            },
         ],
         outer_radius_m: 0.0135,
         canal_radius_m: 0.0055,
         thigh_axis: (isocenter(), -Vector3::y()),
         thigh_radius_m: 0.075,
         thigh_length_m: 0.5,
-        marker: MarkerSize { diameter_mm: 24.26, thickness_mm: 1.75 },
+        marker: MarkerSize {
+            diameter_mm: 24.26,
+            thickness_mm: 1.75,
+        },
         pins: Vec::new(),
     }
 }

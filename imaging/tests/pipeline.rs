@@ -1,0 +1,277 @@
+//! Imaging against known truth: geometry round trips, deterministic rendering, the coin's angle
+//! (ours and the paper's) at the paper's angles, shaft axes from two views, and every bad input.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+mod common;
+
+use imaging::io::{Sidecar, read_view, write_view};
+use imaging::{
+    ImagingError, Method, Projection, RenderOptions, ViewPose, detect, render, triangulate,
+};
+use nalgebra::{Point3, Vector3};
+
+fn default_fracture() -> nalgebra::Isometry3<f64> {
+    common::displacement(0.02, [0.010, 0.028], [0.1, -0.07], 0.2)
+}
+
+#[test]
+fn rays_and_projection_round_trip() {
+    for projection in [Projection::Perspective, Projection::Parallel] {
+        let g = common::geometry(projection, 1);
+        let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.4);
+        for p in [
+            Point3::new(0.01, -0.02, 0.03),
+            Point3::new(0.1, 0.05, -0.04),
+            common::isocenter(),
+        ] {
+            let px = pose.project(&g, &p).unwrap();
+            let (o, d) = pose.ray(&g, px[0], px[1]);
+            // The ray through the projected pixel passes through the point.
+            let off = (p - o) - d * (p - o).dot(&d);
+            assert!(off.norm() < 1e-12, "{projection:?}: {}", off.norm());
+        }
+        // The central ray hits the principal point.
+        let px = pose.project(&g, &common::isocenter()).unwrap();
+        assert!((px[0] - 512.0).abs() < 1e-9 && (px[1] - 512.0).abs() < 1e-9);
+    }
+    // At angle 0 the detector's u runs along +X and v along -Y.
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.0);
+    let a = pose.project(&g, &common::isocenter()).unwrap();
+    let b = pose
+        .project(&g, &(common::isocenter() + Vector3::new(0.01, 0.01, 0.0)))
+        .unwrap();
+    assert!(b[0] > a[0] && b[1] < a[1]);
+    // Magnification 1000/650 at the isocentre: 10 mm is 51.28 px at 0.3 mm pitch.
+    assert!((b[0] - a[0] - 10.0 * 1000.0 / 650.0 / 0.3).abs() < 1e-9);
+}
+
+#[test]
+fn rendering_is_deterministic_whatever_the_thread_count() {
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.5);
+    let scene = common::phantom(&default_fracture()).scene();
+    let options = RenderOptions {
+        seed: 7,
+        ..RenderOptions::default()
+    };
+    let a = render(&scene, &g, &pose, &options);
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let b = one.install(|| render(&scene, &g, &pose, &options));
+    assert!(a.as_raw() == b.as_raw());
+    let c = render(&scene, &g, &pose, &RenderOptions { seed: 8, ..options });
+    assert!(a.as_raw() != c.as_raw(), "the seed must change the noise");
+    // Outside the field the image is black; the unattenuated beam inside is near 65535.
+    assert_eq!(a.get_pixel(2, 2)[0], 0);
+    let noiseless = render(
+        &scene,
+        &g,
+        &pose,
+        &RenderOptions {
+            photons_per_pixel: 0.0,
+            blur_sigma_px: 0.0,
+            ..options
+        },
+    );
+    assert_eq!(
+        noiseless.get_pixel(995, 512)[0],
+        65535,
+        "air beside the thigh"
+    );
+}
+
+/// The Beer-Lambert value through the coin's centre face-on is exp(-mu t).
+#[test]
+fn coin_attenuation_is_beer_lambert() {
+    let mut g = common::geometry(Projection::Parallel, 1);
+    g.field_of_view_diameter_mm = None;
+    let pose = ViewPose::from_angle(&g, &Point3::origin(), 0.0);
+    let mut ph = common::phantom(&default_fracture());
+    ph.thigh_radius_m = 1e-6;
+    ph.fragments[0].end_in_marker = Point3::new(1.0, 1.0, 1.0);
+    ph.fragments[1].end_in_marker = Point3::new(1.0, 1.0, 1.0);
+    let scene = ph.scene();
+    let (o, d) = pose.ray(&g, 512.0, 512.0);
+    let expected = 1400.0 * 1.75e-3;
+    assert!((scene.line_integral(&o, &d) - expected).abs() < 1e-9);
+}
+
+fn two_views(
+    fracture: &nalgebra::Isometry3<f64>,
+    angles_deg: [f64; 2],
+    projection: Projection,
+    seed: u64,
+) -> Vec<(imaging::ViewGeometry, imaging::Detection, ViewPose)> {
+    let scene = common::phantom(fracture).scene();
+    angles_deg
+        .iter()
+        .map(|theta| {
+            let g = common::geometry(projection, if *theta < 0.0 { -1 } else { 1 });
+            let pose = ViewPose::from_angle(&g, &common::isocenter(), theta.to_radians());
+            let img = render(
+                &scene,
+                &g,
+                &pose,
+                &RenderOptions {
+                    seed,
+                    ..RenderOptions::default()
+                },
+            );
+            (g.clone(), detect(&img, &g).unwrap(), pose)
+        })
+        .collect()
+}
+
+#[test]
+fn marker_angle_beats_the_papers_formula() {
+    let views = two_views(
+        &default_fracture(),
+        [-45.0, 45.0],
+        Projection::Perspective,
+        3,
+    );
+    for ((_, d, _), truth) in views.iter().zip([-45.0, 45.0]) {
+        let ours = (d.marker.theta_deg - truth).abs() / 45.0;
+        let paper = (d.marker.theta_paper_deg - 45.0).abs() / 45.0;
+        assert!(ours < 0.01, "ours {} vs {truth}", d.marker.theta_deg);
+        assert!(
+            paper > 5.0 * ours,
+            "paper {} ours {}",
+            d.marker.theta_paper_deg,
+            d.marker.theta_deg
+        );
+        assert!(d.marker.fit_rms_px < 0.5);
+    }
+}
+
+#[test]
+fn both_methods_recover_the_shaft_axes() {
+    let fracture = default_fracture();
+    let views = two_views(&fracture, [-45.0, 45.0], Projection::Perspective, 4);
+    let mp = common::marker_from_proximal();
+    let md = mp * fracture;
+    let pairs = [(&views[0].0, &views[0].1), (&views[1].0, &views[1].1)];
+    let ours = triangulate(pairs, Method::Perspective).unwrap();
+    let paper = triangulate(pairs, Method::Paper).unwrap();
+    let err = |t: &imaging::Triangulation| {
+        let dp = t
+            .proximal
+            .direction
+            .angle(&(mp.rotation * Vector3::z()))
+            .to_degrees();
+        let dd = t
+            .distal
+            .direction
+            .angle(&(md.rotation * Vector3::z()))
+            .to_degrees();
+        let pp = (t.proximal.point_in_marker.coords - mp.translation.vector).norm() * 1e3;
+        let pd = (t.distal.point_in_marker.coords - md.translation.vector).norm() * 1e3;
+        (dp.max(dd), pp.max(pd))
+    };
+    let (ours_dir, ours_point) = err(&ours);
+    let (paper_dir, paper_point) = err(&paper);
+    assert!(ours_dir < 0.5, "direction {ours_dir} deg");
+    assert!(ours_point < 2.0, "point {ours_point} mm");
+    assert!(
+        ours_point < paper_point,
+        "perspective {ours_point} mm, paper {paper_point} mm"
+    );
+    assert!(paper_dir < 2.0);
+    // Both axes point distally (marker -Y).
+    assert!(ours.proximal.direction.y < -0.9 && ours.distal.direction.y < -0.9);
+}
+
+#[test]
+fn views_too_close_are_degenerate() {
+    let views = two_views(
+        &default_fracture(),
+        [40.0, 42.0],
+        Projection::Perspective,
+        5,
+    );
+    let err = triangulate(
+        [(&views[0].0, &views[0].1), (&views[1].0, &views[1].1)],
+        Method::Perspective,
+    )
+    .unwrap_err();
+    assert!(matches!(err, ImagingError::Degenerate { .. }), "{err}");
+    assert!(err.to_string().contains("apart"), "{err}");
+}
+
+#[test]
+fn no_coin_and_one_fragment_are_errors() {
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.6);
+    let mut ph = common::phantom(&default_fracture());
+    ph.marker.thickness_mm = 0.0;
+    let err = detect(
+        &render(&ph.scene(), &g, &pose, &RenderOptions::default()),
+        &g,
+    )
+    .unwrap_err();
+    assert!(matches!(err, ImagingError::NoMarker { .. }), "{err}");
+    let mut ph = common::phantom(&default_fracture());
+    ph.fragments[1].end_in_marker = Point3::new(5.0, 5.0, 5.0);
+    let err = detect(
+        &render(&ph.scene(), &g, &pose, &RenderOptions::default()),
+        &g,
+    )
+    .unwrap_err();
+    assert!(matches!(err, ImagingError::Fragments { .. }), "{err}");
+}
+
+#[test]
+fn view_files_round_trip_and_bad_files_are_named() {
+    let dir = std::env::temp_dir().join(format!("robossis-imaging-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.6);
+    let img = render(
+        &common::phantom(&default_fracture()).scene(),
+        &g,
+        &pose,
+        &RenderOptions::default(),
+    );
+    let path = dir.join("view1.png");
+    write_view(
+        &path,
+        &img,
+        &Sidecar {
+            geometry: g.clone(),
+            truth: None,
+        },
+    )
+    .unwrap();
+    let (back, side) = read_view(&path).unwrap();
+    assert!(back.as_raw() == img.as_raw() && side.geometry == g);
+    // No sidecar.
+    std::fs::copy(&path, dir.join("lonely.png")).unwrap();
+    let err = read_view(&dir.join("lonely.png")).unwrap_err().to_string();
+    assert!(
+        err.contains("lonely.json") && err.contains("sidecar"),
+        "{err}"
+    );
+    // 8-bit image.
+    image::GrayImage::new(64, 64)
+        .save(dir.join("eight.png"))
+        .unwrap();
+    std::fs::copy(dir.join("view1.json"), dir.join("eight.json")).unwrap();
+    let err = read_view(&dir.join("eight.png")).unwrap_err();
+    assert!(matches!(err, ImagingError::Format { .. }), "{err}");
+    // A bad field in the sidecar.
+    let text = std::fs::read_to_string(dir.join("view1.json"))
+        .unwrap()
+        .replace("\"angle_sign\": 1", "\"angle_sign\": 3");
+    std::fs::write(dir.join("view1.json"), text).unwrap();
+    let err = read_view(&path).unwrap_err().to_string();
+    assert!(err.contains("angle_sign"), "{err}");
+    // A size mismatch between image and sidecar.
+    let mut small = g.clone();
+    small.width_px = 512;
+    let err = detect(&img, &small).unwrap_err();
+    assert!(matches!(err, ImagingError::SizeMismatch { .. }), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -78,6 +78,19 @@ impl Attenuation {
         top * (1.0 - ty) + bottom * ty
     }
 
+    /// Bilinear transmission `I / I0` at continuous coordinates: interpolated in intensity, as
+    /// pixels and blur mix intensities (not attenuations) at an edge.
+    pub fn sample_transmission(&self, x: f64, y: f64) -> f64 {
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        let (i, j) = (fx.floor(), fy.floor());
+        let (tx, ty) = (fx - i, fy - j);
+        let (i, j) = (i as isize, j as isize);
+        let t = |a: isize, b: isize| (-self.at(a, b)).exp();
+        let top = t(i, j) * (1.0 - tx) + t(i + 1, j) * tx;
+        let bottom = t(i, j + 1) * (1.0 - tx) + t(i + 1, j + 1) * tx;
+        top * (1.0 - ty) + bottom * ty
+    }
+
     /// Block means over `factor` x `factor` pixels.
     pub fn downsample(&self, factor: usize) -> (usize, usize, Vec<f32>) {
         let (w, h) = (self.width / factor, self.height / factor);

@@ -196,15 +196,15 @@ fn centreline(
         (lo.min(along(*p)), hi.max(along(*p)))
     });
     let mut mids = Vec::new();
-    let mut s = lo + half_width;
-    while s <= hi - half_width {
+    let mut s = lo + 0.3 * half_width;
+    while s <= hi - 0.3 * half_width {
         let p = [c[0] + s * d[0], c[1] + s * d[1]];
         if att.field.contains(p[0], p[1], 2.0 * half_width)
             && let Some(m) = edge_midpoint(att, p, d, half_width)
         {
             mids.push(m);
         }
-        s += 6.0;
+        s += 3.0;
     }
     // Trim outliers (3 median absolute deviations) and refit.
     let (c, d) = if mids.len() >= 5 {
@@ -262,6 +262,9 @@ fn centreline(
             / n as f64
     };
     let step = 0.5;
+    // The end lies between this fragment's own part and the other fragment's: never search past
+    // the other's centre (beyond it lie the coin, pins and the field's edge).
+    let reach = reach.min(((along(towards) - start_s) * facing).max(0.0) + half_width);
     let count = (reach / step) as usize;
     let profile: Vec<f64> = (0..count)
         .map(|k| band(start_s + facing * k as f64 * step))

@@ -57,8 +57,11 @@ fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
     }
 }
 
-/// Where, along the image ray from `centre` at angle `phi`, the chord through the coin falls
-/// to half its value at `centre`: the model's outline radius, px (`None` if the centre misses).
+/// Where, along the image ray from `centre` at angle `phi`, the transmission through the coin
+/// rises half-way from its value at `centre` to the background's: the model's outline radius,
+/// px (`None` if the centre misses). `contrast` is the coin's attenuation at the centre,
+/// `mu * chord(centre)`, as measured, so that the half-transmission chord is
+/// `chord(centre) * -ln((exp(-contrast) + 1) / 2) / contrast`.
 fn model_radius(
     coin: &Cylinder,
     geometry: &ViewGeometry,
@@ -66,6 +69,7 @@ fn model_radius(
     centre: [f64; 2],
     phi: f64,
     max_r: f64,
+    contrast: f64,
 ) -> Option<f64> {
     let chord_at = |r: f64| {
         let (o, d) = pose.ray(
@@ -75,7 +79,8 @@ fn model_radius(
         );
         coin.chord_outer(&o, &d)
     };
-    let half = 0.5 * chord_at(0.0);
+    let fraction = -(0.5 * ((-contrast).exp() + 1.0)).ln() / contrast;
+    let half = fraction * chord_at(0.0);
     if half <= 0.0 {
         return None;
     }
@@ -102,9 +107,10 @@ fn model_radius(
     None
 }
 
-/// Measured outline: along each ray from `centre`, the half-way crossing between the coin's
-/// plateau and the background just outside, by linear interpolation (px).
-fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Vec<(f64, f64)> {
+/// Measured outline: along each ray from `centre`, where the transmission rises half-way from
+/// the coin's plateau to the background just outside the edge, by linear interpolation (px);
+/// with each ray's contrast (the coin's attenuation over the background).
+fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Vec<(f64, f64, f64)> {
     let mut out = Vec::with_capacity(RAYS);
     let step = 0.25;
     for k in 0..RAYS {
@@ -112,7 +118,7 @@ fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Ve
         let (c, s) = (phi.cos(), phi.sin());
         let samples: Vec<f64> = (0..((2.0 * radius_guess / step) as usize))
             .map(|n| {
-                att.sample(
+                att.sample_transmission(
                     centre[0] + n as f64 * step * c,
                     centre[1] + n as f64 * step * s,
                 )
@@ -125,17 +131,28 @@ fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Ve
         let mut inner: Vec<f64> = samples[..plateau_end.max(1)].to_vec();
         inner.sort_by(f64::total_cmp);
         let plateau = inner[inner.len() / 2];
-        let tail = &samples[samples.len() - (0.2 * radius_guess / step) as usize..];
-        let far = tail.iter().sum::<f64>() / tail.len() as f64;
-        if plateau - far < 0.3 {
+        // The background just beyond the largest possible edge (the major semi-axis), not the
+        // end of the ray, which may reach the thigh's silhouette and the air beyond.
+        let major = radius_guess / 1.4;
+        let (from, to) = (
+            (1.1 * major / step) as usize,
+            ((1.3 * major / step) as usize).min(samples.len()),
+        );
+        if to <= from {
+            continue;
+        }
+        let mut ring: Vec<f64> = samples[from..to].to_vec();
+        ring.sort_by(f64::total_cmp);
+        let far = ring[ring.len() / 2];
+        if plateau <= 0.0 || far < 1.3 * plateau {
             continue;
         }
         // First pass with the far background; then the level between the plateau and the
-        // background just outside the edge (the coin may sit on the thigh's sloping shadow).
+        // background just outside the edge (the coin may sit on a sloping shadow).
         let crossing = |level: f64| {
-            (plateau_end..samples.len() - 1)
-                .find(|&n| samples[n] >= level && samples[n + 1] < level)
-                .map(|n| n as f64 + (samples[n] - level) / (samples[n] - samples[n + 1]))
+            (plateau_end..to.min(samples.len() - 1))
+                .find(|&n| samples[n] <= level && samples[n + 1] > level)
+                .map(|n| n as f64 + (level - samples[n]) / (samples[n + 1] - samples[n]))
         };
         let Some(first) = crossing(0.5 * (plateau + far)) else {
             continue;
@@ -148,7 +165,7 @@ fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Ve
         }
         let outside = samples[from..from + width].iter().sum::<f64>() / width as f64;
         if let Some(n) = crossing(0.5 * (plateau + outside)) {
-            out.push((phi, n * step));
+            out.push((phi, n * step, (outside / plateau).ln()));
         }
     }
     out
@@ -170,7 +187,7 @@ pub fn fit_marker(
         outline = measure_outline(att, centre, radius_px * 1.4);
         let points: Vec<[f64; 2]> = outline
             .iter()
-            .map(|(phi, r)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
+            .map(|(phi, r, _)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
             .collect();
         ellipse = fit_ellipse(&points);
         match ellipse {
@@ -218,15 +235,47 @@ pub fn fit_marker(
             let s = z / geometry.sid_m();
             vec![theta_paper.max(0.05), a * s, b * s, z]
         }
-        Projection::Parallel => vec![theta_paper.max(0.05), a, b],
+        // In parallel projection a fourth parameter scales the coin: the edge spread shifts
+        // every outline point alike, and a free scale takes that up as a free depth does in
+        // perspective, instead of leaving it to the angle.
+        Projection::Parallel => vec![theta_paper.max(0.05), a, b, 1.0],
+    };
+    let mut contrasts: Vec<f64> = outline.iter().map(|o| o.2).collect();
+    contrasts.sort_by(f64::total_cmp);
+    let contrast = contrasts[contrasts.len() / 2];
+    let depth_of = |p: &[f64]| match geometry.projection {
+        Projection::Perspective => p[3],
+        Projection::Parallel => 0.0,
     };
     let residuals = |p: &[f64]| -> Option<Vec<f64>> {
-        let c = Vector3::new(p[1], p[2], p.get(3).copied().unwrap_or(0.0));
+        let c = Vector3::new(p[1], p[2], depth_of(p));
         let pose = pose_from(sign * p[0], &c, geometry.projection);
+        let scaled;
+        let coin = match geometry.projection {
+            Projection::Perspective => &coin,
+            Projection::Parallel => {
+                scaled = Cylinder {
+                    base: coin.base * p[3],
+                    length: coin.length * p[3],
+                    radius: coin.radius * p[3],
+                    ..coin.clone()
+                };
+                &scaled
+            }
+        };
         outline
             .iter()
-            .map(|(phi, r)| {
-                model_radius(&coin, geometry, &pose, centre, *phi, 3.0 * radius_px).map(|m| r - m)
+            .map(|(phi, r, _)| {
+                model_radius(
+                    coin,
+                    geometry,
+                    &pose,
+                    centre,
+                    *phi,
+                    3.0 * radius_px,
+                    contrast,
+                )
+                .map(|m| r - m)
             })
             .collect()
     };
@@ -237,7 +286,13 @@ pub fn fit_marker(
     // Gauss-Newton with numeric derivatives and step halving.
     for _ in 0..25 {
         let n = params.len();
-        let steps: Vec<f64> = (0..n).map(|k| if k == 0 { 1e-5 } else { 1e-7 }).collect();
+        let steps: Vec<f64> = (0..n)
+            .map(|k| match (k, geometry.projection) {
+                (0, _) => 1e-5,
+                (3, Projection::Parallel) => 1e-5,
+                _ => 1e-7,
+            })
+            .collect();
         let mut jac = DMatrix::zeros(current.len(), n);
         for k in 0..n {
             let mut p = params.clone();
@@ -277,13 +332,13 @@ pub fn fit_marker(
     }
     // The sidecar says which way the C-arm turned; the magnitude is the marker's.
     let theta = sign * params[0].abs();
-    let c = Vector3::new(params[1], params[2], params.get(3).copied().unwrap_or(0.0));
+    let c = Vector3::new(params[1], params[2], depth_of(&params));
     let pose = pose_from(theta, &c, geometry.projection);
     let fit_rms_px = (cost(&current) / current.len() as f64).sqrt();
     Ok(MarkerDetection {
         outline_px: outline
             .iter()
-            .map(|(phi, r)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
+            .map(|(phi, r, _)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
             .collect(),
         ellipse,
         theta_paper_deg: theta_paper.to_degrees(),

@@ -25,10 +25,11 @@ pub fn geometry(projection: Projection, angle_sign: i8) -> ViewGeometry {
     }
 }
 
-/// The isocentre (at the fracture) in the marker frame: the coin sits 90 mm beside the femur
-/// axis and 40 mm distal of the fracture.
+/// The isocentre (at the fracture) in the marker frame: the coin sits 55 mm beside the femur
+/// axis and 50 mm proximal of the fracture, on the thigh's smooth shadow, clear of both
+/// fragments for any displacement up to 30 mm of overlap and 25 mm across.
 pub fn isocenter() -> Point3<f64> {
-    Point3::new(0.09, 0.04, 0.0)
+    Point3::new(0.055, -0.05, 0.0)
 }
 
 /// The proximal fragment frame in the marker frame: z (distal) along -Y, x (anterior) along Z.

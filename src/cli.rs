@@ -27,6 +27,69 @@ enum Command {
         #[command(subcommand)]
         command: RobotCommand,
     },
+    /// C-arm images: render synthetic views, detect the coin and shafts, locate the axes.
+    Xray {
+        #[command(subcommand)]
+        command: XrayCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum XrayCommand {
+    /// Render a scenario's two views: DIR/view1.png, view1.json, view2.png, view2.json.
+    Render {
+        /// Scenario file (TOML); the built-in default when left out.
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Detect the coin and both shaft centrelines in one view (reads IMAGE.json beside it).
+    Detect {
+        /// 16-bit grayscale transmission PNG.
+        image: PathBuf,
+        /// Write an overlay PNG of what was detected.
+        #[arg(long, value_name = "OUT.png")]
+        overlay: Option<PathBuf>,
+        /// Write the detection as JSON (else it is printed).
+        #[arg(long, value_name = "OUT.json")]
+        json: Option<PathBuf>,
+    },
+    /// Triangulate both shaft axes, in the marker frame, from two views.
+    Locate {
+        /// First view PNG (with its sidecar).
+        view1: PathBuf,
+        /// Second view PNG (with its sidecar).
+        view2: PathBuf,
+        /// Triangulation method.
+        #[arg(long, value_enum, default_value = "perspective")]
+        method: MethodArg,
+        /// Write the result as JSON (else it is printed).
+        #[arg(long, value_name = "OUT.json")]
+        json: Option<PathBuf>,
+    },
+    /// Thin a binary mask to a skeleton (a debugging aid for the Python cross-checks).
+    #[command(hide = true)]
+    Skeleton(SkeletonArgs),
+}
+
+/// Thin a binary mask to its skeleton with the detector's thinning (for cross-checks).
+#[derive(Debug, clap::Args)]
+struct SkeletonArgs {
+    /// 8-bit PNG, non-zero = foreground.
+    mask: PathBuf,
+    /// Output PNG (255 on the skeleton).
+    #[arg(long, value_name = "OUT.png")]
+    out: PathBuf,
+}
+
+/// Triangulation methods on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    /// The paper's parallel-projection method (equal-Y points).
+    Paper,
+    /// Back-projected planes through each view's source.
+    Perspective,
 }
 
 #[derive(Debug, Subcommand)]
@@ -84,6 +147,59 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Some(Command::Robot {
             command: RobotCommand::Info { urdf, json },
         }) => robot_info(urdf, json),
+        Some(Command::Xray { command }) => xray(command),
+    }
+}
+
+fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value)
+        .context("cannot serialize")
+        .map_err(Failure::CheckFailed)?;
+    print(&(text + "\n"))
+}
+
+fn xray(command: XrayCommand) -> Result<(), Failure> {
+    match command {
+        XrayCommand::Render { scenario, out } => {
+            let (scenario, _) =
+                crate::scenario_file::load(scenario.as_deref()).map_err(Failure::BadInput)?;
+            let views = crate::xray::render_views(&scenario, &out)?;
+            let lines: Vec<String> = views
+                .iter()
+                .map(|v| format!("wrote {} (+ .json)", v.path.display()))
+                .collect();
+            print(&(lines.join("\n") + "\n"))
+        }
+        XrayCommand::Detect {
+            image,
+            overlay,
+            json,
+        } => {
+            let value = crate::xray::detect_command(&image, overlay.as_deref(), json.as_deref())?;
+            if json.is_none() {
+                print_json(&value)
+            } else {
+                Ok(())
+            }
+        }
+        XrayCommand::Locate {
+            view1,
+            view2,
+            method,
+            json,
+        } => {
+            let method = match method {
+                MethodArg::Paper => imaging::Method::Paper,
+                MethodArg::Perspective => imaging::Method::Perspective,
+            };
+            let value = crate::xray::locate_command([&view1, &view2], method, json.as_deref())?;
+            if json.is_none() {
+                print_json(&value)
+            } else {
+                Ok(())
+            }
+        }
+        XrayCommand::Skeleton(args) => crate::xray::skeleton_command(&args.mask, &args.out),
     }
 }
 

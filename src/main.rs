@@ -2,6 +2,8 @@
 
 mod cli;
 mod robot_info;
+mod scenario_file;
+mod xray;
 
 use std::process::ExitCode;
 

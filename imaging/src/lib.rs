@@ -9,6 +9,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod marker;
+pub mod overlay;
 pub mod phantom;
 pub mod render;
 pub mod scene;

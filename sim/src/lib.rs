@@ -14,6 +14,7 @@ pub mod muscles;
 pub mod outcome;
 pub mod plan;
 pub mod pose;
+pub mod scenario;
 pub mod trajectory;
 pub mod twin;
 

@@ -1,0 +1,231 @@
+//! Scenario files: serde types with units in the field names, every field defaulted, unknown
+//! fields refused. Parsing (TOML) and error reporting live in the root crate; this module turns a
+//! scenario into the SI models of the pipeline.
+
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::anatomy::{AnatomySpec, FemurGeometry};
+use crate::fracture::Fracture;
+use crate::muscles::MuscleSpec;
+
+/// A whole scenario. Every section may be left out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// What the scenario shows (free text).
+    pub description: String,
+    /// The fracture.
+    pub fracture: FractureSection,
+    /// The femur.
+    pub femur: FemurSection,
+    /// Muscle tone.
+    pub muscles: MusclesSection,
+    /// The C-arm and its two views.
+    pub carm: CarmSection,
+    /// The coin marker.
+    pub marker: MarkerSection,
+}
+
+/// `[fracture]`: the displacement of the distal fragment, in the proximal fragment's frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FractureSection {
+    /// Shortening (overlap) along the axis, mm (default 20).
+    pub overlap_mm: f64,
+    /// Translation across the axis, x (anterior) and y, mm (default 10, 28).
+    pub translation_mm: [f64; 2],
+    /// Angulation about x then y, deg (default 6, -4).
+    pub angulation_deg: [f64; 2],
+    /// Axial rotation, deg (default 12).
+    pub rotation_deg: f64,
+    /// Fracture level as a fraction of the hip-to-knee distance (default 0.57, mid-shaft).
+    pub level: f64,
+    /// Fracture-plane obliquity, deg (default 0, transverse).
+    pub obliquity_deg: f64,
+}
+
+impl Default for FractureSection {
+    fn default() -> Self {
+        let f = Fracture::default();
+        Self {
+            overlap_mm: f.overlap_m * 1e3,
+            translation_mm: [f.translation_m[0] * 1e3, f.translation_m[1] * 1e3],
+            angulation_deg: [
+                f.angulation_rad[0].to_degrees(),
+                f.angulation_rad[1].to_degrees(),
+            ],
+            rotation_deg: f.rotation_rad.to_degrees(),
+            level: f.level,
+            obliquity_deg: f.obliquity_rad.to_degrees(),
+        }
+    }
+}
+
+/// `[femur]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FemurSection {
+    /// Hip to knee, mm (default 450).
+    pub length_mm: f64,
+    /// Shaft outer diameter, mm (default 27).
+    pub shaft_diameter_mm: f64,
+    /// Medullary canal diameter, mm (default 11).
+    pub canal_diameter_mm: f64,
+    /// Thigh (soft tissue) diameter, mm (default 150).
+    pub thigh_diameter_mm: f64,
+}
+
+impl Default for FemurSection {
+    fn default() -> Self {
+        let f = FemurGeometry::default();
+        Self {
+            length_mm: f.length_m * 1e3,
+            shaft_diameter_mm: 2e3 * f.outer_radius_m,
+            canal_diameter_mm: 2e3 * f.canal_radius_m,
+            thigh_diameter_mm: 150.0,
+        }
+    }
+}
+
+/// `[muscles]`: group scales of the gait2392 muscle model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MusclesSection {
+    /// Sum of all stiffnesses, N/mm (default 8).
+    pub total_stiffness_n_per_mm: f64,
+    /// Sum of all pretensions at rest length, N (default 420).
+    pub total_pretension_n: f64,
+    /// Sum of all damping coefficients, N s/mm (default 0.2).
+    pub total_damping_n_s_per_mm: f64,
+    /// Multiplies every stiffness and pretension (muscle tone; default 1).
+    pub tone_scale: f64,
+}
+
+impl Default for MusclesSection {
+    fn default() -> Self {
+        let m = MuscleSpec::default();
+        Self {
+            total_stiffness_n_per_mm: m.total_stiffness_n_per_m * 1e-3,
+            total_pretension_n: m.total_pretension_n,
+            total_damping_n_s_per_mm: m.total_damping_n_s_per_m * 1e-3,
+            tone_scale: 1.0,
+        }
+    }
+}
+
+/// `[carm]`: the C-arm geometry and the two views.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CarmSection {
+    /// `"perspective"` (default) or `"parallel"`.
+    pub projection: String,
+    /// Source to detector, mm (default 1000).
+    pub source_to_detector_mm: f64,
+    /// Source to isocentre, mm (default 650).
+    pub source_to_isocenter_mm: f64,
+    /// Detector pixel pitch, mm (default 0.3).
+    pub pixel_pitch_mm: f64,
+    /// Detector size, pixels (default 1024 x 1024).
+    pub size_px: [u32; 2],
+    /// Circular field at the detector, mm (default 300).
+    pub field_of_view_diameter_mm: f64,
+    /// The two view angles about the C-arm axis, deg (default -45, 45).
+    pub view_angles_deg: [f64; 2],
+    /// Photons per pixel of the open beam (default 100000; 0 = no noise).
+    pub photons_per_pixel: f64,
+    /// Detector blur, sigma in pixels (default 0.7).
+    pub blur_px: f64,
+    /// Noise seed (default 1).
+    pub seed: u64,
+}
+
+impl Default for CarmSection {
+    fn default() -> Self {
+        Self {
+            projection: "perspective".into(),
+            source_to_detector_mm: 1000.0,
+            source_to_isocenter_mm: 650.0,
+            pixel_pitch_mm: 0.3,
+            size_px: [1024, 1024],
+            field_of_view_diameter_mm: 300.0,
+            view_angles_deg: [-45.0, 45.0],
+            photons_per_pixel: 1.0e5,
+            blur_px: 0.7,
+            seed: 1,
+        }
+    }
+}
+
+/// `[marker]`: the coin and where it is mounted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarkerSection {
+    /// Coin diameter, mm (default 24.26).
+    pub diameter_mm: f64,
+    /// Coin thickness, mm (default 1.75).
+    pub thickness_mm: f64,
+    /// The coin's centre relative to the fracture, in the base frame, mm (default 0, 55, -50:
+    /// 55 mm lateral, 50 mm proximal, clear of both fragments).
+    pub offset_from_fracture_mm: [f64; 3],
+}
+
+impl Default for MarkerSection {
+    fn default() -> Self {
+        Self {
+            diameter_mm: 24.26,
+            thickness_mm: 1.75,
+            offset_from_fracture_mm: [0.0, 55.0, -50.0],
+        }
+    }
+}
+
+impl Scenario {
+    /// The anatomy the scenario describes.
+    pub fn anatomy_spec(&self) -> AnatomySpec {
+        let f = &self.fracture;
+        let m = &self.muscles;
+        AnatomySpec {
+            femur: FemurGeometry {
+                length_m: self.femur.length_mm * 1e-3,
+                outer_radius_m: 0.5e-3 * self.femur.shaft_diameter_mm,
+                canal_radius_m: 0.5e-3 * self.femur.canal_diameter_mm,
+            },
+            fracture: Fracture {
+                overlap_m: f.overlap_mm * 1e-3,
+                translation_m: [f.translation_mm[0] * 1e-3, f.translation_mm[1] * 1e-3],
+                angulation_rad: [
+                    f.angulation_deg[0].to_radians(),
+                    f.angulation_deg[1].to_radians(),
+                ],
+                rotation_rad: f.rotation_deg.to_radians(),
+                level: f.level,
+                obliquity_rad: f.obliquity_deg.to_radians(),
+            },
+            muscles: MuscleSpec {
+                total_stiffness_n_per_m: m.total_stiffness_n_per_mm * 1e3,
+                total_pretension_n: m.total_pretension_n,
+                total_damping_n_s_per_m: m.total_damping_n_s_per_mm * 1e3,
+                stiffness_scale: m.tone_scale,
+                pretension_scale: m.tone_scale,
+                ..MuscleSpec::default()
+            },
+            ..AnatomySpec::default()
+        }
+    }
+
+    /// The marker frame in the base frame. Marker Y is the C-arm axis, parallel to the femur
+    /// and pointing proximally (so that the hip is at the top of the images); marker Z is the
+    /// view direction at angle 0, base +x (anterior-posterior); marker X completes the frame.
+    pub fn base_from_marker(&self, base_from_proximal: &Isometry3<f64>) -> Isometry3<f64> {
+        let x = -Vector3::y();
+        let y = -Vector3::z();
+        let z = Vector3::x();
+        let rotation = UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, z]));
+        let offset = Vector3::from(self.marker.offset_from_fracture_mm) * 1e-3;
+        Isometry3::from_parts(
+            Translation3::from(base_from_proximal.translation.vector + offset),
+            rotation,
+        )
+    }
+}

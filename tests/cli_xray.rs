@@ -1,0 +1,221 @@
+//! End-to-end tests of `robossis xray` and of scenario files: render, detect, locate on the
+//! default scenario; bad inputs exit 2 with one message naming the file and the problem.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::Command;
+
+fn robossis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robossis"))
+}
+
+fn render(dir: &Path) {
+    let out = robossis()
+        .args(["xray", "render", "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn json_of(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn render_detect_locate_on_the_default_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    render(dir.path());
+    for k in [1, 2] {
+        assert!(dir.path().join(format!("view{k}.png")).exists());
+        let side: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(format!("view{k}.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(side["projection"], "perspective");
+        assert!(side["truth"]["theta_deg"].is_number());
+    }
+    let overlay = dir.path().join("overlay.png");
+    let det = json_of(
+        &robossis()
+            .args(["xray", "detect"])
+            .arg(dir.path().join("view2.png"))
+            .arg("--overlay")
+            .arg(&overlay)
+            .output()
+            .unwrap(),
+    );
+    let theta = det["theta_deg"].as_f64().unwrap();
+    assert!((theta - 45.0).abs() < 0.45, "theta {theta}");
+    assert!(
+        det["theta_paper_deg"].as_f64().unwrap() < 42.0,
+        "the paper's formula is off by the thickness"
+    );
+    assert!(overlay.exists());
+    let loc = json_of(
+        &robossis()
+            .args(["xray", "locate"])
+            .arg(dir.path().join("view1.png"))
+            .arg(dir.path().join("view2.png"))
+            .output()
+            .unwrap(),
+    );
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("view1.json")).unwrap())
+            .unwrap();
+    for fragment in ["proximal", "distal"] {
+        let p: Vec<f64> = loc[fragment]["point_mm"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let t: Vec<f64> = truth["truth"][fragment]["point_mm"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let err = ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt();
+        assert!(err < 3.0, "{fragment} end {err} mm off");
+        let d: Vec<f64> = loc[fragment]["direction"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let td: Vec<f64> = truth["truth"][fragment]["direction"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let cos = d[0] * td[0] + d[1] * td[1] + d[2] * td[2];
+        assert!(cos.acos().to_degrees() < 1.0, "{fragment} direction off");
+    }
+    assert!(loc["distal_from_proximal"]["translation_mm"].is_array());
+}
+
+fn fails_with(args: &[&std::ffi::OsStr], needles: &[&str]) {
+    let out = robossis().args(args).output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8(out.stderr).unwrap();
+    for n in needles {
+        assert!(err.contains(n), "missing {n:?} in {err}");
+    }
+}
+
+#[test]
+fn bad_inputs_exit_2_with_the_file_and_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    render(dir.path());
+    let os = |s: &str| std::ffi::OsString::from(s);
+    // No sidecar.
+    std::fs::copy(dir.path().join("view1.png"), dir.path().join("alone.png")).unwrap();
+    let alone = dir.path().join("alone.png");
+    fails_with(
+        &[&os("xray"), &os("detect"), alone.as_os_str()],
+        &["alone.json", "sidecar"],
+    );
+    // Wrong bit depth.
+    let eight = dir.path().join("eight.png");
+    image::GrayImage::new(1024, 1024).save(&eight).unwrap();
+    std::fs::copy(dir.path().join("view1.json"), dir.path().join("eight.json")).unwrap();
+    fails_with(
+        &[&os("xray"), &os("detect"), eight.as_os_str()],
+        &["eight.png", "16-bit"],
+    );
+    // Not an image.
+    let junk = dir.path().join("junk.png");
+    std::fs::write(&junk, b"not a png").unwrap();
+    std::fs::copy(dir.path().join("view1.json"), dir.path().join("junk.json")).unwrap();
+    fails_with(
+        &[&os("xray"), &os("detect"), junk.as_os_str()],
+        &["junk.png", "not a readable image"],
+    );
+    // No coin: an empty (open-beam) image.
+    let blank = dir.path().join("blank.png");
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(1024, 1024, image::Luma([60000]))
+        .save(&blank)
+        .unwrap();
+    std::fs::copy(dir.path().join("view1.json"), dir.path().join("blank.json")).unwrap();
+    fails_with(
+        &[&os("xray"), &os("detect"), blank.as_os_str()],
+        &["blank.png", "no coin"],
+    );
+    // Two views of the same angle cannot be triangulated.
+    let v1 = dir.path().join("view1.png");
+    fails_with(
+        &[&os("xray"), &os("locate"), v1.as_os_str(), v1.as_os_str()],
+        &["cannot triangulate", "apart"],
+    );
+    // A scenario with an unknown field names the line, the column and the closest field.
+    let scenario = dir.path().join("typo.toml");
+    std::fs::write(
+        &scenario,
+        "[fracture]\noverlap_mm = 10.0\nrotaton_deg = 5.0\n",
+    )
+    .unwrap();
+    fails_with(
+        &[
+            &os("xray"),
+            &os("render"),
+            scenario.as_os_str(),
+            &os("--out"),
+            dir.path().as_os_str(),
+        ],
+        &[
+            "typo.toml:3:1",
+            "unknown field `rotaton_deg`",
+            "did you mean `rotation_deg`?",
+        ],
+    );
+    // An out-of-range value.
+    std::fs::write(&scenario, "[carm]\nview_angles_deg = [0.0, 45.0]\n").unwrap();
+    fails_with(
+        &[
+            &os("xray"),
+            &os("render"),
+            scenario.as_os_str(),
+            &os("--out"),
+            dir.path().as_os_str(),
+        ],
+        &["view_angles_deg[0]", "1 to 89"],
+    );
+}
+
+#[test]
+fn every_shipped_scenario_loads() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert!(
+                text.starts_with('#'),
+                "{}: first line must say what the scenario shows",
+                path.display()
+            );
+            let scenario: sim::scenario::Scenario =
+                toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            sim::Anatomy::new(&scenario.anatomy_spec()).unwrap();
+            count += 1;
+        }
+    }
+    assert!(count >= 1);
+}

@@ -70,8 +70,12 @@ pub fn write_view(
     write_atomic(&sidecar_path(image_path), &json)
 }
 
-/// Read a view: the 16-bit grayscale PNG and its validated sidecar.
+/// Read a view: a 16-bit grayscale PNG and its validated sidecar, or a DICOM file (its own
+/// geometry tags, completed by the sidecar).
 pub fn read_view(image_path: &Path) -> Result<(Image16, Sidecar), ImagingError> {
+    if crate::dicom::is_dicom(image_path) {
+        return crate::dicom::read_dicom_view(image_path);
+    }
     let side = sidecar_path(image_path);
     let text = std::fs::read_to_string(&side).map_err(|e| ImagingError::Sidecar {
         path: side.clone(),

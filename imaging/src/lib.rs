@@ -4,6 +4,7 @@
 
 pub mod attenuation;
 pub mod detect;
+pub mod dicom;
 pub mod ellipse;
 pub mod error;
 pub mod geometry;

@@ -139,8 +139,19 @@ pub fn render_views(scenario: &Scenario, out_dir: &Path) -> Result<Vec<RenderedV
         };
         let image = render(&scene, &geometry, &pose, &options);
         let coin_centre = pose.project(&geometry, &Point3::origin());
+        // The coin's mid-plane circle as projected: the ellipse a perfect detector would fit.
+        let r = 0.5e-3 * scenario.marker.diameter_mm;
+        let rim: Vec<[f64; 2]> = (0..72)
+            .filter_map(|k| {
+                let a = std::f64::consts::TAU * f64::from(k) / 72.0;
+                pose.project(&geometry, &Point3::new(r * a.cos(), r * a.sin(), 0.0))
+            })
+            .collect();
+        let ellipse = imaging::ellipse::fit_ellipse(&rim);
         let truth = json!({
             "theta_deg": theta,
+            "coin_pose_in_marker": PoseRecord::from(&Isometry3::identity()),
+            "projected_ellipse": ellipse,
             "view_origin_in_marker_mm": (pose.origin_in_marker.coords * 1e3).as_slice(),
             "coin_centre_px": coin_centre,
             "proximal": axis_json(&marker_from_proximal),

@@ -163,6 +163,23 @@ fn bad_inputs_exit_2_with_the_file_and_the_problem() {
         &[&os("xray"), &os("locate"), v1.as_os_str(), v1.as_os_str()],
         &["cannot triangulate", "apart"],
     );
+    // Views of two different coins.
+    let v2 = dir.path().join("view2.png");
+    let side = std::fs::read_to_string(dir.path().join("view2.json"))
+        .unwrap()
+        .replace("\"diameter_mm\": 24.26", "\"diameter_mm\": 21.0");
+    std::fs::copy(&v2, dir.path().join("other.png")).unwrap();
+    std::fs::write(dir.path().join("other.json"), side).unwrap();
+    let other = dir.path().join("other.png");
+    fails_with(
+        &[
+            &os("xray"),
+            &os("locate"),
+            v1.as_os_str(),
+            other.as_os_str(),
+        ],
+        &["disagree on the marker size"],
+    );
     // A scenario with an unknown field names the line, the column and the closest field.
     let scenario = dir.path().join("typo.toml");
     std::fs::write(

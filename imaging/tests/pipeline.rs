@@ -275,3 +275,57 @@ fn view_files_round_trip_and_bad_files_are_named() {
     assert!(matches!(err, ImagingError::SizeMismatch { .. }), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_field_is_found_in_the_image_when_the_sidecar_has_none() {
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 0.7);
+    let img = render(
+        &common::phantom(&default_fracture()).scene(),
+        &g,
+        &pose,
+        &RenderOptions::default(),
+    );
+    let with = detect(&img, &g).unwrap();
+    let mut without = g.clone();
+    without.field_of_view_diameter_mm = None;
+    let found = detect(&img, &without).unwrap();
+    // 300 mm at 0.3 mm/px: radius 500 px about the principal point.
+    assert!(
+        (found.field.radius_px - 500.0).abs() < 1.0,
+        "{:?}",
+        found.field
+    );
+    assert!(
+        (found.field.centre_px[0] - 512.0).abs() < 1.0
+            && (found.field.centre_px[1] - 512.0).abs() < 1.0
+    );
+    assert!((found.marker.theta_deg - with.marker.theta_deg).abs() < 0.05);
+}
+
+#[test]
+fn an_axis_along_the_epipolar_direction_is_degenerate() {
+    // A centreline pair whose back-projected planes coincide: the same image line in two views
+    // whose sources and the line are coplanar.
+    let views = two_views(
+        &default_fracture(),
+        [-45.0, 45.0],
+        Projection::Perspective,
+        6,
+    );
+    let mut a = views[0].1.clone();
+    let mut b = views[1].1.clone();
+    // Put both proximal centrelines on the principal row: the plane through each source and a
+    // horizontal line at the central ray's height is the same plane (y = isocentre height).
+    for d in [&mut a, &mut b] {
+        d.proximal.end_px = [400.0, 512.0];
+        d.proximal.far_px = [600.0, 512.0];
+    }
+    a.marker.pose = views[0].2;
+    b.marker.pose = views[1].2;
+    let err = triangulate([(&views[0].0, &a), (&views[1].0, &b)], Method::Perspective).unwrap_err();
+    assert!(err.to_string().contains("epipolar"), "{err}");
+    // And the paper's method cannot match equal-Y points on a horizontal line.
+    let err = triangulate([(&views[0].0, &a), (&views[1].0, &b)], Method::Paper).unwrap_err();
+    assert!(err.to_string().contains("horizontal"), "{err}");
+}

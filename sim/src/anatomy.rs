@@ -34,6 +34,28 @@ impl Default for FemurGeometry {
     }
 }
 
+/// A half-pin holding the distal fragment to the moving ring.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PinSpec {
+    /// Where it enters the bone: distance from the fracture end along the distal axis, m.
+    pub distance_from_fracture_m: f64,
+    /// Lateral bending stiffness of the pin between bone and ring clamp, N/m (a 5 mm steel
+    /// half-pin with 100 mm free length: 3 E I / L^3, about 18 N/mm).
+    pub stiffness_n_per_m: f64,
+}
+
+/// The default distal pins: two, 120 and 160 mm from the fracture (either side of the moving
+/// ring's plane at home), 18 N/mm each.
+pub fn default_distal_pins() -> Vec<PinSpec> {
+    [0.12, 0.16]
+        .into_iter()
+        .map(|d| PinSpec {
+            distance_from_fracture_m: d,
+            stiffness_n_per_m: 18_000.0,
+        })
+        .collect()
+}
+
 /// Everything needed to build an [`Anatomy`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AnatomySpec {
@@ -47,6 +69,8 @@ pub struct AnatomySpec {
     pub base_from_proximal: Isometry3<f64>,
     /// Gravity in the base frame, m/s² (supine patient: anterior, base +x, points up).
     pub gravity_in_base: Vector3<f64>,
+    /// The half-pins of the distal fragment.
+    pub distal_pins: Vec<PinSpec>,
 }
 
 impl Default for AnatomySpec {
@@ -61,6 +85,7 @@ impl Default for AnatomySpec {
                 nalgebra::UnitQuaternion::identity(),
             ),
             gravity_in_base: Vector3::new(-9.81, 0.0, 0.0),
+            distal_pins: default_distal_pins(),
         }
     }
 }
@@ -96,6 +121,8 @@ pub struct Anatomy {
     pub muscles: MuscleSet,
     /// Gravity in the base frame, m/s².
     pub gravity_in_base: Vector3<f64>,
+    /// The distal fragment's half-pins.
+    pub distal_pins: Vec<PinSpec>,
 }
 
 impl Anatomy {
@@ -170,6 +197,26 @@ impl Anatomy {
             });
         }
         let muscles = MuscleSet::gait2392(f.level, femur.length_m, &spec.muscles)?;
+        let distal_length = femur.length_m * (1.0 - f.level);
+        for (k, pin) in spec.distal_pins.iter().enumerate() {
+            let ok_at =
+                pin.distance_from_fracture_m > 0.0 && pin.distance_from_fracture_m < distal_length;
+            let ok_k = pin.stiffness_n_per_m.is_finite() && pin.stiffness_n_per_m > 0.0;
+            if !(ok_at && ok_k) {
+                return Err(AnatomyError::OutOfRange {
+                    field: format!("distal pin {k}"),
+                    value: if ok_at {
+                        pin.stiffness_n_per_m
+                    } else {
+                        pin.distance_from_fracture_m
+                    },
+                    allowed: format!(
+                        "a positive stiffness, and a position inside the distal fragment (0 to {:.0} mm)",
+                        distal_length * 1e3
+                    ),
+                });
+            }
+        }
         let proximal_length = f.level * femur.length_m;
         let distal_length = femur.length_m - proximal_length;
         let fragment = |length: f64, sign: f64| {
@@ -193,6 +240,7 @@ impl Anatomy {
             proximal_from_distal_start: f.proximal_from_distal(),
             muscles,
             gravity_in_base: spec.gravity_in_base,
+            distal_pins: spec.distal_pins.clone(),
         })
     }
 

@@ -18,7 +18,7 @@ pub mod scenario;
 pub mod trajectory;
 pub mod twin;
 
-pub use anatomy::{Anatomy, AnatomySpec, FemurGeometry, Fragment};
+pub use anatomy::{Anatomy, AnatomySpec, FemurGeometry, Fragment, PinSpec};
 pub use checks::{CheckKind, CheckOptions, CheckReport, CheckWorkspace, Violation, check_plan};
 pub use error::{AnatomyError, PlanError};
 pub use fracture::Fracture;
@@ -27,4 +27,6 @@ pub use outcome::AlignmentError;
 pub use plan::{Plan, PlanInput, PlanOptions, Sample, Step, StepKind};
 pub use pose::PoseRecord;
 pub use trajectory::{ActuatorTrajectory, TrajectoryError};
-pub use twin::{RunSummary, Twin, TwinError, TwinModel, TwinObserver, TwinOptions, TwinState};
+pub use twin::{
+    PinCompliance, RunSummary, Twin, TwinError, TwinModel, TwinObserver, TwinOptions, TwinState,
+};

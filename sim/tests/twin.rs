@@ -342,9 +342,9 @@ fn a_joint_past_its_range_is_a_divergence() {
     }
 }
 
-/// With compliant pins the fragment's pin anchor (on its axis, level with the moving ring) gives
-/// way by the pull over the stiffness. Stiff in rotation, so that the anchor's displacement is
-/// the translational compliance alone.
+/// With compliant pins the fragment's pin anchor (on its axis, at the pins' stiffness centre)
+/// gives way by the pull over the stiffness. Stiff in rotation, so that the anchor's
+/// displacement is the translational compliance alone.
 #[test]
 fn compliant_pins_deflect_by_load_over_stiffness() {
     let robot = robot();
@@ -357,8 +357,11 @@ fn compliant_pins_deflect_by_load_over_stiffness() {
     let stiffness = 2.0e5;
     let run = |pins: Option<f64>| {
         let options = TwinOptions {
-            pin_stiffness_n_per_m: pins,
-            pin_rotational_stiffness_nm_per_rad: 1e5,
+            pin_compliance: pins.map(|k| sim::PinCompliance {
+                stiffness_n_per_m: k,
+                rotational_stiffness_nm_per_rad: 1e5,
+                anchor_from_fracture_m: 0.14,
+            }),
             ..TwinOptions::default()
         };
         let mut twin = twin_at(&robot, anatomy.clone(), &at, options);
@@ -370,8 +373,7 @@ fn compliant_pins_deflect_by_load_over_stiffness() {
     };
     let rigid = run(None);
     let soft = run(Some(stiffness));
-    let ring_in_distal = rigid.base_from_distal.inverse() * rigid.base_from_ring.translation.vector;
-    let anchor = nalgebra::Point3::new(0.0, 0.0, ring_in_distal.z);
+    let anchor = nalgebra::Point3::new(0.0, 0.0, 0.14);
     let deflection = (soft.base_from_distal * anchor - rigid.base_from_distal * anchor).norm();
     let mut muscles = sim::MuscleState::default();
     anatomy
@@ -398,7 +400,11 @@ fn bad_options_are_refused() {
             ..TwinOptions::default()
         },
         TwinOptions {
-            pin_stiffness_n_per_m: Some(-1.0),
+            pin_compliance: Some(sim::PinCompliance {
+                stiffness_n_per_m: -1.0,
+                rotational_stiffness_nm_per_rad: 1.0,
+                anchor_from_fracture_m: 0.1,
+            }),
             ..TwinOptions::default()
         },
     ] {
@@ -406,4 +412,38 @@ fn bad_options_are_refused() {
         assert!(matches!(err, TwinError::InvalidOption { .. }), "{err}");
     }
     let _ = Fracture::default();
+}
+
+#[test]
+fn pin_compliance_combines_the_pins() {
+    let pins = [
+        sim::PinSpec {
+            distance_from_fracture_m: 0.10,
+            stiffness_n_per_m: 10_000.0,
+        },
+        sim::PinSpec {
+            distance_from_fracture_m: 0.16,
+            stiffness_n_per_m: 20_000.0,
+        },
+    ];
+    let c = sim::PinCompliance::of_pins(&pins).unwrap();
+    assert_eq!(c.stiffness_n_per_m, 30_000.0);
+    assert!((c.anchor_from_fracture_m - 0.14).abs() < 1e-15);
+    // 1e4 * 0.04^2 + 2e4 * 0.02^2 = 16 + 8 = 24 N m/rad.
+    assert!((c.rotational_stiffness_nm_per_rad - 24.0).abs() < 1e-9);
+    assert!(sim::PinCompliance::of_pins(&[]).is_none());
+    // Pins outside the distal fragment are refused.
+    let spec = AnatomySpec {
+        distal_pins: vec![sim::PinSpec {
+            distance_from_fracture_m: 0.5,
+            stiffness_n_per_m: 1.0,
+        }],
+        ..AnatomySpec::default()
+    };
+    assert!(
+        Anatomy::new(&spec)
+            .unwrap_err()
+            .to_string()
+            .contains("distal pin 0")
+    );
 }

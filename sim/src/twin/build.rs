@@ -114,7 +114,7 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
     let ring_from_distal = model.ring_from_distal;
     let fragment_props = mass_properties(&fragment_inertial(model), &identity);
     let ring_props = mass_properties(&robot.moving_ring_inertial, &identity);
-    let (ring, fragment, pins) = match options.pin_stiffness_n_per_m {
+    let (ring, fragment, pins) = match options.pin_compliance {
         None => {
             let carried = mass_properties(&fragment_inertial(model), &ring_from_distal);
             let ring = world
@@ -122,7 +122,8 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
                 .insert(dynamic(&base_from_ring, ring_props + carried));
             (ring, ring, None)
         }
-        Some(stiffness) => {
+        Some(compliance) => {
+            let stiffness = compliance.stiffness_n_per_m;
             let ring = world.bodies.insert(dynamic(&base_from_ring, ring_props));
             let fragment = world.bodies.insert(dynamic(
                 &(base_from_ring * ring_from_distal),
@@ -130,11 +131,9 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             ));
             // The pins as an implicit six-axis spring between ring and fragment: force-based
             // motors on a free joint, targets zero, so the stiffness is exactly the given one.
-            // It is anchored on the distal axis level with the moving ring, where the pins
-            // enter the bone.
-            let p_ring_in_distal = ring_from_distal.inverse().translation.vector;
-            let at_pins = Isometry3::translation(0.0, 0.0, p_ring_in_distal.z);
-            let rotational = options.pin_rotational_stiffness_nm_per_rad;
+            // It is anchored on the distal axis at the pins' stiffness centre.
+            let at_pins = Isometry3::translation(0.0, 0.0, compliance.anchor_from_fracture_m);
+            let rotational = compliance.rotational_stiffness_nm_per_rad;
             let mut builder = GenericJointBuilder::new(JointAxesMask::empty())
                 .local_frame1(pose_to_glam(&(ring_from_distal * at_pins)))
                 .local_frame2(pose_to_glam(&at_pins))

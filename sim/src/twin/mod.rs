@@ -51,11 +51,8 @@ pub struct TwinOptions {
     pub loop_tolerance_m: f64,
     /// The run stops when an actuator stays at its rating longer than this, s.
     pub saturation_limit_s: f64,
-    /// Combined translational stiffness of the distal pins, N/m (`None`: rigid pins). A 5 mm
-    /// steel half-pin with 100 mm free length bends at about 18 N/mm.
-    pub pin_stiffness_n_per_m: Option<f64>,
-    /// Combined rotational stiffness of the distal pins, N·m/rad (used with compliant pins).
-    pub pin_rotational_stiffness_nm_per_rad: f64,
+    /// How the distal pins give way (`None`: rigid pins; see [`PinCompliance::of_pins`]).
+    pub pin_compliance: Option<PinCompliance>,
     /// Pass every n-th step to the observer.
     pub record_every: usize,
 }
@@ -78,10 +75,46 @@ impl Default for TwinOptions {
             integral_rate_per_s: 5.0,
             loop_tolerance_m: 1e-3,
             saturation_limit_s: 0.5,
-            pin_stiffness_n_per_m: None,
-            pin_rotational_stiffness_nm_per_rad: 200.0,
+            pin_compliance: None,
             record_every: 10,
         }
+    }
+}
+
+/// The distal pins as one elastic support of the fragment: where it acts and how stiff it is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PinCompliance {
+    /// Combined lateral (and axial) stiffness, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Combined rotational stiffness about axes through the anchor, N·m/rad.
+    pub rotational_stiffness_nm_per_rad: f64,
+    /// The anchor (the pins' stiffness centre) on the distal axis, from the fracture end, m.
+    pub anchor_from_fracture_m: f64,
+}
+
+impl PinCompliance {
+    /// From individual pins: stiffnesses add, the anchor is their stiffness-weighted centre, and
+    /// the rotational stiffness is `sum k_i (z_i - z_anchor)^2` (each pin resists the rotation
+    /// by bending at its lever arm), floored at the pins' own bending over a 10 mm arm.
+    pub fn of_pins(pins: &[crate::anatomy::PinSpec]) -> Option<Self> {
+        let total: f64 = pins.iter().map(|p| p.stiffness_n_per_m).sum();
+        if pins.is_empty() || total <= 0.0 {
+            return None;
+        }
+        let anchor = pins
+            .iter()
+            .map(|p| p.stiffness_n_per_m * p.distance_from_fracture_m)
+            .sum::<f64>()
+            / total;
+        let rotational: f64 = pins
+            .iter()
+            .map(|p| p.stiffness_n_per_m * (p.distance_from_fracture_m - anchor).powi(2))
+            .sum();
+        Some(Self {
+            stiffness_n_per_m: total,
+            rotational_stiffness_nm_per_rad: rotational.max(total * 1e-4),
+            anchor_from_fracture_m: anchor,
+        })
     }
 }
 
@@ -135,11 +168,15 @@ impl TwinModel {
                 value: options.swing_armature_kg_m2,
             });
         }
-        if let Some(k) = options.pin_stiffness_n_per_m {
-            positive("pin_stiffness_n_per_m", k)?;
+        if let Some(p) = options.pin_compliance {
+            positive("pin_compliance.stiffness_n_per_m", p.stiffness_n_per_m)?;
             positive(
-                "pin_rotational_stiffness_nm_per_rad",
-                options.pin_rotational_stiffness_nm_per_rad,
+                "pin_compliance.rotational_stiffness_nm_per_rad",
+                p.rotational_stiffness_nm_per_rad,
+            )?;
+            positive(
+                "pin_compliance.anchor_from_fracture_m",
+                p.anchor_from_fracture_m,
             )?;
         }
         let base_from_distal = anatomy.base_from_proximal * anatomy.proximal_from_distal_start;

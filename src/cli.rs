@@ -12,7 +12,7 @@ use crate::robot_info::RobotReport;
 
 /// Digital twin of the Robossis femur-fracture reduction robot.
 ///
-/// With no command, prints the report of the shipped robot (`robossis robot info`).
+/// With no command, runs the default scenario (`robossis run`).
 #[derive(Debug, Parser)]
 #[command(name = "robossis", version, about, long_about = None)]
 pub struct Cli {
@@ -22,6 +22,28 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the whole pipeline on a scenario: X-rays, detection, triangulation, plan, twin.
+    Run {
+        /// Scenario file (TOML); the built-in default when left out.
+        scenario: Option<PathBuf>,
+        /// Report path (default: <outputs.dir>/<scenario>.json).
+        #[arg(long, value_name = "OUT.json")]
+        report: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scenario and its plan without simulating.
+    Check {
+        /// Scenario file (TOML).
+        scenario: Option<PathBuf>,
+    },
+    /// Write the JSON schema of scenario files (for editors).
+    Schema {
+        /// Output file (default: standard output).
+        #[arg(long, value_name = "OUT.json")]
+        out: Option<PathBuf>,
+    },
     /// The robot model: geometry, actuators, conditioning, workspace.
     Robot {
         #[command(subcommand)]
@@ -143,12 +165,48 @@ fn print(text: &str) -> Result<(), Failure> {
 /// Run one parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        None => robot_info(None, false),
+        None => run_command(None, None, false),
+        Some(Command::Run {
+            scenario,
+            report,
+            quiet,
+        }) => run_command(scenario, report, quiet),
+        Some(Command::Check { scenario }) => {
+            let text = crate::run::check(scenario.as_deref())?;
+            print(&text)
+        }
+        Some(Command::Schema { out }) => {
+            let schema = schemars::schema_for!(sim::scenario::Scenario);
+            let text = serde_json::to_string_pretty(&schema)
+                .context("cannot serialize")
+                .map_err(Failure::CheckFailed)?
+                + "\n";
+            match out {
+                None => print(&text),
+                Some(path) => imaging::io::write_atomic(&path, text.as_bytes())
+                    .context("cannot write the schema")
+                    .map_err(Failure::CheckFailed),
+            }
+        }
         Some(Command::Robot {
             command: RobotCommand::Info { urdf, json },
         }) => robot_info(urdf, json),
         Some(Command::Xray { command }) => xray(command),
     }
+}
+
+fn run_command(
+    scenario: Option<PathBuf>,
+    report: Option<PathBuf>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let args = crate::run::RunArgs {
+        scenario,
+        report,
+        progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let summary = crate::run::run(&args)?;
+    print(&summary)
 }
 
 fn print_json(value: &serde_json::Value) -> Result<(), Failure> {

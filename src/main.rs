@@ -1,7 +1,9 @@
 //! `robossis`: the command-line front end of the Robossis digital twin.
 
 mod cli;
+mod pipeline;
 mod robot_info;
+mod run;
 mod scenario_file;
 mod xray;
 

@@ -1,5 +1,4 @@
-//! End-to-end tests of `robossis robot info` and of the default command: output, JSON, and exit
-//! codes for bad input.
+//! End-to-end tests of `robossis robot info`: output, JSON, and exit codes for bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
@@ -9,8 +8,8 @@ fn robossis() -> Command {
 }
 
 #[test]
-fn default_command_prints_the_robot_report() {
-    let out = robossis().output().unwrap();
+fn robot_info_prints_the_report() {
+    let out = robossis().args(["robot", "info"]).output().unwrap();
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     for needle in [

@@ -185,6 +185,9 @@ pub fn check_plan(
     let start_overlap = (-plan.steps[0].start.translation.z).max(0.0);
     let reach = start_overlap + plan.options.distraction_margin_m + 0.02;
     let actuators = model.actuators();
+    let start_depth = plan.samples.first().map_or(0.0, |s| {
+        anatomy.penetration_m(&s.proximal_from_distal, reach)
+    });
     for sample in &plan.samples {
         report.samples_checked += 1;
         let step = plan.steps[sample.step].kind;
@@ -267,10 +270,12 @@ pub fn check_plan(
                 }
             }
         }
-        let allowed = if step == StepKind::Approach {
-            plan.options.compression_m + options.penetration_tolerance_m
-        } else {
-            options.penetration_tolerance_m
+        // The start pose is the patient's as estimated; an overlap there (often imaging error of
+        // fragments side by side) is not the plan's doing, and distraction only reduces it.
+        let allowed = match step {
+            StepKind::Approach => plan.options.compression_m + options.penetration_tolerance_m,
+            StepKind::Distract => start_depth + options.penetration_tolerance_m,
+            _ => options.penetration_tolerance_m,
         };
         let depth = anatomy.penetration_m(&sample.proximal_from_distal, reach);
         if depth > allowed {

@@ -10,7 +10,7 @@ use crate::fracture::Fracture;
 use crate::muscles::MuscleSpec;
 
 /// A whole scenario. Every section may be left out.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
     /// What the scenario shows (free text).
@@ -25,10 +25,158 @@ pub struct Scenario {
     pub carm: CarmSection,
     /// The coin marker.
     pub marker: MarkerSection,
+    /// The robot.
+    pub robot: RobotSection,
+    /// The distal half-pins.
+    pub pins: PinsSection,
+    /// The reduction plan.
+    pub plan: PlanSection,
+    /// The physics twin.
+    pub simulation: SimulationSection,
+    /// What counts as a successful reduction.
+    pub tolerance: ToleranceSection,
+    /// Where results go.
+    pub outputs: OutputsSection,
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSection {
+    /// URDF file, relative to the scenario file (default: the built-in urdf/robossis.urdf).
+    pub urdf: Option<String>,
+}
+
+/// `[pins]`: the half-pins of the distal fragment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct PinsSection {
+    /// Where each pin enters the bone: distance from the fracture end, mm (default 120, 160).
+    pub distal_positions_mm: Vec<f64>,
+    /// Each pin's lateral bending stiffness, N/mm (default 18: 5 mm steel, 100 mm free).
+    pub stiffness_n_per_mm: f64,
+    /// Simulate the pins' bending (default false: rigid pins).
+    pub compliant: bool,
+}
+
+impl Default for PinsSection {
+    fn default() -> Self {
+        Self {
+            distal_positions_mm: vec![120.0, 160.0],
+            stiffness_n_per_mm: 18.0,
+            compliant: false,
+        }
+    }
+}
+
+/// `[plan]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanSection {
+    /// Peak translational speed of the fragment, mm/s (default 5).
+    pub max_speed_mm_per_s: f64,
+    /// Peak rotational speed of the fragment, deg/s (default 2).
+    pub max_rate_deg_per_s: f64,
+    /// Distraction past touching, mm (default 10).
+    pub distraction_margin_mm: f64,
+    /// Compression at the end, mm (default 0).
+    pub compression_mm: f64,
+    /// Setpoint sample rate, Hz (default 100).
+    pub sample_rate_hz: f64,
+    /// `"perspective"` (default) or `"paper"`.
+    pub triangulation: String,
+    /// Refuse samples conditioned worse than this inverse condition number (default 0.05).
+    pub min_inverse_condition: f64,
+    /// Where the axial rotation comes from: `"clinical"` (measured outside the images, as the
+    /// true rotation plus `rotation_error_deg`; default) or `"none"` (imaging alone, which does
+    /// not see it without pins in view).
+    pub rotation_from: String,
+    /// Error of the clinical rotation measurement, deg (default 0).
+    pub rotation_error_deg: f64,
+}
+
+impl Default for PlanSection {
+    fn default() -> Self {
+        Self {
+            max_speed_mm_per_s: 5.0,
+            max_rate_deg_per_s: 2.0,
+            distraction_margin_mm: 10.0,
+            compression_mm: 0.0,
+            sample_rate_hz: 100.0,
+            triangulation: "perspective".into(),
+            min_inverse_condition: 0.05,
+            rotation_from: "clinical".into(),
+            rotation_error_deg: 0.0,
+        }
+    }
+}
+
+/// `[simulation]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSection {
+    /// Fixed step, ms (default 2).
+    pub step_ms: f64,
+    /// Solver substeps per step (default 20).
+    pub substeps: usize,
+    /// Hold after the plan ends, s (default 1).
+    pub hold_s: f64,
+    /// Gravity in the base frame, m/s^2 (default -9.81 along x: supine).
+    pub gravity_m_per_s2: [f64; 3],
+}
+
+impl Default for SimulationSection {
+    fn default() -> Self {
+        Self {
+            step_ms: 2.0,
+            substeps: 20,
+            hold_s: 1.0,
+            gravity_m_per_s2: [-9.81, 0.0, 0.0],
+        }
+    }
+}
+
+/// `[tolerance]`: the final alignment a run must reach (exit code 1 beyond).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ToleranceSection {
+    /// mm (default 1).
+    pub translation_mm: f64,
+    /// deg (default 1).
+    pub angulation_deg: f64,
+    /// deg (default 2).
+    pub rotation_deg: f64,
+    /// mm (default 1).
+    pub length_mm: f64,
+}
+
+impl Default for ToleranceSection {
+    fn default() -> Self {
+        Self {
+            translation_mm: 1.0,
+            angulation_deg: 1.0,
+            rotation_deg: 2.0,
+            length_mm: 1.0,
+        }
+    }
+}
+
+/// `[outputs]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputsSection {
+    /// Folder for the report and recording (default "out").
+    pub dir: String,
+}
+
+impl Default for OutputsSection {
+    fn default() -> Self {
+        Self { dir: "out".into() }
+    }
 }
 
 /// `[fracture]`: the displacement of the distal fragment, in the proximal fragment's frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FractureSection {
     /// Shortening (overlap) along the axis, mm (default 20).
@@ -63,7 +211,7 @@ impl Default for FractureSection {
 }
 
 /// `[femur]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FemurSection {
     /// Hip to knee, mm (default 450).
@@ -89,7 +237,7 @@ impl Default for FemurSection {
 }
 
 /// `[muscles]`: group scales of the gait2392 muscle model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MusclesSection {
     /// Sum of all stiffnesses, N/mm (default 8).
@@ -115,7 +263,7 @@ impl Default for MusclesSection {
 }
 
 /// `[carm]`: the C-arm geometry and the two views.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CarmSection {
     /// `"perspective"` (default) or `"parallel"`.
@@ -158,7 +306,7 @@ impl Default for CarmSection {
 }
 
 /// `[marker]`: the coin and where it is mounted.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MarkerSection {
     /// Coin diameter, mm (default 24.26).
@@ -210,6 +358,16 @@ impl Scenario {
                 pretension_scale: m.tone_scale,
                 ..MuscleSpec::default()
             },
+            gravity_in_base: Vector3::from(self.simulation.gravity_m_per_s2),
+            distal_pins: self
+                .pins
+                .distal_positions_mm
+                .iter()
+                .map(|d| crate::anatomy::PinSpec {
+                    distance_from_fracture_m: d * 1e-3,
+                    stiffness_n_per_m: self.pins.stiffness_n_per_mm * 1e3,
+                })
+                .collect(),
             ..AnatomySpec::default()
         }
     }

@@ -196,6 +196,14 @@ fn default_fracture_passes_every_check() {
     assert!(plan.table().contains("distract"));
 }
 
+fn assert_no(report: &CheckReport, kind: CheckKind) {
+    assert!(
+        report.violations.iter().all(|v| v.check != kind),
+        "unexpected {kind:?}: {:?}",
+        report.violations
+    );
+}
+
 fn first(report: &CheckReport, kind: CheckKind) -> &sim::Violation {
     report
         .violations
@@ -289,7 +297,45 @@ fn poor_conditioning_is_refused() {
 #[test]
 fn interpenetrating_fragments_are_refused() {
     let m = model();
-    // 20 mm of overlap with the shafts only 10 mm apart: the 27 mm shafts intersect.
+    // An oblique (30 deg) fracture, fragments side by side 31 mm apart (clear of each other) and
+    // overlapping 12 mm; with no distraction margin, step 1 stops with the ends level and step 3
+    // slides the distal fragment's slanted end into the proximal one's.
+    let a = anatomy(Fracture {
+        overlap_m: 0.012,
+        translation_m: [0.0, 0.031],
+        angulation_rad: [0.0, 0.0],
+        rotation_rad: 0.0,
+        obliquity_rad: 30f64.to_radians(),
+        ..Fracture::default()
+    });
+    let options = PlanOptions {
+        distraction_margin_m: 0.0,
+        ..PlanOptions::default()
+    };
+    let plan = Plan::new(&m, &truth_input(&m, &a), &options).unwrap();
+    let report = check(&m, &a, &plan, CheckOptions::default());
+    let v = first(&report, CheckKind::Interpenetration);
+    assert_eq!(v.step, "translate");
+    assert!(
+        v.value > v.limit && v.limit == 1e-4 && v.message.contains("interpenetrate by"),
+        "{v}"
+    );
+    // The slanted ends reach r tan(30 deg) = 7.8 mm past the axis point each way: a margin of
+    // twice that plus 10 mm clears them, and the same fracture passes.
+    let options = PlanOptions {
+        distraction_margin_m: 0.026,
+        ..PlanOptions::default()
+    };
+    let plan = Plan::new(&m, &truth_input(&m, &a), &options).unwrap();
+    let report = check(&m, &a, &plan, CheckOptions::default());
+    assert_no(&report, CheckKind::Interpenetration);
+}
+
+#[test]
+fn an_overlap_present_at_the_start_is_not_the_plans_doing() {
+    let m = model();
+    // 20 mm of overlap with the shafts only 10 mm apart: they intersect already (as an
+    // estimate's error can make them); distraction only reduces that, so it is not refused.
     let a = anatomy(Fracture {
         overlap_m: 0.02,
         translation_m: [0.0, 0.01],
@@ -297,12 +343,7 @@ fn interpenetrating_fragments_are_refused() {
     });
     let plan = Plan::new(&m, &truth_input(&m, &a), &PlanOptions::default()).unwrap();
     let report = check(&m, &a, &plan, CheckOptions::default());
-    let v = first(&report, CheckKind::Interpenetration);
-    assert_eq!((v.step, v.time_s), ("distract", 0.0));
-    assert!(
-        v.value > 0.001 && v.message.contains("interpenetrate by"),
-        "{v}"
-    );
+    assert_no(&report, CheckKind::Interpenetration);
 }
 
 #[test]

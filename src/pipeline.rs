@@ -1,0 +1,392 @@
+//! The pipeline of DESIGN §2 as typed stages: prepare (scenario -> models), acquire (synthetic
+//! X-rays), estimate (detection and triangulation), plan (five steps, checked), simulate (the
+//! twin), and the report. Each stage is a function from its input to its output.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, anyhow};
+use imaging::{Detection, Image16, Method, RenderOptions, Triangulation, ViewGeometry, ViewPose};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use robot_model::RobotModel;
+use serde_json::json;
+use sim::scenario::Scenario;
+use sim::{
+    ActuatorTrajectory, AlignmentError, Anatomy, CheckOptions, CheckReport, CheckWorkspace,
+    PinCompliance, Plan, PlanInput, PlanOptions, TwinModel, TwinObserver, TwinOptions, TwinState,
+};
+
+use crate::cli::Failure;
+
+fn bad(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::BadInput(e.into())
+}
+
+/// The models a scenario describes.
+pub struct Prepared {
+    /// The scenario as resolved.
+    pub scenario: Scenario,
+    /// The robot.
+    pub robot: Arc<RobotModel>,
+    /// The true anatomy.
+    pub anatomy: Arc<Anatomy>,
+    /// The marker's pose in the base frame.
+    pub base_from_marker: Isometry3<f64>,
+    /// Planner settings.
+    pub plan_options: PlanOptions,
+    /// Check settings.
+    pub check_options: CheckOptions,
+    /// Twin settings.
+    pub twin_options: TwinOptions,
+    /// Triangulation method.
+    pub method: Method,
+}
+
+/// Stage 1: scenario -> models, every number checked.
+pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepared, Failure> {
+    let robot = match &scenario.robot.urdf {
+        None => RobotModel::robossis()
+            .context("the built-in URDF")
+            .map_err(bad)?,
+        Some(path) => {
+            let full = scenario_dir.map_or_else(|| Path::new(path).to_path_buf(), |d| d.join(path));
+            RobotModel::from_urdf(&full)
+                .context("robot.urdf")
+                .map_err(bad)?
+        }
+    };
+    let anatomy = Anatomy::new(&scenario.anatomy_spec())
+        .context("the scenario's anatomy")
+        .map_err(bad)?;
+    let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
+    let p = &scenario.plan;
+    let plan_options = PlanOptions {
+        distraction_margin_m: p.distraction_margin_mm * 1e-3,
+        compression_m: p.compression_mm * 1e-3,
+        max_speed_m_per_s: p.max_speed_mm_per_s * 1e-3,
+        max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),
+        sample_rate_hz: p.sample_rate_hz,
+    };
+    let method = match p.triangulation.as_str() {
+        "perspective" => Method::Perspective,
+        "paper" => Method::Paper,
+        other => {
+            return Err(bad(anyhow!(
+                "plan.triangulation = \"{other}\": allowed are \"perspective\" and \"paper\""
+            )));
+        }
+    };
+    if !matches!(p.rotation_from.as_str(), "clinical" | "none") {
+        return Err(bad(anyhow!(
+            "plan.rotation_from = \"{}\": allowed are \"clinical\" and \"none\"",
+            p.rotation_from
+        )));
+    }
+    let s = &scenario.simulation;
+    let twin_options = TwinOptions {
+        dt_s: s.step_ms * 1e-3,
+        substeps: s.substeps,
+        pin_compliance: if scenario.pins.compliant {
+            PinCompliance::of_pins(&anatomy.distal_pins)
+        } else {
+            None
+        },
+        ..TwinOptions::default()
+    };
+    if !(s.hold_s.is_finite() && s.hold_s >= 0.0) {
+        return Err(bad(anyhow!(
+            "simulation.hold_s = {}: must be a number >= 0",
+            s.hold_s
+        )));
+    }
+    Ok(Prepared {
+        check_options: CheckOptions {
+            min_inverse_condition: p.min_inverse_condition,
+            ..CheckOptions::default()
+        },
+        scenario,
+        robot: Arc::new(robot),
+        anatomy: Arc::new(anatomy),
+        base_from_marker,
+        plan_options,
+        twin_options,
+        method,
+    })
+}
+
+/// Stage 2's output: the two radiographs and what is true about them.
+pub struct Acquired {
+    /// The images.
+    pub images: Vec<Image16>,
+    /// Their sidecar geometry.
+    pub geometries: Vec<ViewGeometry>,
+    /// The true view poses (marker frame).
+    pub true_poses: Vec<ViewPose>,
+    /// True fragment poses in the marker frame.
+    pub marker_from_proximal: Isometry3<f64>,
+    /// True fragment poses in the marker frame.
+    pub marker_from_distal: Isometry3<f64>,
+}
+
+/// Stage 2: render both views.
+pub fn acquire(prep: &Prepared) -> Result<Acquired, Failure> {
+    let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
+        crate::xray::phantom(&prep.scenario, &prep.anatomy);
+    let scene = phantom.scene();
+    let c = &prep.scenario.carm;
+    let mut out = Acquired {
+        images: Vec::new(),
+        geometries: Vec::new(),
+        true_poses: Vec::new(),
+        marker_from_proximal,
+        marker_from_distal,
+    };
+    for k in 0..2 {
+        let geometry = crate::xray::view_geometry(&prep.scenario, k)?;
+        let pose = ViewPose::from_angle(&geometry, &isocenter, c.view_angles_deg[k].to_radians());
+        let options = RenderOptions {
+            photons_per_pixel: c.photons_per_pixel,
+            blur_sigma_px: c.blur_px,
+            seed: c.seed.wrapping_add(k as u64),
+            ..RenderOptions::default()
+        };
+        out.images
+            .push(imaging::render(&scene, &geometry, &pose, &options));
+        out.geometries.push(geometry);
+        out.true_poses.push(pose);
+    }
+    Ok(out)
+}
+
+/// Stage 3's output.
+pub struct Estimated {
+    /// Per view.
+    pub detections: Vec<Detection>,
+    /// Both axes.
+    pub triangulation: Triangulation,
+    /// The estimated fragment poses handed to the planner (marker frame).
+    pub marker_from_proximal: Isometry3<f64>,
+    /// The estimated fragment poses handed to the planner (marker frame).
+    pub marker_from_distal: Isometry3<f64>,
+}
+
+/// The twist of a rotation about z (swing-twist), rad.
+fn twist(r: &UnitQuaternion<f64>) -> f64 {
+    let q = r.quaternion();
+    2.0 * q.k.atan2(q.w)
+}
+
+/// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
+/// says.
+pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
+    let mut detections = Vec::new();
+    for (k, (image, geometry)) in acq.images.iter().zip(&acq.geometries).enumerate() {
+        detections.push(
+            imaging::detect(image, geometry)
+                .with_context(|| format!("view {}", k + 1))
+                .map_err(Failure::CheckFailed)?,
+        );
+    }
+    let triangulation = imaging::triangulate(
+        [
+            (&acq.geometries[0], &detections[0]),
+            (&acq.geometries[1], &detections[1]),
+        ],
+        prep.method,
+    )
+    .context("triangulation")
+    .map_err(Failure::CheckFailed)?;
+    let marker_from_proximal = triangulation.proximal.marker_from_fragment();
+    let mut marker_from_distal = triangulation.distal.marker_from_fragment();
+    if prep.scenario.plan.rotation_from == "clinical" {
+        // The images do not show the rotation about the shaft: take the true relative twist
+        // (plus the stated measurement error) and give the distal estimate that twist relative
+        // to the proximal estimate.
+        let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
+        let estimated = marker_from_proximal.inverse() * marker_from_distal;
+        let wanted = twist(&truth.rotation) + prep.scenario.plan.rotation_error_deg.to_radians();
+        let have = twist(&estimated.rotation);
+        marker_from_distal.rotation *=
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
+    }
+    Ok(Estimated {
+        detections,
+        triangulation,
+        marker_from_proximal,
+        marker_from_distal,
+    })
+}
+
+/// Stage 4: the plan from fragment poses in the marker frame, and its checks.
+pub fn plan(
+    prep: &Prepared,
+    marker_from_proximal: &Isometry3<f64>,
+    marker_from_distal: &Isometry3<f64>,
+) -> Result<(Plan, CheckReport), Failure> {
+    let input = PlanInput {
+        marker_from_proximal: *marker_from_proximal,
+        marker_from_distal: *marker_from_distal,
+        base_from_marker: prep.base_from_marker,
+        base_from_ring_start: prep.robot.base_from_ring_home,
+    };
+    let plan = Plan::new(&prep.robot, &input, &prep.plan_options).map_err(bad)?;
+    let report = sim::check_plan(
+        &prep.robot,
+        &prep.anatomy,
+        &plan,
+        &prep.check_options,
+        &mut CheckWorkspace::default(),
+    );
+    Ok((plan, report))
+}
+
+/// Per-step peaks over every twin step.
+pub struct Peaks {
+    /// Step end times, s (the last covers the hold).
+    bounds: Vec<f64>,
+    /// Per step: |effort| peaks per actuator.
+    pub efforts: Vec<[f64; 6]>,
+    /// Per step: peak total muscle tension, N.
+    pub muscle_n: Vec<f64>,
+    progress: Option<indicatif::ProgressBar>,
+}
+
+impl Peaks {
+    fn new(plan: &Plan, progress: Option<indicatif::ProgressBar>) -> Self {
+        let mut bounds: Vec<f64> = plan.steps.iter().map(|s| s.end_s).collect();
+        bounds.push(f64::INFINITY);
+        let n = bounds.len();
+        Self {
+            bounds,
+            efforts: vec![[0.0; 6]; n],
+            muscle_n: vec![0.0; n],
+            progress,
+        }
+    }
+}
+
+impl TwinObserver for Peaks {
+    fn on_state(&mut self, state: &TwinState) {
+        let k = self
+            .bounds
+            .iter()
+            .position(|&b| state.time_s <= b)
+            .unwrap_or(self.bounds.len() - 1);
+        for (p, e) in self.efforts[k].iter_mut().zip(&state.actuator_efforts) {
+            *p = p.max(e.abs());
+        }
+        self.muscle_n[k] = self.muscle_n[k].max(state.total_muscle_tension_n());
+    }
+
+    fn on_progress(&mut self, done: usize, total: usize) {
+        if let Some(bar) = &self.progress {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    }
+}
+
+/// Stage 5: drive the twin along the plan and hold.
+pub fn simulate(
+    prep: &Prepared,
+    plan: &Plan,
+    progress: bool,
+) -> Result<(AlignmentError, Peaks), Failure> {
+    let model = Arc::new(
+        TwinModel::new(
+            prep.robot.clone(),
+            prep.anatomy.clone(),
+            &prep.robot.base_from_ring_home,
+            TwinOptions {
+                record_every: 1,
+                ..prep.twin_options
+            },
+        )
+        .map_err(bad)?,
+    );
+    let mut twin = sim::Twin::new(model, &prep.robot.base_from_ring_home).map_err(bad)?;
+    let trajectory =
+        ActuatorTrajectory::from_plan(plan).map_err(|e| Failure::CheckFailed(e.into()))?;
+    let bar = progress.then(|| {
+        let bar = indicatif::ProgressBar::new(1);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "simulating {bar:40} {percent:>3}% {elapsed_precise} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let mut peaks = Peaks::new(plan, bar);
+    let duration = plan.duration_s() + prep.scenario.simulation.hold_s;
+    let summary = twin
+        .run(&trajectory, duration, &mut peaks)
+        .context("the twin stopped")
+        .map_err(Failure::CheckFailed);
+    if let Some(bar) = &peaks.progress {
+        bar.finish_and_clear();
+    }
+    let summary = summary?;
+    let end = summary
+        .final_state
+        .map(|s| s.alignment)
+        .ok_or_else(|| Failure::CheckFailed(anyhow!("the twin ran no step")))?;
+    Ok((end, peaks))
+}
+
+/// Alignment error in report units.
+pub fn error_json(e: &AlignmentError) -> serde_json::Value {
+    json!({
+        "translation_mm": e.translation_m * 1e3,
+        "angulation_deg": e.angulation_rad.to_degrees(),
+        "rotation_deg": e.rotation_rad.to_degrees(),
+        "length_mm": e.length_m * 1e3,
+    })
+}
+
+/// Whether an alignment error is inside the scenario's tolerance.
+pub fn within_tolerance(scenario: &Scenario, e: &AlignmentError) -> bool {
+    let t = &scenario.tolerance;
+    e.translation_m * 1e3 <= t.translation_mm
+        && e.angulation_rad.to_degrees() <= t.angulation_deg
+        && e.rotation_rad.to_degrees().abs() <= t.rotation_deg
+        && (e.length_m * 1e3).abs() <= t.length_mm
+}
+
+/// Imaging estimates against the truth.
+pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_json::Value {
+    let views: Vec<_> = est
+        .detections
+        .iter()
+        .zip(&prep.scenario.carm.view_angles_deg)
+        .map(|(d, truth)| json!({ "theta_deg": d.marker.theta_deg, "theta_paper_deg": d.marker.theta_paper_deg, "theta_true_deg": truth }))
+        .collect();
+    let axis_error = |axis: &imaging::ShaftAxis, truth: &Isometry3<f64>| {
+        json!({
+            "direction_deg": axis.direction.angle(&(truth.rotation * Vector3::z())).to_degrees(),
+            "point_mm": (axis.point_in_marker.coords - truth.translation.vector).norm() * 1e3,
+        })
+    };
+    json!({
+        "method": est.triangulation.method,
+        "views": views,
+        "proximal_axis_error": axis_error(&est.triangulation.proximal, &acq.marker_from_proximal),
+        "distal_axis_error": axis_error(&est.triangulation.distal, &acq.marker_from_distal),
+        "rotation_from": prep.scenario.plan.rotation_from,
+    })
+}
+
+/// Timings of the stages, s.
+#[derive(Default)]
+pub struct Timings(pub Vec<(&'static str, f64)>);
+
+impl Timings {
+    /// Time one stage.
+    pub fn time<T>(&mut self, name: &'static str, f: impl FnOnce() -> T) -> T {
+        let start = Instant::now();
+        let out = f();
+        self.0.push((name, start.elapsed().as_secs_f64()));
+        out
+    }
+}

@@ -1,0 +1,240 @@
+//! `robossis run` and `robossis check`: the whole pipeline on one scenario, a summary table, and
+//! the JSON report (written atomically). Exit 1 when the plan is refused, the twin diverges or
+//! the final error is beyond the scenario's tolerance.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow};
+use serde_json::json;
+
+use crate::cli::Failure;
+use crate::pipeline::{self, Timings};
+
+/// Where `run` writes, and whether to show progress.
+pub struct RunArgs {
+    /// Scenario file (`None`: the built-in default).
+    pub scenario: Option<PathBuf>,
+    /// Report path (default `<outputs.dir>/<scenario>.json`).
+    pub report: Option<PathBuf>,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String), Failure> {
+    let (scenario, name) = crate::scenario_file::load(path).map_err(Failure::BadInput)?;
+    let dir = path.and_then(Path::parent);
+    Ok((pipeline::prepare(scenario, dir)?, name))
+}
+
+fn checks_json(report: &sim::CheckReport) -> serde_json::Value {
+    json!({ "passed": report.passed(), "samples_checked": report.samples_checked, "violations": report.violations })
+}
+
+/// `robossis check SCENARIO`: every stage up to the checked plan.
+pub fn check(path: Option<&Path>) -> Result<String, Failure> {
+    let (prep, name) = load(path)?;
+    let acq = pipeline::acquire(&prep)?;
+    let est = pipeline::estimate(&prep, &acq)?;
+    let (plan, report) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
+    let mut out = format!(
+        "scenario {name}: {}\n\nplan ({:.1} s):\n{}",
+        prep.scenario.description,
+        plan.duration_s(),
+        plan.table()
+    );
+    if report.passed() {
+        let _ = writeln!(out, "\nchecks passed ({} samples)", report.samples_checked);
+        Ok(out)
+    } else {
+        let list: Vec<String> = report.violations.iter().map(ToString::to_string).collect();
+        Err(Failure::CheckFailed(anyhow!(
+            "{out}\nplan refused:\n  {}",
+            list.join("\n  ")
+        )))
+    }
+}
+
+/// `robossis run`.
+pub fn run(args: &RunArgs) -> Result<String, Failure> {
+    let mut t = Timings::default();
+    let (prep, name) = t.time("prepare", || load(args.scenario.as_deref()))?;
+    let acq = t.time("acquisition", || pipeline::acquire(&prep))?;
+    let est = t.time("detection and triangulation", || {
+        pipeline::estimate(&prep, &acq)
+    })?;
+    let (plan, checks) = t.time("planning and checks", || {
+        pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)
+    })?;
+    let report_path = args
+        .report
+        .clone()
+        .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.json")));
+    let mut report = json!({
+        "scenario_name": name,
+        "scenario": prep.scenario,
+        "imaging": pipeline::imaging_json(&acq, &est, &prep),
+        "plan": plan.record().steps,
+        "checks": checks_json(&checks),
+    });
+    let write = |report: &serde_json::Value| -> Result<(), Failure> {
+        if let Some(dir) = report_path.parent() {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))
+                .map_err(Failure::CheckFailed)?;
+        }
+        let text = serde_json::to_vec_pretty(report)
+            .context("cannot serialize the report")
+            .map_err(Failure::CheckFailed)?;
+        imaging::io::write_atomic(&report_path, &text)
+            .context("cannot write the report")
+            .map_err(Failure::CheckFailed)
+    };
+    if !checks.passed() {
+        write(&report)?;
+        let list: Vec<String> = checks.violations.iter().map(ToString::to_string).collect();
+        return Err(Failure::CheckFailed(anyhow!(
+            "plan refused (report: {}):\n  {}",
+            report_path.display(),
+            list.join("\n  ")
+        )));
+    }
+    let simulated = t.time("simulation", || {
+        pipeline::simulate(&prep, &plan, args.progress)
+    });
+    let (end, peaks) = match simulated {
+        Ok(v) => v,
+        Err(e) => {
+            report["simulation_error"] = json!(format!("{:#}", e.error()));
+            write(&report)?;
+            return Err(e);
+        }
+    };
+    // The same plan from the true poses: the twin's own share of the error.
+    let (truth_plan, _) =
+        pipeline::plan(&prep, &acq.marker_from_proximal, &acq.marker_from_distal)?;
+    let (end_truth, _) = t.time("simulation from truth", || {
+        pipeline::simulate(&prep, &truth_plan, false)
+    })?;
+    let actuators = prep.robot.actuators();
+    let mut names: Vec<String> = plan
+        .steps
+        .iter()
+        .map(|s| s.kind.name().to_string())
+        .collect();
+    names.push("hold".into());
+    let steps: Vec<_> = names
+        .iter()
+        .enumerate()
+        .map(|(k, step)| {
+            let peaks_json: Vec<_> = actuators
+                .iter()
+                .enumerate()
+                .map(|(a, j)| {
+                    let key = if a % 2 == 0 { "peak_torque_nm" } else { "peak_force_n" };
+                    json!({ "actuator": j.name, key: peaks.efforts[k][a], "rating": j.effort_rating })
+                })
+                .collect();
+            let (start, end) = plan.steps.get(k).map_or((plan.duration_s(), plan.duration_s() + prep.scenario.simulation.hold_s), |s| (s.start_s, s.end_s));
+            json!({ "name": step, "start_s": start, "end_s": end, "actuators": peaks_json, "peak_muscle_total_n": peaks.muscle_n[k] })
+        })
+        .collect();
+    report["steps"] = json!(steps);
+    report["final_error"] = pipeline::error_json(&end);
+    report["final_error_from_truth"] = pipeline::error_json(&end_truth);
+    let ok = pipeline::within_tolerance(&prep.scenario, &end);
+    report["within_tolerance"] = json!(ok);
+    report["timings_s"] = json!(
+        t.0.iter()
+            .map(|(k, v)| (k.to_string(), json!(v)))
+            .collect::<serde_json::Map<_, _>>()
+    );
+    write(&report)?;
+
+    // The summary table.
+    let mut s = String::new();
+    let _ = writeln!(s, "scenario {name}: {}", prep.scenario.description);
+    let _ = writeln!(
+        s,
+        "\n  step         duration   peak force (actuator)        peak torque (actuator)      peak muscles"
+    );
+    for (k, step) in names.iter().enumerate() {
+        let (start, stop) = plan.steps.get(k).map_or(
+            (
+                plan.duration_s(),
+                plan.duration_s() + prep.scenario.simulation.hold_s,
+            ),
+            |s| (s.start_s, s.end_s),
+        );
+        let best = |parity: usize| {
+            (parity..6)
+                .step_by(2)
+                .map(|a| (peaks.efforts[k][a], actuators[a].name.as_str()))
+                .fold((0.0, ""), |b, x| if x.0 > b.0 { x } else { b })
+        };
+        let (force, fa) = best(1);
+        let (torque, ta) = best(0);
+        let _ = writeln!(
+            s,
+            "  {step:<11} {:>7.1} s   {force:>7.1} N ({fa:<12})    {torque:>6.1} N m ({ta:<12})   {:>6.1} N",
+            stop - start,
+            peaks.muscle_n[k]
+        );
+    }
+    let e = pipeline::error_json(&end);
+    let et = pipeline::error_json(&end_truth);
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        s,
+        "\n  final error:            translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
+        f(&e, "translation_mm"),
+        f(&e, "angulation_deg"),
+        f(&e, "rotation_deg"),
+        f(&e, "length_mm")
+    );
+    let _ = writeln!(
+        s,
+        "  from the true poses:    translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
+        f(&et, "translation_mm"),
+        f(&et, "angulation_deg"),
+        f(&et, "rotation_deg"),
+        f(&et, "length_mm")
+    );
+    for (k, d) in est.detections.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  view {}: theta {:.2} deg (true {:.2}; the paper's formula {:.2})",
+            k + 1,
+            d.marker.theta_deg,
+            prep.scenario.carm.view_angles_deg[k],
+            d.marker.theta_paper_deg
+        );
+    }
+    let img = &report["imaging"];
+    let _ = writeln!(
+        s,
+        "  axes ({}): proximal {:.2} deg / {:.2} mm, distal {:.2} deg / {:.2} mm off the truth; rotation from: {}",
+        prep.scenario.plan.triangulation,
+        f(&img["proximal_axis_error"], "direction_deg"),
+        f(&img["proximal_axis_error"], "point_mm"),
+        f(&img["distal_axis_error"], "direction_deg"),
+        f(&img["distal_axis_error"], "point_mm"),
+        prep.scenario.plan.rotation_from
+    );
+    let _ = writeln!(
+        s,
+        "  checks passed ({} samples); report: {}",
+        checks.samples_checked,
+        report_path.display()
+    );
+    let timing: Vec<String> = t.0.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect();
+    let _ = writeln!(s, "  timings: {}", timing.join(", "));
+    if ok {
+        Ok(s)
+    } else {
+        Err(Failure::CheckFailed(anyhow!(
+            "{s}\nthe final error is beyond the scenario's tolerance ({:?})",
+            prep.scenario.tolerance
+        )))
+    }
+}

@@ -1,0 +1,130 @@
+//! End-to-end tests of `robossis run`, `check` and `schema` on the shipped scenarios.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+
+fn robossis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robossis"))
+}
+
+fn scenario(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
+}
+
+#[test]
+fn run_writes_the_full_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("default.json");
+    let out = robossis()
+        .args(["run", "--quiet", "--report"])
+        .arg(&report)
+        .output()
+        .unwrap();
+    // 0 inside the tolerance, 1 beyond it: either way the run completes and reports.
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "imaging",
+        "plan",
+        "checks",
+        "steps",
+        "final_error",
+        "final_error_from_truth",
+        "timings_s",
+    ] {
+        assert!(!r[key].is_null(), "report lacks {key}");
+    }
+    assert_eq!(
+        r["steps"].as_array().unwrap().len(),
+        6,
+        "five steps and the hold"
+    );
+    assert!(
+        r["steps"][0]["actuators"][1]["peak_force_n"]
+            .as_f64()
+            .unwrap()
+            > 100.0
+    );
+    assert!(r["steps"][0]["actuators"][0]["peak_torque_nm"].is_number());
+    assert!(r["imaging"]["views"][0]["theta_true_deg"].as_f64().unwrap() == -45.0);
+    // The twin's own share of the error (plan from the true poses) is far below a millimetre.
+    assert!(
+        r["final_error_from_truth"]["translation_mm"]
+            .as_f64()
+            .unwrap()
+            < 0.2
+    );
+    assert!(r["final_error"]["rotation_deg"].as_f64().unwrap().abs() < 2.0);
+    // Every default was filled in.
+    assert_eq!(r["scenario"]["simulation"]["substeps"], 20);
+    let summary =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(
+        summary.contains("final error") && summary.contains("distract"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn a_refused_plan_exits_1_and_names_the_violation() {
+    let out = robossis()
+        .arg("check")
+        .arg(scenario("out_of_reach.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("plan refused") && err.contains("step rotate"),
+        "{err}"
+    );
+    let ok = robossis()
+        .arg("check")
+        .arg(scenario("default.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(
+        String::from_utf8(ok.stdout)
+            .unwrap()
+            .contains("checks passed")
+    );
+}
+
+#[test]
+fn schema_describes_every_section() {
+    let out = robossis().arg("schema").output().unwrap();
+    assert!(out.status.success());
+    let schema: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let text = schema.to_string();
+    for section in [
+        "fracture",
+        "femur",
+        "muscles",
+        "carm",
+        "marker",
+        "robot",
+        "pins",
+        "plan",
+        "simulation",
+        "tolerance",
+        "outputs",
+    ] {
+        assert!(
+            schema["properties"][section].is_object(),
+            "no {section} in the schema"
+        );
+    }
+    assert!(text.contains("overlap_mm") && text.contains("additionalProperties"));
+}

@@ -61,7 +61,11 @@ fn run_writes_the_full_report() {
             .unwrap()
             < 0.2
     );
-    assert!(r["final_error"]["rotation_deg"].as_f64().unwrap().abs() < 2.0);
+    // The targets for the default scenario, end to end from the images.
+    let e = &r["final_error"];
+    assert!(e["translation_mm"].as_f64().unwrap() < 1.0, "{e}");
+    assert!(e["angulation_deg"].as_f64().unwrap() < 1.0, "{e}");
+    assert!(e["rotation_deg"].as_f64().unwrap().abs() < 2.0, "{e}");
     // Every default was filled in.
     assert_eq!(r["scenario"]["simulation"]["substeps"], 20);
     let summary =

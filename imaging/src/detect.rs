@@ -120,8 +120,14 @@ fn fit_line(points: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
     (xx + yy > 0.0).then_some((c, d))
 }
 
-/// The outer edges of a bone across the line at `p` (direction `d`), as a sub-pixel midpoint.
-fn edge_midpoint(att: &Attenuation, p: [f64; 2], d: [f64; 2], half_width: f64) -> Option<[f64; 2]> {
+/// The outer edges of a bone across the line at `p` (direction `d`): the sub-pixel midpoint and
+/// the width between the edges, px.
+fn edge_midpoint(
+    att: &Attenuation,
+    p: [f64; 2],
+    d: [f64; 2],
+    half_width: f64,
+) -> Option<([f64; 2], f64)> {
     let normal = [-d[1], d[0]];
     let reach = 2.0 * half_width;
     let step = 0.5;
@@ -132,15 +138,35 @@ fn edge_midpoint(att: &Attenuation, p: [f64; 2], d: [f64; 2], half_width: f64) -
             att.sample(p[0] + s * normal[0], p[1] + s * normal[1])
         })
         .collect();
+    // Remove the soft tissue's sloping shadow: a straight line through the background at both
+    // ends of the profile (a shaft off the thigh's centre sits on a gradient that would
+    // otherwise pull the half-way crossings towards the darker side).
     let edge = 6.min(n / 4).max(1);
-    let background = 0.5
-        * (profile[..edge].iter().sum::<f64>() / edge as f64
-            + profile[n + 1 - edge..].iter().sum::<f64>() / edge as f64);
-    let peak = profile.iter().copied().fold(f64::MIN, f64::max);
-    if peak - background < 0.1 {
+    // Both ends must be plain soft tissue: flat, with nothing dense (the coin, a pin, the other
+    // fragment's edge) in them.
+    let spread = |seg: &[f64]| {
+        seg.iter().copied().fold(f64::MIN, f64::max) - seg.iter().copied().fold(f64::MAX, f64::min)
+    };
+    if spread(&profile[..edge]) > 0.15 || spread(&profile[n + 1 - edge..]) > 0.15 {
         return None;
     }
-    let level = background + 0.5 * (peak - background);
+    let left = profile[..edge].iter().sum::<f64>() / edge as f64;
+    let right = profile[n + 1 - edge..].iter().sum::<f64>() / edge as f64;
+    let centre_left = 0.5 * (edge as f64 - 1.0);
+    let centre_right = n as f64 - centre_left;
+    let profile: Vec<f64> = profile
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            v - (left + (right - left) * (k as f64 - centre_left) / (centre_right - centre_left))
+        })
+        .collect();
+    let peak = profile.iter().copied().fold(f64::MIN, f64::max);
+    // Bone adds up to about 1 (two 8 mm cortices); more is metal across the shaft.
+    if !(0.1..=1.5).contains(&peak) {
+        return None;
+    }
+    let level = 0.5 * peak;
     let first = (0..n).find(|&k| profile[k] < level && profile[k + 1] >= level)?;
     let last = (0..n)
         .rev()
@@ -154,7 +180,7 @@ fn edge_midpoint(att: &Attenuation, p: [f64; 2], d: [f64; 2], half_width: f64) -
         return None;
     }
     let s = 0.5 * (s1 + s2);
-    Some([p[0] + s * normal[0], p[1] + s * normal[1]])
+    Some(([p[0] + s * normal[0], p[1] + s * normal[1]], width))
 }
 
 /// Skeleton points of a component, full-resolution coordinates.
@@ -195,17 +221,27 @@ fn centreline(
     let (lo, hi) = own.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
         (lo.min(along(*p)), hi.max(along(*p)))
     });
-    let mut mids = Vec::new();
+    let mut samples: Vec<([f64; 2], f64)> = Vec::new();
     let mut s = lo + 0.3 * half_width;
     while s <= hi - 0.3 * half_width {
         let p = [c[0] + s * d[0], c[1] + s * d[1]];
         if att.field.contains(p[0], p[1], 2.0 * half_width)
             && let Some(m) = edge_midpoint(att, p, d, half_width)
         {
-            mids.push(m);
+            samples.push(m);
         }
         s += 3.0;
     }
+    // Where the other fragment touches this one in projection, the outer edge found on that
+    // side is the other's and the width grows: keep samples of the shaft's own (median) width.
+    let mut widths: Vec<f64> = samples.iter().map(|m| m.1).collect();
+    widths.sort_by(f64::total_cmp);
+    let median_width = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
+    let mut mids: Vec<[f64; 2]> = samples
+        .iter()
+        .filter(|m| (m.1 - median_width).abs() <= 0.04 * median_width + 1.0)
+        .map(|m| m.0)
+        .collect();
     // Trim outliers (3 median absolute deviations) and refit.
     let (c, d) = if mids.len() >= 5 {
         let (c0, d0) = fit_line(&mids)?;

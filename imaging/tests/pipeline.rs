@@ -329,3 +329,21 @@ fn an_axis_along_the_epipolar_direction_is_degenerate() {
     let err = triangulate([(&views[0].0, &a), (&views[1].0, &b)], Method::Paper).unwrap_err();
     assert!(err.to_string().contains("horizontal"), "{err}");
 }
+
+/// Regression: edge midpoints took the half-way level against the mean of the two sides'
+/// backgrounds, so a shaft off the thigh's centre (on its sloping shadow) came out shifted
+/// towards the darker side: 1.3 mm at the default fracture's distal end. Profiles are now
+/// detrended by a straight background line.
+#[test]
+fn regression_sloping_background_does_not_shift_the_centreline() {
+    let fracture = default_fracture();
+    let views = two_views(&fracture, [-45.0, 45.0], Projection::Perspective, 9);
+    let t = triangulate(
+        [(&views[0].0, &views[0].1), (&views[1].0, &views[1].1)],
+        Method::Perspective,
+    )
+    .unwrap();
+    let md = common::marker_from_proximal() * fracture;
+    let err = (t.distal.point_in_marker.coords - md.translation.vector).norm() * 1e3;
+    assert!(err < 0.5, "distal fracture end {err} mm off");
+}

@@ -29,6 +29,9 @@ enum Command {
         /// Report path (default: <outputs.dir>/<scenario>.json).
         #[arg(long, value_name = "OUT.json")]
         report: Option<PathBuf>,
+        /// Recording path (default: <outputs.dir>/<scenario>.rrd).
+        #[arg(long, value_name = "OUT.rrd")]
+        rrd: Option<PathBuf>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -165,12 +168,13 @@ fn print(text: &str) -> Result<(), Failure> {
 /// Run one parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        None => run_command(None, None, false),
+        None => run_command(None, None, None, false),
         Some(Command::Run {
             scenario,
             report,
+            rrd,
             quiet,
-        }) => run_command(scenario, report, quiet),
+        }) => run_command(scenario, report, rrd, quiet),
         Some(Command::Check { scenario }) => {
             let text = crate::run::check(scenario.as_deref())?;
             print(&text)
@@ -198,11 +202,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
 fn run_command(
     scenario: Option<PathBuf>,
     report: Option<PathBuf>,
+    rrd: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), Failure> {
     let args = crate::run::RunArgs {
         scenario,
         report,
+        rrd,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     let summary = crate::run::run(&args)?;

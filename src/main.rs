@@ -2,6 +2,7 @@
 
 mod cli;
 mod pipeline;
+mod recording;
 mod robot_info;
 mod run;
 mod scenario_file;

@@ -250,6 +250,8 @@ pub struct Peaks {
     /// Per step: peak total muscle tension, N.
     pub muscle_n: Vec<f64>,
     progress: Option<indicatif::ProgressBar>,
+    /// Every tenth state (20 ms at the default step), for the recording.
+    pub states: Vec<TwinState>,
 }
 
 impl Peaks {
@@ -262,6 +264,7 @@ impl Peaks {
             efforts: vec![[0.0; 6]; n],
             muscle_n: vec![0.0; n],
             progress,
+            states: Vec::new(),
         }
     }
 }
@@ -277,6 +280,9 @@ impl TwinObserver for Peaks {
             *p = p.max(e.abs());
         }
         self.muscle_n[k] = self.muscle_n[k].max(state.total_muscle_tension_n());
+        if state.step.is_multiple_of(10) {
+            self.states.push(state.clone());
+        }
     }
 
     fn on_progress(&mut self, done: usize, total: usize) {

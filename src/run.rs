@@ -17,6 +17,8 @@ pub struct RunArgs {
     pub scenario: Option<PathBuf>,
     /// Report path (default `<outputs.dir>/<scenario>.json`).
     pub report: Option<PathBuf>,
+    /// Recording path (default `<outputs.dir>/<scenario>.rrd`).
+    pub rrd: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
 }
@@ -29,6 +31,36 @@ fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String), Failure> {
 
 fn checks_json(report: &sim::CheckReport) -> serde_json::Value {
     json!({ "passed": report.passed(), "samples_checked": report.samples_checked, "violations": report.violations })
+}
+
+/// The rerun version the recordings are written with.
+pub const RERUN_VERSION: &str = "0.36.3";
+
+/// Write the recording through a temporary file and a rename.
+fn write_recording(
+    path: &Path,
+    name: &str,
+    prep: &pipeline::Prepared,
+    acq: &pipeline::Acquired,
+    est: &pipeline::Estimated,
+    plan: &sim::Plan,
+    states: &[sim::TwinState],
+) -> Result<(), Failure> {
+    let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
+    let result = (|| -> anyhow::Result<()> {
+        let rec = crate::recording::Recording::save(&tmp, name)?;
+        rec.log_static(prep, acq, est, plan)?;
+        for state in states {
+            rec.log_state(prep, state)?;
+        }
+        rec.finish()?;
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot move the recording to {}", path.display()))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(Failure::CheckFailed)
 }
 
 /// `robossis check SCENARIO`: every stage up to the checked plan.
@@ -150,6 +182,13 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             .collect::<serde_json::Map<_, _>>()
     );
     write(&report)?;
+    let rrd_path = args
+        .rrd
+        .clone()
+        .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.rrd")));
+    t.time("recording", || {
+        write_recording(&rrd_path, &name, &prep, &acq, &est, &plan, &peaks.states)
+    })?;
 
     // The summary table.
     let mut s = String::new();
@@ -226,6 +265,12 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         "  checks passed ({} samples); report: {}",
         checks.samples_checked,
         report_path.display()
+    );
+    let _ = writeln!(
+        s,
+        "  recording: {} (open it with the rerun viewer {RERUN_VERSION}: `pip install rerun-sdk=={RERUN_VERSION}`, then `rerun {}`)",
+        rrd_path.display(),
+        rrd_path.display()
     );
     let timing: Vec<String> = t.0.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect();
     let _ = writeln!(s, "  timings: {}", timing.join(", "));

@@ -29,6 +29,10 @@ fn run_writes_the_full_report() {
         String::from_utf8_lossy(&out.stderr)
     );
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert!(
+        std::fs::metadata(&rrd).unwrap().len() > 1_000_000,
+        "the recording is written"
+    );
     for key in [
         "scenario",
         "imaging",

@@ -1,0 +1,276 @@
+//! The rerun sink: a `.rrd` recording of a run on a `sim_time` timeline. A 3D scene in the base
+//! frame (rings, arms, both fragments, muscles coloured by tension, both C-arm views as cameras
+//! with their X-rays), the two X-rays with what was detected drawn on them, and time series of
+//! every actuator effort, joint reaction, muscle tension, alignment error and closure gap, with
+//! the plan's steps as a text log. Only this crate links rerun (DESIGN §3).
+
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::{Isometry3, Point3, Vector3};
+use rerun::{
+    ColorModel, Image, LineStrips3D, Pinhole, RecordingStream, RecordingStreamBuilder, Scalars,
+    TextLog, Transform3D,
+};
+use sim::{Plan, TwinState};
+
+use crate::pipeline::{Acquired, Estimated, Prepared};
+
+/// The timeline of the twin's simulated time.
+pub const TIMELINE: &str = "sim_time";
+
+fn p3(p: &Point3<f64>) -> [f32; 3] {
+    [p.x as f32, p.y as f32, p.z as f32]
+}
+
+fn v3(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// A polyline of a 270-degree ring arc of radius `r` (open towards +x) in the pose's frame.
+fn ring(pose: &Isometry3<f64>, r: f64) -> Vec<[f32; 3]> {
+    (0..=54)
+        .map(|k| {
+            let a = (45.0 + 5.0 * f64::from(k)).to_radians();
+            p3(&(pose * Point3::new(r * a.cos(), r * a.sin(), 0.0)))
+        })
+        .collect()
+}
+
+/// Tension (N, up to the muscle's maximum) as a colour: blue (slack) to red (at its maximum).
+fn tension_colour(t: f64, max: f64) -> [u8; 4] {
+    let f = (t / max.max(1.0)).clamp(0.0, 1.0).sqrt();
+    [
+        (40.0 + 215.0 * f) as u8,
+        (80.0 * (1.0 - f)) as u8,
+        (255.0 * (1.0 - f)) as u8,
+        255,
+    ]
+}
+
+/// An open recording.
+pub struct Recording {
+    rec: RecordingStream,
+}
+
+impl Recording {
+    /// Start a recording saved to `path`; `name` (the scenario) names the recording.
+    pub fn save(path: &Path, name: &str) -> anyhow::Result<Self> {
+        let rec = RecordingStreamBuilder::new("robossis")
+            .recording_name(name)
+            .save(path)
+            .with_context(|| format!("cannot open the recording {}", path.display()))?;
+        Ok(Self { rec })
+    }
+
+    /// What does not change: the fixed ring, the proximal fragment, the C-arm views and X-rays.
+    pub fn log_static(
+        &self,
+        prep: &Prepared,
+        acq: &Acquired,
+        est: &Estimated,
+        plan: &Plan,
+    ) -> anyhow::Result<()> {
+        let r = &self.rec;
+        let radius = prep.robot.characteristic_length_m;
+        r.log_static(
+            "world/robot/fixed_ring",
+            &LineStrips3D::new([ring(&Isometry3::identity(), radius)])
+                .with_radii([0.006f32])
+                .with_colors([[190, 190, 200, 255]]),
+        )?;
+        let a = &prep.anatomy;
+        let proximal = a.base_from_proximal;
+        r.log_static(
+            "world/bones/proximal",
+            &LineStrips3D::new([[
+                p3(&(proximal * Point3::new(0.0, 0.0, -a.proximal.length_m))),
+                p3(&(proximal * Point3::origin())),
+            ]])
+            .with_radii([a.femur.outer_radius_m as f32])
+            .with_colors([[235, 225, 200, 255]]),
+        )?;
+        for (k, ((image, geometry), detection)) in acq
+            .images
+            .iter()
+            .zip(&acq.geometries)
+            .zip(&est.detections)
+            .enumerate()
+        {
+            // The camera at the true source (base frame), looking along w with u right, v down.
+            let pose = &acq.true_poses[k];
+            let to_base = prep.base_from_marker;
+            let origin = to_base * pose.origin_in_marker;
+            let (u, v, w) = (
+                to_base.rotation * pose.u,
+                to_base.rotation * pose.v,
+                to_base.rotation * pose.w,
+            );
+            let entity = format!("world/carm/view{}", k + 1);
+            r.log_static(
+                entity.as_str(),
+                &Transform3D::from_translation(p3(&origin)).with_mat3x3([v3(&u), v3(&v), v3(&w)]),
+            )?;
+            let focal = (geometry.source_to_detector_mm / geometry.pixel_pitch_mm) as f32;
+            r.log_static(
+                entity.as_str(),
+                &Pinhole::from_focal_length_and_resolution(
+                    [focal, focal],
+                    [geometry.width_px as f32, geometry.height_px as f32],
+                )
+                .with_principal_point([
+                    geometry.principal_point_px[0] as f32,
+                    geometry.principal_point_px[1] as f32,
+                ])
+                .with_image_plane_distance(geometry.sid_m() as f32),
+            )?;
+            r.log_static(
+                format!("{entity}/xray").as_str(),
+                &Image::from_elements(
+                    image.as_raw(),
+                    [image.width(), image.height()],
+                    ColorModel::L,
+                ),
+            )?;
+            let overlay = imaging::overlay::overlay(image, detection);
+            r.log_static(
+                format!("xray/view{}", k + 1).as_str(),
+                &Image::from_rgb24(overlay.into_raw(), [image.width(), image.height()]),
+            )?;
+        }
+        for step in &plan.steps {
+            r.set_duration_secs(TIMELINE, step.start_s);
+            r.log(
+                "plan/step",
+                &TextLog::new(format!(
+                    "step {} ({:.1} to {:.1} s)",
+                    step.kind.name(),
+                    step.start_s,
+                    step.end_s
+                )),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// One recorded twin state.
+    pub fn log_state(&self, prep: &Prepared, s: &TwinState) -> anyhow::Result<()> {
+        let r = &self.rec;
+        r.set_duration_secs(TIMELINE, s.time_s);
+        let robot = &prep.robot;
+        r.log(
+            "world/robot/moving_ring",
+            &LineStrips3D::new([ring(&s.base_from_ring, robot.characteristic_length_m)])
+                .with_radii([0.006f32])
+                .with_colors([[160, 170, 220, 255]]),
+        )?;
+        let arms: Vec<[[f32; 3]; 2]> = robot
+            .arms
+            .iter()
+            .map(|arm| {
+                [
+                    p3(&arm.p_universal_in_base),
+                    p3(&(s.base_from_ring * arm.p_ball_in_ring)),
+                ]
+            })
+            .collect();
+        r.log(
+            "world/robot/arms",
+            &LineStrips3D::new(arms)
+                .with_radii([0.012f32])
+                .with_colors([[60, 100, 200, 255]]),
+        )?;
+        let a = &prep.anatomy;
+        let d = s.base_from_distal;
+        r.log(
+            "world/bones/distal",
+            &LineStrips3D::new([[
+                p3(&(d * Point3::origin())),
+                p3(&(d * Point3::new(0.0, 0.0, a.distal.length_m))),
+            ]])
+            .with_radii([a.femur.outer_radius_m as f32])
+            .with_colors([[235, 215, 180, 255]]),
+        )?;
+        let proximal = a.base_from_proximal;
+        let lines: Vec<[[f32; 3]; 2]> = a
+            .muscles
+            .muscles
+            .iter()
+            .map(|m| {
+                [
+                    p3(&(proximal * m.p_origin_in_proximal)),
+                    p3(&(d * m.p_insertion_in_distal)),
+                ]
+            })
+            .collect();
+        let colours: Vec<[u8; 4]> = a
+            .muscles
+            .muscles
+            .iter()
+            .zip(&s.muscle_tensions_n)
+            .map(|(m, t)| tension_colour(*t, m.max_force_n))
+            .collect();
+        r.log(
+            "world/muscles",
+            &LineStrips3D::new(lines)
+                .with_radii([0.003f32])
+                .with_colors(colours),
+        )?;
+        for (k, joint) in robot.actuators().iter().enumerate() {
+            r.log(
+                format!("plots/actuators/{}", joint.name).as_str(),
+                &Scalars::new([s.actuator_efforts[k]]),
+            )?;
+        }
+        for (i, arm) in robot.arms.iter().enumerate() {
+            r.log(
+                format!("plots/reactions/{}_ball_n", arm.ball.name).as_str(),
+                &Scalars::new([s.ball_forces_n[i].norm()]),
+            )?;
+            r.log(
+                format!("plots/reactions/{}_universal_n", arm.swing.name).as_str(),
+                &Scalars::new([s.universal_forces_n[i].norm()]),
+            )?;
+        }
+        for (m, t) in a.muscles.muscles.iter().zip(&s.muscle_tensions_n) {
+            r.log(
+                format!("plots/muscles/{}", m.name).as_str(),
+                &Scalars::new([*t]),
+            )?;
+        }
+        r.log(
+            "plots/muscles/total",
+            &Scalars::new([s.total_muscle_tension_n()]),
+        )?;
+        let e = &s.alignment;
+        r.log(
+            "plots/alignment/translation_mm",
+            &Scalars::new([e.translation_m * 1e3]),
+        )?;
+        r.log(
+            "plots/alignment/angulation_deg",
+            &Scalars::new([e.angulation_rad.to_degrees()]),
+        )?;
+        r.log(
+            "plots/alignment/rotation_deg",
+            &Scalars::new([e.rotation_rad.to_degrees()]),
+        )?;
+        r.log(
+            "plots/alignment/length_mm",
+            &Scalars::new([e.length_m * 1e3]),
+        )?;
+        r.log(
+            "plots/loop_residual_mm",
+            &Scalars::new([s.loop_residual_m * 1e3]),
+        )?;
+        Ok(())
+    }
+
+    /// Flush everything to the file.
+    pub fn finish(self) -> anyhow::Result<()> {
+        self.rec
+            .flush_blocking()
+            .context("cannot flush the recording")?;
+        Ok(())
+    }
+}

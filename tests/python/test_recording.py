@@ -1,0 +1,64 @@
+"""A recording of the default scenario, read back with the rerun SDK of the same version: the
+3D scene, the cameras and X-rays, and every time series are there, with the expected counts."""
+import json
+import re
+import subprocess
+
+import pytest
+import rerun.experimental as rx
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory, robossis_bin):
+    out = tmp_path_factory.mktemp("run")
+    rrd, report = out / "default.rrd", out / "default.json"
+    subprocess.run(
+        [str(robossis_bin), "run", "--quiet", "--rrd", str(rrd), "--report", str(report)],
+        check=True,
+        capture_output=True,
+    )
+    return rx.RrdReader(str(rrd)).store(), json.loads(report.read_text())
+
+
+def rows(summary):
+    """Entity path -> (rows, static) from the store's summary (one line per chunk, summed)."""
+    out = {}
+    for line in summary.splitlines():
+        m = re.match(r"(\S+) rows=(\d+) static=(True|False)", line)
+        if m:
+            n, static = out.get(m.group(1), (0, True))
+            out[m.group(1)] = (n + int(m.group(2)), static and m.group(3) == "True")
+    return out
+
+
+def test_scene_cameras_and_series_are_recorded(recording):
+    store, report = recording
+    paths = set(store.schema().entity_paths())
+    expected = {
+        "/world/robot/fixed_ring", "/world/robot/moving_ring", "/world/robot/arms",
+        "/world/bones/proximal", "/world/bones/distal", "/world/muscles",
+        "/world/carm/view1", "/world/carm/view2", "/world/carm/view1/xray", "/world/carm/view2/xray",
+        "/xray/view1", "/xray/view2", "/plan/step",
+        "/plots/muscles/total", "/plots/loop_residual_mm",
+        "/plots/alignment/translation_mm", "/plots/alignment/angulation_deg",
+        "/plots/alignment/rotation_deg", "/plots/alignment/length_mm",
+    }
+    for arm in (1, 2, 3):
+        expected |= {f"/plots/actuators/arm{arm}_swing", f"/plots/actuators/arm{arm}_extend"}
+    assert expected <= paths, sorted(expected - paths)
+    muscles = [p for p in paths if p.startswith("/plots/muscles/") and p != "/plots/muscles/total"]
+    assert len(muscles) == 10
+
+
+def test_counts_match_the_run(recording):
+    store, report = recording
+    counts = rows(store.summary())
+    duration = report["steps"][-1]["end_s"]
+    # Every tenth 2 ms step (20 ms), from t = 0 to the end of the hold.
+    expected = int(round(duration / 0.02)) + 1
+    for path in ("/plots/actuators/arm1_extend", "/plots/muscles/total", "/world/bones/distal", "/plots/alignment/translation_mm"):
+        n, static = counts[path]
+        assert not static and abs(n - expected) <= 2, (path, n, expected)
+    assert counts["/plan/step"][0] == 5
+    for path in ("/world/carm/view1/xray", "/xray/view2", "/world/bones/proximal"):
+        assert counts[path][1], f"{path} should be static"

@@ -17,14 +17,17 @@ fn scenario(name: &str) -> std::path::PathBuf {
 fn run_writes_the_full_report() {
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("default.json");
+    let rrd = dir.path().join("default.rrd");
     let out = robossis()
         .args(["run", "--quiet", "--report"])
         .arg(&report)
+        .arg("--rrd")
+        .arg(&rrd)
         .output()
         .unwrap();
-    // 0 inside the tolerance, 1 beyond it: either way the run completes and reports.
+    // The default scenario lands inside its tolerance (1 mm, 1 deg, 2 deg): exit 0.
     assert!(
-        matches!(out.status.code(), Some(0 | 1)),
+        out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -72,10 +75,11 @@ fn run_writes_the_full_report() {
     assert!(e["rotation_deg"].as_f64().unwrap().abs() < 2.0, "{e}");
     // Every default was filled in.
     assert_eq!(r["scenario"]["simulation"]["substeps"], 20);
-    let summary =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let summary = String::from_utf8_lossy(&out.stdout);
     assert!(
-        summary.contains("final error") && summary.contains("distract"),
+        summary.contains("final error")
+            && summary.contains("distract")
+            && summary.contains("recording:"),
         "{summary}"
     );
 }

@@ -63,6 +63,60 @@ impl Recording {
         Ok(Self { rec })
     }
 
+    /// The default layout: the 3D scene beside the two X-rays, with the plots below.
+    pub fn send_layout(&self) -> anyhow::Result<()> {
+        use rerun::blueprint::{
+            Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
+            TextLogView, TimeSeriesView, Vertical,
+        };
+        let series =
+            |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin).into();
+        let layout = Vertical::new([
+            Horizontal::new([
+                Spatial3DView::new("robot, bones and muscles")
+                    .with_origin("world")
+                    .into(),
+                Vertical::new([
+                    Spatial2DView::new("view 1")
+                        .with_origin("xray/view1")
+                        .into(),
+                    Spatial2DView::new("view 2")
+                        .with_origin("xray/view2")
+                        .into(),
+                ])
+                .into(),
+            ])
+            .with_column_shares([2.0, 1.0])
+            .into(),
+            Horizontal::new([
+                Tabs::new([
+                    series("actuators", "plots/actuators"),
+                    series("muscles", "plots/muscles"),
+                    series("joint reactions", "plots/reactions"),
+                ])
+                .into(),
+                Tabs::new([
+                    series("alignment error", "plots/alignment"),
+                    series("closure gap", "plots/loop_residual_mm"),
+                    TextLogView::new("plan steps").with_origin("plan").into(),
+                ])
+                .into(),
+            ])
+            .into(),
+        ])
+        .with_row_shares([3.0, 2.0]);
+        Blueprint::new(layout)
+            .send(
+                &self.rec,
+                BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .context("cannot send the layout")?;
+        Ok(())
+    }
+
     /// What does not change: the fixed ring, the proximal fragment, the C-arm views and X-rays.
     pub fn log_static(
         &self,

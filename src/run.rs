@@ -49,6 +49,7 @@ fn write_recording(
     let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
     let result = (|| -> anyhow::Result<()> {
         let rec = crate::recording::Recording::save(&tmp, name)?;
+        rec.send_layout()?;
         rec.log_static(prep, acq, est, plan)?;
         for state in states {
             rec.log_state(prep, state)?;

@@ -17,7 +17,9 @@ def recording(tmp_path_factory, robossis_bin):
         check=True,
         capture_output=True,
     )
-    return rx.RrdReader(str(rrd)).store(), json.loads(report.read_text())
+    reader = rx.RrdReader(str(rrd))
+    assert len(list(reader.blueprints())) == 1, "the default layout travels with the recording"
+    return reader.store(), json.loads(report.read_text())
 
 
 def rows(summary):

@@ -22,6 +22,15 @@ fn render(dir: &Path) {
     );
 }
 
+/// A JSON array of numbers.
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 fn json_of(out: &std::process::Output) -> serde_json::Value {
     assert!(
         out.status.success(),
@@ -73,32 +82,12 @@ fn render_detect_locate_on_the_default_scenario() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("view1.json")).unwrap())
             .unwrap();
     for fragment in ["proximal", "distal"] {
-        let p: Vec<f64> = loc[fragment]["point_mm"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let t: Vec<f64> = truth["truth"][fragment]["point_mm"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let p = numbers(&loc[fragment]["point_mm"]);
+        let t = numbers(&truth["truth"][fragment]["point_mm"]);
         let err = ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt();
         assert!(err < 3.0, "{fragment} end {err} mm off");
-        let d: Vec<f64> = loc[fragment]["direction"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let td: Vec<f64> = truth["truth"][fragment]["direction"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let d = numbers(&loc[fragment]["direction"]);
+        let td = numbers(&truth["truth"][fragment]["direction"]);
         let cos = d[0] * td[0] + d[1] * td[1] + d[2] * td[2];
         assert!(cos.acos().to_degrees() < 1.0, "{fragment} direction off");
     }

@@ -171,12 +171,6 @@ pub struct Estimated {
     pub marker_from_distal: Isometry3<f64>,
 }
 
-/// The twist of a rotation about z (swing-twist), rad.
-fn twist(r: &UnitQuaternion<f64>) -> f64 {
-    let q = r.quaternion();
-    2.0 * q.k.atan2(q.w)
-}
-
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
 /// says.
 pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
@@ -205,8 +199,9 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
         // to the proximal estimate.
         let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
         let estimated = marker_from_proximal.inverse() * marker_from_distal;
-        let wanted = twist(&truth.rotation) + prep.scenario.plan.rotation_error_deg.to_radians();
-        let have = twist(&estimated.rotation);
+        let wanted = sim::outcome::twist_about(&truth.rotation, &Vector3::z())
+            + prep.scenario.plan.rotation_error_deg.to_radians();
+        let have = sim::outcome::twist_about(&estimated.rotation, &Vector3::z());
         marker_from_distal.rotation *=
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
     }

@@ -3,6 +3,14 @@
 use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
 
+/// The angle of a rotation about a unit axis (the twist of its swing-twist split), rad, in
+/// (-pi, pi].
+pub fn twist_about(rotation: &nalgebra::UnitQuaternion<f64>, axis: &Vector3<f64>) -> f64 {
+    let q = rotation.quaternion();
+    let angle = 2.0 * q.imag().dot(axis).atan2(q.w);
+    (angle + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// How far the fragments are from anatomical alignment (DESIGN §9), from the distal fragment's
 /// pose in the proximal fragment's frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -26,10 +34,7 @@ impl AlignmentError {
         let axis = r * Vector3::z();
         // Swing-twist decomposition about z: the twist is the rotation left once the axis is
         // swung back onto z.
-        let q = r.quaternion();
-        let twist = 2.0 * q.k.atan2(q.w);
-        let rotation_rad =
-            (twist + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let rotation_rad = twist_about(&r, &Vector3::z());
         Self {
             translation_m: p.x.hypot(p.y),
             angulation_rad: axis.z.clamp(-1.0, 1.0).acos(),

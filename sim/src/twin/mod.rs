@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::anatomy::Anatomy;
 use crate::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
 use crate::muscles::MuscleState;
-use crate::outcome::AlignmentError;
+use crate::outcome::{AlignmentError, twist_about};
 use crate::trajectory::ActuatorTrajectory;
 use build::Built;
 pub use state::{RunSummary, TwinError, TwinObserver, TwinState};
@@ -234,12 +234,6 @@ fn apply_wrench(
         vec_to_glam(&(moment_about_origin - lever.cross(force))),
         false,
     );
-}
-
-/// Angle of a rotation about a unit axis (swing-twist), rad.
-fn twist_about(q: &nalgebra::UnitQuaternion<f64>, axis: &Vector3<f64>) -> f64 {
-    let c = q.quaternion();
-    2.0 * c.imag().dot(axis).atan2(c.w)
 }
 
 impl Twin {

@@ -52,10 +52,49 @@ enum Command {
         #[command(subcommand)]
         command: RobotCommand,
     },
+    /// Force-budget sweep: many scenarios from one base, quasi-static and/or dynamic, in
+    /// parallel; writes DIR/cases.csv, summary.json, sweep.json and plots (PNG, SVG).
+    ///
+    /// Failed cases are rows with their reason; the exit code is 0 once the sweep has run.
+    #[command(args_conflicts_with_subcommands = true)]
+    Sweep {
+        #[command(subcommand)]
+        command: Option<SweepCommand>,
+        /// The sweep file (TOML; see scenarios/sweep_*.toml).
+        sweep: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Run one slice: the cases with number % N == K - 1 (1 <= K <= N), for job arrays.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Load and check the sweep file, print its cases, run nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// C-arm images: render synthetic views, detect the coin and shafts, locate the axes.
     Xray {
         #[command(subcommand)]
         command: XrayCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum SweepCommand {
+    /// Join the output folders of a sweep's shards into one (table, summary, plots).
+    Merge {
+        /// The shards' output folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Output folder of the merged sweep.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
     },
 }
 
@@ -196,6 +235,44 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             command: RobotCommand::Info { urdf, json },
         }) => robot_info(urdf, json),
         Some(Command::Xray { command }) => xray(command),
+        Some(Command::Sweep {
+            command: Some(SweepCommand::Merge { shards, out }),
+            ..
+        }) => print(&(crate::sweep::merge(&shards, &out)? + "\n")),
+        Some(Command::Sweep {
+            command: None,
+            sweep,
+            out,
+            shard,
+            threads,
+            quiet,
+            dry_run,
+        }) => {
+            if dry_run {
+                let path = sweep.ok_or_else(|| {
+                    Failure::BadInput(anyhow::anyhow!(
+                        "robossis sweep --dry-run needs a sweep file"
+                    ))
+                })?;
+                return print(&(crate::sweep::dry_run(&path)? + "\n"));
+            }
+            let missing = |what: &str| {
+                Failure::BadInput(anyhow::anyhow!(
+                    "robossis sweep needs {what}: robossis sweep SWEEP.toml --out DIR"
+                ))
+            };
+            let args = crate::sweep::SweepArgs {
+                sweep: sweep.ok_or_else(|| missing("a sweep file"))?,
+                out: out.ok_or_else(|| missing("--out DIR"))?,
+                shard: shard
+                    .map(|s| crate::sweep::spec::parse_shard(&s))
+                    .transpose()
+                    .map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?,
+                threads,
+                progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            print(&(crate::sweep::run(&args)? + "\n"))
+        }
     }
 }
 

@@ -6,6 +6,7 @@ mod recording;
 mod robot_info;
 mod run;
 mod scenario_file;
+mod sweep;
 mod xray;
 
 use std::process::ExitCode;

@@ -14,7 +14,7 @@ use serde_json::json;
 use sim::scenario::Scenario;
 use sim::{
     ActuatorTrajectory, AlignmentError, Anatomy, CheckOptions, CheckReport, CheckWorkspace,
-    PinCompliance, Plan, PlanInput, PlanOptions, TwinModel, TwinObserver, TwinOptions, TwinState,
+    PinCompliance, Plan, PlanInput, PlanOptions, TwinObserver, TwinOptions, TwinState,
 };
 
 use crate::cli::Failure;
@@ -113,6 +113,15 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         twin_options,
         method,
     })
+}
+
+/// The true fragment poses in the marker frame (what a perfect imaging stage would give).
+pub fn true_poses(prep: &Prepared) -> (Isometry3<f64>, Isometry3<f64>) {
+    let marker_from_proximal = prep.base_from_marker.inverse() * prep.anatomy.base_from_proximal;
+    (
+        marker_from_proximal,
+        marker_from_proximal * prep.anatomy.proximal_from_distal_start,
+    )
 }
 
 /// Stage 2's output: the two radiographs and what is true about them.
@@ -294,19 +303,16 @@ pub fn simulate(
     plan: &Plan,
     progress: bool,
 ) -> Result<(AlignmentError, Peaks), Failure> {
-    let model = Arc::new(
-        TwinModel::new(
-            prep.robot.clone(),
-            prep.anatomy.clone(),
-            &prep.robot.base_from_ring_home,
-            TwinOptions {
-                record_every: 1,
-                ..prep.twin_options
-            },
-        )
-        .map_err(bad)?,
-    );
-    let mut twin = sim::Twin::new(model, &prep.robot.base_from_ring_home).map_err(bad)?;
+    let mut twin = sim::Twin::start(
+        prep.robot.clone(),
+        prep.anatomy.clone(),
+        &prep.robot.base_from_ring_home,
+        TwinOptions {
+            record_every: 1,
+            ..prep.twin_options
+        },
+    )
+    .map_err(bad)?;
     let trajectory =
         ActuatorTrajectory::from_plan(plan).map_err(|e| Failure::CheckFailed(e.into()))?;
     let bar = progress.then(|| {
@@ -363,19 +369,32 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
         .zip(&prep.scenario.carm.view_angles_deg)
         .map(|(d, truth)| json!({ "theta_deg": d.marker.theta_deg, "theta_paper_deg": d.marker.theta_paper_deg, "theta_true_deg": truth }))
         .collect();
-    let axis_error = |axis: &imaging::ShaftAxis, truth: &Isometry3<f64>| {
-        json!({
-            "direction_deg": axis.direction.angle(&(truth.rotation * Vector3::z())).to_degrees(),
-            "point_mm": (axis.point_in_marker.coords - truth.translation.vector).norm() * 1e3,
-        })
-    };
+    let [proximal, distal] =
+        axis_errors(acq, est).map(|(deg, mm)| json!({ "direction_deg": deg, "point_mm": mm }));
     json!({
         "method": est.triangulation.method,
         "views": views,
-        "proximal_axis_error": axis_error(&est.triangulation.proximal, &acq.marker_from_proximal),
-        "distal_axis_error": axis_error(&est.triangulation.distal, &acq.marker_from_distal),
+        "proximal_axis_error": proximal,
+        "distal_axis_error": distal,
         "rotation_from": prep.scenario.plan.rotation_from,
     })
+}
+
+/// Each estimated shaft axis against the truth: (direction error deg, point distance from the
+/// true fracture end mm), proximal then distal.
+pub fn axis_errors(acq: &Acquired, est: &Estimated) -> [(f64, f64); 2] {
+    let error = |axis: &imaging::ShaftAxis, truth: &Isometry3<f64>| {
+        (
+            axis.direction
+                .angle(&(truth.rotation * Vector3::z()))
+                .to_degrees(),
+            (axis.point_in_marker.coords - truth.translation.vector).norm() * 1e3,
+        )
+    };
+    [
+        error(&est.triangulation.proximal, &acq.marker_from_proximal),
+        error(&est.triangulation.distal, &acq.marker_from_distal),
+    ]
 }
 
 /// Timings of the stages, s.

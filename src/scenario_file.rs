@@ -37,7 +37,13 @@ fn suggestion(message: &str) -> Option<String> {
 
 /// Parse scenario text; `origin` names it in errors.
 pub fn parse(text: &str, origin: &str) -> anyhow::Result<Scenario> {
-    toml::from_str::<Scenario>(text).map_err(|e| {
+    parse_toml(text, origin)
+}
+
+/// Parse any TOML file of this tool (scenario or sweep); errors give `origin:line:column`, the
+/// problem and, for an unknown field, the closest known one.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> anyhow::Result<T> {
+    toml::from_str::<T>(text).map_err(|e| {
         let (line, column) = e
             .span()
             .map(|span| {

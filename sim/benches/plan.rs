@@ -1,14 +1,16 @@
 //! Criterion bench: planning plus pre-flight checks for the default (typical) fracture at a
-//! 100 Hz sample rate, and the two halves separately.
+//! 100 Hz sample rate, and the two halves separately; and the quasi-static force budget (IK,
+//! muscles, statics per sample) of the same plan, reported as poses per second.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Isometry3;
 use robot_model::RobotModel;
 use sim::{
-    Anatomy, AnatomySpec, CheckOptions, CheckWorkspace, Plan, PlanInput, PlanOptions, check_plan,
+    Anatomy, AnatomySpec, BudgetWorkspace, CheckOptions, CheckWorkspace, Plan, PlanInput,
+    PlanOptions, check_plan, quasi_static_budget,
 };
 
 fn planning(c: &mut Criterion) {
@@ -43,6 +45,29 @@ fn planning(c: &mut Criterion) {
             check_plan(&model, &anatomy, &plan, &checks, &mut workspace)
         })
     });
+    group.finish();
+
+    let mut group = c.benchmark_group("quasi_static_budget");
+    group.sample_size(50);
+    let mut budget_workspace = BudgetWorkspace::default();
+    for rate_hz in [100.0, 10.0] {
+        let plan = Plan::new(
+            &model,
+            &input,
+            &PlanOptions {
+                sample_rate_hz: rate_hz,
+                ..options
+            },
+        )
+        .unwrap();
+        group.throughput(Throughput::Elements(plan.samples.len() as u64));
+        group.bench_function(format!("default_plan_{rate_hz}hz"), |b| {
+            b.iter(|| {
+                quasi_static_budget(&model, &anatomy, black_box(&plan), &mut budget_workspace)
+                    .unwrap()
+            })
+        });
+    }
     group.finish();
 }
 

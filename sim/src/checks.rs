@@ -128,14 +128,34 @@ pub fn ring_load(
     sample: &Sample,
     muscles: &mut MuscleState,
 ) -> Vector6<f64> {
-    anatomy.muscles.evaluate(
+    ring_load_at(
+        model,
+        anatomy,
+        base_from_proximal,
         &sample.proximal_from_distal,
         Some(sample.twist_in_proximal),
+        &sample.base_from_ring,
         muscles,
-    );
+    )
+}
+
+/// [`ring_load`] for any pose: the distal fragment at `proximal_from_distal` moving with
+/// `twist` (m/s, rad/s, proximal frame; `None` at rest), the ring at `base_from_ring`.
+pub fn ring_load_at(
+    model: &RobotModel,
+    anatomy: &Anatomy,
+    base_from_proximal: &Isometry3<f64>,
+    proximal_from_distal: &Isometry3<f64>,
+    twist: Option<(Vector3<f64>, Vector3<f64>)>,
+    base_from_ring: &Isometry3<f64>,
+    muscles: &mut MuscleState,
+) -> Vector6<f64> {
+    anatomy
+        .muscles
+        .evaluate(proximal_from_distal, twist, muscles);
     let rotation = base_from_proximal.rotation;
-    let base_from_distal = base_from_proximal * sample.proximal_from_distal;
-    let p_ring = sample.base_from_ring.translation.vector;
+    let base_from_distal = base_from_proximal * proximal_from_distal;
+    let p_ring = base_from_ring.translation.vector;
     let p_distal = base_from_distal.translation.vector;
     let force_muscles = rotation * muscles.force_on_distal_n;
     let mut force = force_muscles;
@@ -144,7 +164,7 @@ pub fn ring_load(
     let g = anatomy.gravity_in_base;
     let p_distal_com = base_from_distal * anatomy.distal.p_com_in_fragment;
     let ring = &model.moving_ring_inertial;
-    let p_ring_com = sample.base_from_ring * ring.p_com_in_link;
+    let p_ring_com = base_from_ring * ring.p_com_in_link;
     for (mass, com) in [
         (anatomy.distal.mass_kg, p_distal_com),
         (ring.mass_kg, p_ring_com),
@@ -280,7 +300,7 @@ pub fn check_plan(
         let depth = anatomy.penetration_m(&sample.proximal_from_distal, reach);
         if depth > allowed {
             found.push((CheckKind::Interpenetration, "proximal and distal fragments".into(), depth, allowed, "m", format!(
-                "the proximal and distal fragments interpenetrate by {:.2} mm (at most {:.2} mm)",
+                "the proximal and distal fragments interpenetrate by {:.3} mm (at most {:.3} mm)",
                 depth * 1e3,
                 allowed * 1e3
             )));

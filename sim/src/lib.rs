@@ -6,6 +6,7 @@
 //! the fracture end and z along the shaft pointing distally (DESIGN §4).
 
 pub mod anatomy;
+pub mod budget;
 pub mod checks;
 mod convert;
 pub mod error;
@@ -19,6 +20,7 @@ pub mod trajectory;
 pub mod twin;
 
 pub use anatomy::{Anatomy, AnatomySpec, FemurGeometry, Fragment, PinSpec};
+pub use budget::{BudgetError, BudgetWorkspace, QuasiStaticBudget, quasi_static_budget};
 pub use checks::{CheckKind, CheckOptions, CheckReport, CheckWorkspace, Violation, check_plan};
 pub use error::{AnatomyError, PlanError};
 pub use fracture::Fracture;

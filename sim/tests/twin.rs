@@ -39,8 +39,7 @@ fn twin_at(
     at: &Isometry3<f64>,
     options: TwinOptions,
 ) -> Twin {
-    let model = Arc::new(TwinModel::new(robot.clone(), anatomy, at, options).unwrap());
-    Twin::new(model, at).unwrap()
+    Twin::start(robot.clone(), anatomy, at, options).unwrap()
 }
 
 /// Held still under a constant wrench, the servo efforts match the statics: within 1 % of each

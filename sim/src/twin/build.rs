@@ -99,8 +99,10 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
     let options = &model.options;
     let mut world = PhysicsWorld::new();
     world.gravity = crate::convert::vec_to_glam(&model.anatomy.gravity_in_base);
-    world.integration_parameters.dt = options.dt_s;
-    world.integration_parameters.num_solver_iterations = options.substeps;
+    // One rapier step per substep: the twin steps the world `substeps` times per control step
+    // and updates the servo targets in between (see `Twin::step`).
+    world.integration_parameters.dt = options.dt_s / options.substeps.max(1) as f64;
+    world.integration_parameters.num_solver_iterations = 1;
     world.integration_parameters.num_internal_pgs_iterations = options.pgs_iterations;
     let fixed_ring = world.bodies.insert(RigidBodyBuilder::fixed());
     let dynamic = |pose: &Isometry3<f64>, props: MassProperties| {

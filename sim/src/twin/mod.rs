@@ -55,6 +55,9 @@ pub struct TwinOptions {
     pub pin_compliance: Option<PinCompliance>,
     /// Pass every n-th step to the observer.
     pub record_every: usize,
+    /// Before t = 0 the twin holds the start pose this long, s, so that the servos have taken
+    /// up the arms' own weight and the run starts at rest in equilibrium (0 = no settling).
+    pub settle_s: f64,
 }
 
 impl Default for TwinOptions {
@@ -77,6 +80,7 @@ impl Default for TwinOptions {
             saturation_limit_s: 0.5,
             pin_compliance: None,
             record_every: 10,
+            settle_s: 0.5,
         }
     }
 }
@@ -203,6 +207,29 @@ impl TwinModel {
     }
 }
 
+/// Actuator efforts (N·m, N) and the ball and universal-joint reactions (N, base frame) of one
+/// substep, or their mean over a step.
+#[derive(Debug, Clone, Copy, Default)]
+struct JointForces {
+    efforts: [f64; ACTUATOR_COUNT],
+    balls: [Vector3<f64>; ARM_COUNT],
+    universals: [Vector3<f64>; ARM_COUNT],
+}
+
+impl JointForces {
+    fn accumulate(&mut self, other: &Self, weight: f64) {
+        for (a, b) in self.efforts.iter_mut().zip(other.efforts) {
+            *a += weight * b;
+        }
+        for (a, b) in self.balls.iter_mut().zip(other.balls) {
+            *a += weight * b;
+        }
+        for (a, b) in self.universals.iter_mut().zip(other.universals) {
+            *a += weight * b;
+        }
+    }
+}
+
 /// A running twin: its rapier world, servo integrators and state.
 pub struct Twin {
     model: Arc<TwinModel>,
@@ -237,6 +264,18 @@ fn apply_wrench(
 }
 
 impl Twin {
+    /// Compile a model for `robot` holding `anatomy` and build the twin on it, the moving ring
+    /// at `base_from_ring_start`: [`TwinModel::new`] then [`Twin::new`].
+    pub fn start(
+        robot: Arc<RobotModel>,
+        anatomy: Arc<Anatomy>,
+        base_from_ring_start: &Isometry3<f64>,
+        options: TwinOptions,
+    ) -> Result<Self, TwinError> {
+        let model = TwinModel::new(robot, anatomy, base_from_ring_start, options)?;
+        Self::new(Arc::new(model), base_from_ring_start)
+    }
+
     /// Build the world with the moving ring at `base_from_ring_start`, at rest.
     pub fn new(
         model: Arc<TwinModel>,
@@ -247,16 +286,54 @@ impl Twin {
             .inverse_kinematics(base_from_ring_start)
             .map_err(|source| TwinError::Start { source })?;
         let built = build::build(&model, &ik);
+        // Start in static equilibrium: the servos already hold the start pose against the
+        // muscles and gravity (as when the frame is locked onto the leg), instead of taking the
+        // whole load as a step at t = 0. The arms' own weight is left to the servos.
+        let anatomy = &model.anatomy;
+        let mut muscles = MuscleState::default();
+        let load = crate::checks::ring_load_at(
+            &model.robot,
+            anatomy,
+            &anatomy.base_from_proximal,
+            &(anatomy.base_from_proximal.inverse() * base_from_ring_start * model.ring_from_distal),
+            None,
+            base_from_ring_start,
+            &mut muscles,
+        );
+        let mut integral = [0.0; ACTUATOR_COUNT];
+        if let Ok(statics) = model.robot.statics(&ik, &load) {
+            for (k, (i, effort)) in integral
+                .iter_mut()
+                .zip(statics.actuator_efforts)
+                .enumerate()
+            {
+                let kind = if k % 2 == 0 {
+                    JointKind::Revolute
+                } else {
+                    JointKind::Prismatic
+                };
+                *i = effort / model.servo_gains(kind).0;
+            }
+        }
         let mut twin = Self {
             state: TwinState::empty(&model),
             built,
             model,
-            integral: [0.0; ACTUATOR_COUNT],
+            integral,
             saturated_s: [0.0; ACTUATOR_COUNT],
             muscles: MuscleState::default(),
             extra_load: None,
         };
+        let hold = ik.joints.actuated();
+        twin.state.setpoints = hold;
         twin.measure();
+        let settle_steps = (twin.model.options.settle_s / twin.model.options.dt_s).round() as usize;
+        for _ in 0..settle_steps {
+            twin.step(&hold, &[0.0; ACTUATOR_COUNT])?;
+        }
+        twin.state.step = 0;
+        twin.state.time_s = 0.0;
+        twin.saturated_s = [0.0; ACTUATOR_COUNT];
         Ok(twin)
     }
 
@@ -284,10 +361,45 @@ impl Twin {
             .map_or_else(Isometry3::identity, |b| pose_from_glam(b.position()))
     }
 
+    /// Actuator efforts and joint reactions from the last substep's impulses.
+    fn joint_forces(&self) -> JointForces {
+        let dt_sub = self.built.world.integration_parameters.dt;
+        let mut out = JointForces::default();
+        let joints = &self.built.world.impulse_joints;
+        for (i, arm) in self.model.robot.arms.iter().enumerate() {
+            let handles = self.built.arms[i];
+            let rod = self.body_pose(handles.bodies[2]);
+            for (slot, (handle, axis)) in [(handles.joints[0], 3usize), (handles.joints[2], 0usize)]
+                .into_iter()
+                .enumerate()
+            {
+                if let Some(j) = joints.get(handle) {
+                    // The motor impulse acts on body 1 (the parent); the actuator effort on the
+                    // child is its opposite.
+                    out.efforts[2 * i + slot] = -j.data.motors[axis].impulse / dt_sub;
+                }
+            }
+            if let Some(j) = joints.get(handles.joints[3]) {
+                // Ball impulses are along frame 1 (the rod's ball frame); the constraint pushes
+                // body 2 (the ring) with minus this.
+                let frame = rod.rotation * arm.ball.rod_from_ball.rotation;
+                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
+                out.balls[i] = -(frame * impulse) / dt_sub;
+            }
+            if let Some(j) = joints.get(handles.joints[0]) {
+                let frame =
+                    arm.swing.parent_from_joint.rotation * build::axis_frame(&arm.swing.axis);
+                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
+                out.universals[i] = -(frame * impulse) / dt_sub;
+            }
+        }
+        out
+    }
+
     /// Read joint values, forces, muscles, closure residual and alignment from the world.
     fn measure(&mut self) {
         let robot = &self.model.robot;
-        let dt_sub = self.model.options.dt_s / self.model.options.substeps as f64;
+        let forces = self.joint_forces();
         let ring_pose = self.body_pose(self.built.ring);
         let fragment_pose = match self.built.pins {
             None => ring_pose * self.model.ring_from_distal,
@@ -295,6 +407,9 @@ impl Twin {
         };
         let state = &mut self.state;
         state.base_from_ring = ring_pose;
+        state.actuator_efforts = forces.efforts;
+        state.ball_forces_n = forces.balls;
+        state.universal_forces_n = forces.universals;
         state.loop_residual_m = 0.0;
         for (i, arm) in robot.arms.iter().enumerate() {
             let handles = self.built.arms[i];
@@ -321,30 +436,6 @@ impl Twin {
                 .dot(&(ring_side.rotation * Vector3::z()))
                 .clamp(-1.0, 1.0)
                 .acos();
-            let joints = &self.built.world.impulse_joints;
-            for (slot, (handle, axis)) in [(handles.joints[0], 3usize), (handles.joints[2], 0usize)]
-                .into_iter()
-                .enumerate()
-            {
-                if let Some(j) = joints.get(handle) {
-                    // The motor impulse acts on body 1 (the parent); the actuator effort on the
-                    // child is its opposite.
-                    state.actuator_efforts[2 * i + slot] = -j.data.motors[axis].impulse / dt_sub;
-                }
-            }
-            if let Some(j) = joints.get(handles.joints[3]) {
-                // Ball impulses are along frame 1 (the rod's ball frame); the constraint pushes
-                // body 2 (the ring) with minus this.
-                let frame = poses[2].rotation * arm.ball.rod_from_ball.rotation;
-                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
-                state.ball_forces_n[i] = -(frame * impulse) / dt_sub;
-            }
-            if let Some(j) = joints.get(handles.joints[0]) {
-                let frame =
-                    arm.swing.parent_from_joint.rotation * build::axis_frame(&arm.swing.axis);
-                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
-                state.universal_forces_n[i] = -(frame * impulse) / dt_sub;
-            }
         }
         let anatomy = &self.model.anatomy;
         let proximal_from_distal = anatomy.base_from_proximal.inverse() * fragment_pose;
@@ -379,24 +470,12 @@ impl Twin {
     ) -> Result<&TwinState, TwinError> {
         let options = self.model.options;
         let dt = options.dt_s;
-        // Servo targets.
+        // Servo integrators (once per step) and gains.
+        let mut targets = [(0.0, 0.0, 0.0); ACTUATOR_COUNT];
         for i in 0..ARM_COUNT {
-            for (slot, (joint, axis, measured)) in [
-                (
-                    self.built.arms[i].joints[0],
-                    rapier3d_f64::prelude::JointAxis::AngX,
-                    self.state.joint_values[i][0],
-                ),
-                (
-                    self.built.arms[i].joints[2],
-                    rapier3d_f64::prelude::JointAxis::LinX,
-                    self.state.joint_values[i][2],
-                ),
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            for slot in 0..2 {
                 let k = 2 * i + slot;
+                let measured = self.state.joint_values[i][2 * slot];
                 self.integral[k] += options.integral_rate_per_s * (setpoints[k] - measured) * dt;
                 let kind = if slot == 0 {
                     JointKind::Revolute
@@ -404,15 +483,7 @@ impl Twin {
                     JointKind::Prismatic
                 };
                 let (stiffness, damping) = self.model.servo_gains(kind);
-                if let Some(j) = self.built.world.impulse_joints.get_mut(joint, false) {
-                    j.data.set_motor(
-                        axis,
-                        setpoints[k] + self.integral[k],
-                        rates[k],
-                        stiffness,
-                        damping,
-                    );
-                }
+                targets[k] = (self.integral[k], stiffness, damping);
             }
         }
         // Muscle pull on the body carrying the distal fragment, and the extra load on the ring.
@@ -432,12 +503,19 @@ impl Twin {
                 b.reset_torques(false);
             }
         }
+        // The pull is given about the distal origin; the body is the ring itself when the pins
+        // are rigid, so the moment is carried over to that body's own origin.
+        let base_from_body = if self.built.fragment == self.built.ring {
+            ring_pose
+        } else {
+            fragment_pose
+        };
         if let Some(b) = bodies.get_mut(self.built.fragment) {
             apply_wrench(
                 b,
-                &fragment_pose,
+                &base_from_body,
                 &force,
-                &(moment + (origin - fragment_pose.translation.vector).cross(&force)),
+                &(moment + (origin - base_from_body.translation.vector).cross(&force)),
             );
         }
         if let (Some((f, m)), Some(b)) = (self.extra_load, bodies.get_mut(self.built.ring)) {
@@ -448,11 +526,48 @@ impl Twin {
                 &(m + (ring_origin - ring_pose.translation.vector).cross(&f)),
             );
         }
-        self.built.world.step();
+        // The servos update every substep, their targets interpolated from the last setpoints
+        // to these (a target held over the whole step would ramp each servo's force down within
+        // the step, a sawtooth of stiffness x travel per step); efforts are the step's means.
+        let previous = self.state.setpoints;
+        let substeps = options.substeps.max(1);
+        let mut mean = JointForces::default();
+        for j in 1..=substeps {
+            let s = j as f64 / substeps as f64;
+            for i in 0..ARM_COUNT {
+                for (slot, (joint, axis)) in [
+                    (
+                        self.built.arms[i].joints[0],
+                        rapier3d_f64::prelude::JointAxis::AngX,
+                    ),
+                    (
+                        self.built.arms[i].joints[2],
+                        rapier3d_f64::prelude::JointAxis::LinX,
+                    ),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    let k = 2 * i + slot;
+                    let (integral, stiffness, damping) = targets[k];
+                    let target = previous[k] + (setpoints[k] - previous[k]) * s;
+                    if let Some(joint) = self.built.world.impulse_joints.get_mut(joint, false) {
+                        joint
+                            .data
+                            .set_motor(axis, target + integral, rates[k], stiffness, damping);
+                    }
+                }
+            }
+            self.built.world.step();
+            mean.accumulate(&self.joint_forces(), 1.0 / substeps as f64);
+        }
         self.state.step += 1;
         self.state.time_s = self.state.step as f64 * dt;
         self.state.setpoints = *setpoints;
         self.measure();
+        self.state.actuator_efforts = mean.efforts;
+        self.state.ball_forces_n = mean.balls;
+        self.state.universal_forces_n = mean.universals;
         self.check()?;
         Ok(&self.state)
     }

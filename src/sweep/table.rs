@@ -1,0 +1,417 @@
+//! The case table (`cases.csv`): one row per case with its parameters and results, written
+//! from case results and read back for merging; the summary (`summary.json`) is computed from
+//! the table alone, so that a merged sweep and a single run give the same summary.
+
+use std::path::Path;
+
+use anyhow::{Context, anyhow, bail};
+use robot_model::ACTUATOR_COUNT;
+use serde_json::{Value, json};
+
+use super::case::{CaseResult, FinalFrom, StepPeaks};
+
+/// Actuator column stems, with units: swing N·m, extend N.
+pub const ACTUATORS: [&str; ACTUATOR_COUNT] = [
+    "a1_swing_n_m",
+    "a1_extend_n",
+    "a2_swing_n_m",
+    "a2_extend_n",
+    "a3_swing_n_m",
+    "a3_extend_n",
+];
+
+/// The plan's steps, then the twin's hold.
+pub const STEPS: [&str; 6] = [
+    "distract",
+    "angulate",
+    "translate",
+    "rotate",
+    "approach",
+    "hold",
+];
+
+/// The two fidelities' column prefixes and names.
+pub const FIDELITIES: [(&str, &str); 2] = [("qs", "quasi_static"), ("dyn", "dynamic")];
+
+/// Whether an actuator column is a swing (torque) one.
+pub fn is_swing(actuator: usize) -> bool {
+    actuator.is_multiple_of(2)
+}
+
+/// A table of strings with named columns.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Table {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows, each as long as the header.
+    pub rows: Vec<Vec<String>>,
+}
+
+fn header(fields: &[String]) -> Vec<String> {
+    let mut h = vec!["case".to_string()];
+    h.extend(fields.iter().cloned());
+    h.extend(["passed", "reason"].map(String::from));
+    h.extend(ACTUATORS.iter().map(|a| format!("rating_{a}")));
+    for (prefix, _) in FIDELITIES {
+        h.extend(ACTUATORS.iter().map(|a| format!("{prefix}_peak_{a}")));
+        h.extend(ACTUATORS.iter().map(|a| format!("{prefix}_peak_step_{a}")));
+        h.push(format!("{prefix}_muscle_peak_n"));
+        let steps = if prefix == "qs" {
+            &STEPS[..5]
+        } else {
+            &STEPS[..]
+        };
+        for step in steps {
+            h.extend(ACTUATORS.iter().map(|a| format!("{prefix}_{step}_{a}")));
+        }
+    }
+    h.extend(
+        [
+            "final_from",
+            "final_translation_mm",
+            "final_angulation_deg",
+            "final_rotation_deg",
+            "final_length_mm",
+            "imaging_proximal_axis_deg",
+            "imaging_proximal_point_mm",
+            "imaging_distal_axis_deg",
+            "imaging_distal_point_mm",
+            "poses",
+            "simulated_s",
+        ]
+        .map(String::from),
+    );
+    h
+}
+
+fn number(x: f64) -> String {
+    // Shortest text that reads back to the same f64: deterministic and lossless.
+    format!("{x}")
+}
+
+fn peaks_cells(p: Option<&StepPeaks>, steps: usize, out: &mut Vec<String>) {
+    let blank = |n: usize, out: &mut Vec<String>| out.extend(std::iter::repeat_n(String::new(), n));
+    let Some(p) = p else {
+        blank(2 * ACTUATOR_COUNT + 1 + steps * ACTUATOR_COUNT, out);
+        return;
+    };
+    let mut overall = [(0.0f64, 0usize); ACTUATOR_COUNT];
+    for (step, efforts) in p.efforts.iter().enumerate() {
+        for (o, &e) in overall.iter_mut().zip(efforts) {
+            if e > o.0 {
+                *o = (e, step);
+            }
+        }
+    }
+    out.extend(overall.iter().map(|o| number(o.0)));
+    out.extend(
+        overall
+            .iter()
+            .map(|o| STEPS.get(o.1).copied().unwrap_or("?").to_string()),
+    );
+    out.push(number(p.muscle_n.iter().copied().fold(0.0, f64::max)));
+    for step in 0..steps {
+        match p.efforts.get(step) {
+            Some(e) => out.extend(e.iter().map(|&x| number(x))),
+            None => blank(ACTUATOR_COUNT, out),
+        }
+    }
+}
+
+impl Table {
+    /// The table of `results` for a sweep over `fields`.
+    pub fn of(fields: &[String], results: &[CaseResult]) -> Self {
+        let mut rows = Vec::with_capacity(results.len());
+        for r in results {
+            let mut row = vec![r.case.index.to_string()];
+            row.extend(r.case.values.iter().map(|v| match v {
+                Value::String(s) => s.clone(),
+                other => other.to_string(),
+            }));
+            row.push(r.passed.to_string());
+            row.push(r.reason.clone());
+            match r.ratings {
+                Some(ratings) => row.extend(ratings.iter().map(|&x| number(x))),
+                None => row.extend(std::iter::repeat_n(String::new(), ACTUATOR_COUNT)),
+            }
+            peaks_cells(r.quasi_static.as_ref(), 5, &mut row);
+            peaks_cells(r.dynamic.as_ref(), 6, &mut row);
+            match r.final_error {
+                Some((e, from)) => {
+                    row.push(match from {
+                        FinalFrom::Twin => "twin".into(),
+                        FinalFrom::Plan => "plan".into(),
+                    });
+                    row.extend(
+                        [
+                            e.translation_m * 1e3,
+                            e.angulation_rad.to_degrees(),
+                            e.rotation_rad.to_degrees(),
+                            e.length_m * 1e3,
+                        ]
+                        .map(number),
+                    );
+                }
+                None => row.extend(std::iter::repeat_n(String::new(), 5)),
+            }
+            match r.imaging {
+                Some(i) => row.extend(i.map(number)),
+                None => row.extend(std::iter::repeat_n(String::new(), 4)),
+            }
+            row.push(r.poses.to_string());
+            row.push(number(r.simulated_s));
+            rows.push(row);
+        }
+        Self {
+            header: header(fields),
+            rows,
+        }
+    }
+
+    /// The swept fields: the columns between `case` and `passed`.
+    pub fn fields(&self) -> &[String] {
+        let end = self.header.iter().position(|h| h == "passed").unwrap_or(1);
+        &self.header[1.min(end)..end]
+    }
+
+    /// Index of a column.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// A column as numbers (`None` where blank or not a number).
+    pub fn numbers(&self, name: &str) -> Vec<Option<f64>> {
+        match self.column(name) {
+            None => vec![None; self.rows.len()],
+            Some(k) => self
+                .rows
+                .iter()
+                .map(|r| r.get(k).and_then(|c| c.parse::<f64>().ok()))
+                .collect(),
+        }
+    }
+
+    /// A column as text.
+    pub fn texts(&self, name: &str) -> Vec<&str> {
+        match self.column(name) {
+            None => vec![""; self.rows.len()],
+            Some(k) => self
+                .rows
+                .iter()
+                .map(|r| r.get(k).map_or("", String::as_str))
+                .collect(),
+        }
+    }
+
+    /// CSV bytes.
+    pub fn to_csv(&self) -> anyhow::Result<Vec<u8>> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(&self.header)?;
+        for row in &self.rows {
+            w.write_record(row)?;
+        }
+        w.into_inner().map_err(|e| anyhow!("cannot write CSV: {e}"))
+    }
+
+    /// Read `cases.csv`.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let mut r = csv::Reader::from_path(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let header: Vec<String> = r
+            .headers()
+            .with_context(|| format!("{}: no header", path.display()))?
+            .iter()
+            .map(String::from)
+            .collect();
+        if header.first().map(String::as_str) != Some("case") || !header.contains(&"passed".into())
+        {
+            bail!(
+                "{}: not a sweep's cases.csv (the header must start with `case` and have `passed`)",
+                path.display()
+            );
+        }
+        let mut rows = Vec::new();
+        for (k, record) in r.records().enumerate() {
+            let record = record.with_context(|| format!("{}: row {}", path.display(), k + 2))?;
+            rows.push(record.iter().map(String::from).collect());
+        }
+        Ok(Self { header, rows })
+    }
+}
+
+/// Linear-interpolation quantile of sorted values (q in [0, 1]).
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let at = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (at - lo as f64)
+}
+
+fn sorted(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+fn stats(values: &[f64]) -> Value {
+    json!({
+        "cases": values.len(),
+        "median": quantile(values, 0.5),
+        "p95": quantile(values, 0.95),
+        "max": values.last().copied().unwrap_or(f64::NAN),
+    })
+}
+
+/// The summary of a table: per fidelity and actuator the distribution of peaks and the share of
+/// cases over the rating; the per-step envelope; the headline; how the fidelities compare.
+pub fn summary(table: &Table) -> Value {
+    let passed = table
+        .texts("passed")
+        .iter()
+        .filter(|p| **p == "true")
+        .count();
+    let failures: Vec<Value> = table
+        .texts("reason")
+        .iter()
+        .zip(table.texts("case"))
+        .filter(|(r, _)| !r.is_empty())
+        .take(20)
+        .map(|(r, c)| json!({ "case": c, "reason": r }))
+        .collect();
+    let mut fidelities = serde_json::Map::new();
+    let mut headline = serde_json::Map::new();
+    for (prefix, name) in FIDELITIES {
+        let mut actuators = serde_json::Map::new();
+        let mut any = false;
+        for (k, a) in ACTUATORS.iter().enumerate() {
+            let peaks = table.numbers(&format!("{prefix}_peak_{a}"));
+            let ratings = table.numbers(&format!("rating_{a}"));
+            let values = sorted(peaks.iter().flatten().copied());
+            if values.is_empty() {
+                continue;
+            }
+            any = true;
+            let over = peaks
+                .iter()
+                .zip(&ratings)
+                .filter(|(p, r)| matches!((p, r), (Some(p), Some(r)) if p > r))
+                .count();
+            let rating = sorted(ratings.iter().flatten().copied());
+            let mut entry = stats(&values);
+            entry["unit"] = json!(if is_swing(k) { "N m" } else { "N" });
+            entry["rating_median"] = json!(quantile(&rating, 0.5));
+            entry["share_over_rating"] = json!(over as f64 / values.len() as f64);
+            let steps = if prefix == "qs" {
+                &STEPS[..5]
+            } else {
+                &STEPS[..]
+            };
+            let envelope: serde_json::Map<String, Value> = steps
+                .iter()
+                .map(|s| {
+                    let v = sorted(table.numbers(&format!("{prefix}_{s}_{a}")).into_iter().flatten());
+                    ((*s).to_string(), json!({ "median": quantile(&v, 0.5), "max": v.last().copied().unwrap_or(f64::NAN) }))
+                })
+                .collect();
+            entry["per_step"] = Value::Object(envelope);
+            actuators.insert((*a).to_string(), entry);
+        }
+        if !any {
+            continue;
+        }
+        for (kind, swing) in [
+            ("largest_swing_torque", true),
+            ("largest_extend_force", false),
+        ] {
+            let mut best: Option<(f64, usize, usize)> = None;
+            for k in (0..ACTUATOR_COUNT).filter(|&k| is_swing(k) == swing) {
+                for (row, v) in table
+                    .numbers(&format!("{prefix}_peak_{}", ACTUATORS[k]))
+                    .iter()
+                    .enumerate()
+                {
+                    if let Some(v) = *v
+                        && best.is_none_or(|b| v > b.0)
+                    {
+                        best = Some((v, k, row));
+                    }
+                }
+            }
+            if let Some((v, k, row)) = best {
+                let step = table.texts(&format!("{prefix}_peak_step_{}", ACTUATORS[k]))[row];
+                let case = table.texts("case")[row];
+                let params: serde_json::Map<String, Value> = table
+                    .fields()
+                    .iter()
+                    .map(|f| (f.clone(), json!(table.texts(f)[row])))
+                    .collect();
+                let entry = headline
+                    .entry(name.to_string())
+                    .or_insert_with(|| json!({}));
+                entry[kind] = json!({
+                    "value": v,
+                    "unit": if swing { "N m" } else { "N" },
+                    "actuator": ACTUATORS[k].trim_end_matches("_n_m").trim_end_matches("_n"),
+                    "step": step,
+                    "case": case,
+                    "parameters": params,
+                });
+            }
+        }
+        let muscle = sorted(
+            table
+                .numbers(&format!("{prefix}_muscle_peak_n"))
+                .into_iter()
+                .flatten(),
+        );
+        fidelities.insert(
+            name.to_string(),
+            json!({ "actuators": actuators, "muscle_peak_n": stats(&muscle) }),
+        );
+    }
+    json!({
+        "cases": table.rows.len(),
+        "passed": passed,
+        "failed": table.rows.len() - passed,
+        "failures_first_20": failures,
+        "fidelities": fidelities,
+        "headline": headline,
+        "quasi_static_vs_dynamic": compare(table),
+    })
+}
+
+/// Quasi-static against dynamic overall peaks, over the cases with both: per actuator the
+/// differences (quasi-static minus dynamic) in its unit, and as a share of the rating.
+fn compare(table: &Table) -> Value {
+    let mut out = serde_json::Map::new();
+    for (k, a) in ACTUATORS.iter().enumerate() {
+        let qs = table.numbers(&format!("qs_peak_{a}"));
+        let dy = table.numbers(&format!("dyn_peak_{a}"));
+        let rating = table.numbers(&format!("rating_{a}"));
+        let diffs: Vec<(f64, f64)> = qs
+            .iter()
+            .zip(&dy)
+            .zip(&rating)
+            .filter_map(|((q, d), r)| Some((q.as_ref()? - d.as_ref()?, r.unwrap_or(f64::NAN))))
+            .collect();
+        if diffs.is_empty() {
+            continue;
+        }
+        let abs = sorted(diffs.iter().map(|d| d.0.abs()));
+        let share = sorted(diffs.iter().map(|d| (d.0 / d.1).abs()));
+        let signed = sorted(diffs.iter().map(|d| d.0));
+        out.insert(
+            (*a).to_string(),
+            json!({
+                "unit": if is_swing(k) { "N m" } else { "N" },
+                "cases": diffs.len(),
+                "median_difference": quantile(&signed, 0.5),
+                "max_abs_difference": abs.last(),
+                "max_abs_share_of_rating": share.last(),
+            }),
+        );
+    }
+    Value::Object(out)
+}

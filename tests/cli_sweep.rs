@@ -1,0 +1,286 @@
+//! End-to-end tests of `robossis sweep`: outputs, determinism over thread counts, shards and
+//! merge, failed cases as rows, bad sweep files, and every shipped sweep file.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn robossis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robossis"))
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
+}
+
+/// Write a sweep file (its base is the shipped default scenario) and return its path.
+fn sweep_file(dir: &Path, body: &str) -> PathBuf {
+    let path = dir.join("sweep.toml");
+    let base = root().join("scenarios/default.toml");
+    let text = format!("base = {:?}\n{body}", base.display().to_string());
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn run_ok(args: &[&std::ffi::OsStr]) -> String {
+    let out = robossis().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails_with(args: &[&std::ffi::OsStr], code: i32, needles: &[&str]) {
+    let out = robossis().args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "{stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "missing {n:?} in: {stderr}");
+    }
+}
+
+const QUICK: &str = r#"
+description = "quick"
+fidelity = "quasi_static"
+[random]
+samples = 2
+seed = 3
+[[axis]]
+field = "muscles.tone_scale"
+values = [0.5, 1.0, 2.0]
+[[axis]]
+field = "fracture.rotation_deg"
+distribution = { kind = "uniform", min = -20, max = 20 }
+"#;
+
+fn sweep(file: &Path, out: &Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        "sweep".as_ref(),
+        file.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    run_ok(&args)
+}
+
+fn csv_rows(dir: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_path(dir.join("cases.csv"))
+        .unwrap();
+    r.records()
+        .map(|rec| rec.unwrap().iter().map(String::from).collect())
+        .collect()
+}
+
+#[test]
+fn a_sweep_writes_its_table_summary_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = sweep_file(dir.path(), QUICK);
+    let out = dir.path().join("out");
+    let text = sweep(&file, &out, &[]);
+    assert!(text.contains("6 cases"), "{text}");
+    let rows = csv_rows(&out);
+    assert_eq!(rows.len(), 7, "header and six cases");
+    let header = &rows[0];
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    assert_eq!(header[1], "muscles.tone_scale");
+    assert_eq!(header[2], "fracture.rotation_deg");
+    // Peaks grow with muscle tone: the largest extend force of each tone, in order.
+    let extend = col("qs_peak_a1_extend_n");
+    let peak = |row: &Vec<String>| row[extend].parse::<f64>().unwrap();
+    assert!(peak(&rows[1]) < peak(&rows[3]) && peak(&rows[3]) < peak(&rows[5]));
+    assert!(rows[1..].iter().all(|r| r[col("passed")] == "true"));
+    // The dynamic columns are there, empty, for a quasi-static sweep.
+    assert!(rows[1][col("dyn_peak_a1_extend_n")].is_empty());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let a1 = &summary["fidelities"]["quasi_static"]["actuators"]["a1_extend_n"];
+    let max = a1["max"].as_f64().unwrap();
+    let all: Vec<f64> = rows[1..].iter().map(peak).collect();
+    assert_eq!(max, all.iter().copied().fold(0.0, f64::max));
+    assert_eq!(a1["share_over_rating"].as_f64(), Some(0.0));
+    assert_eq!(
+        summary["headline"]["quasi_static"]["largest_extend_force"]["unit"],
+        "N"
+    );
+    assert!(
+        summary["timing"]["quasi_static_poses_per_s_per_thread"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    for stem in [
+        "peak_vs_muscles_tone_scale",
+        "peak_vs_fracture_rotation_deg",
+        "step_envelope",
+        "exceedance",
+    ] {
+        let png = std::fs::read(out.join(format!("{stem}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{stem}.png");
+        let svg = std::fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("rating"), "{stem}.svg");
+    }
+}
+
+#[test]
+fn a_sweep_is_the_same_on_one_thread_and_two_and_when_sharded_and_merged() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = sweep_file(dir.path(), QUICK);
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    sweep(&file, &one, &["--threads", "1"]);
+    sweep(&file, &two, &["--threads", "2"]);
+    let full = std::fs::read(one.join("cases.csv")).unwrap();
+    assert_eq!(full, std::fs::read(two.join("cases.csv")).unwrap());
+    let s1 = dir.path().join("s1");
+    let s2 = dir.path().join("s2");
+    sweep(&file, &s1, &["--shard", "1/2"]);
+    sweep(&file, &s2, &["--shard", "2/2"]);
+    assert_eq!(csv_rows(&s1).len(), 4);
+    let merged = dir.path().join("merged");
+    run_ok(&[
+        "sweep".as_ref(),
+        "merge".as_ref(),
+        s1.as_os_str(),
+        s2.as_os_str(),
+        "--out".as_ref(),
+        merged.as_os_str(),
+    ]);
+    assert_eq!(full, std::fs::read(merged.join("cases.csv")).unwrap());
+    // A shard missing, or given twice, is refused.
+    let lonely = dir.path().join("lonely");
+    fails_with(
+        &[
+            "sweep".as_ref(),
+            "merge".as_ref(),
+            s1.as_os_str(),
+            "--out".as_ref(),
+            lonely.as_os_str(),
+        ],
+        2,
+        &["3 of 6 cases are missing", "first: 1, 3, 5"],
+    );
+    fails_with(
+        &[
+            "sweep".as_ref(),
+            "merge".as_ref(),
+            s1.as_os_str(),
+            s1.as_os_str(),
+            "--out".as_ref(),
+            lonely.as_os_str(),
+        ],
+        2,
+        &["case 0 appears in two shards"],
+    );
+    assert!(!lonely.exists(), "a refused merge writes nothing");
+}
+
+#[test]
+fn a_failing_case_is_a_row_with_its_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    // A negative tone is refused by the muscle model; an 85 deg axial rotation by the swing
+    // ratings (the plan checks); the default case passes.
+    let file = sweep_file(
+        dir.path(),
+        r#"
+fidelity = "quasi_static"
+[[axis]]
+field = "muscles.tone_scale"
+values = [-1.0, 1.0]
+[[axis]]
+field = "fracture.rotation_deg"
+values = [12.0, 85.0]
+"#,
+    );
+    let out = dir.path().join("out");
+    let text = sweep(&file, &out, &[]);
+    assert!(text.contains("4 cases: 1 passed, 3 failed"), "{text}");
+    let rows = csv_rows(&out);
+    let col = |name: &str| rows[0].iter().position(|h| h == name).unwrap();
+    assert!(rows[1][col("reason")].contains("muscle"), "{:?}", rows[1]);
+    assert_eq!(rows[3][col("passed")], "true");
+    assert!(
+        rows[4][col("reason")].contains("plan refused"),
+        "{:?}",
+        rows[4]
+    );
+    // The refused plan still has its quasi-static budget: how far over the rating it is.
+    let swing: f64 = rows[4][col("qs_peak_a2_swing_n_m")].parse().unwrap();
+    assert!(swing > 0.0);
+}
+
+#[test]
+fn bad_sweep_files_are_refused_with_where_and_what() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cases: [(&str, &[&str]); 6] = [
+        (
+            "[[axis]]\nfield = \"muscles.tone\"\nvalues = [1.0]\n",
+            &["axis 1 (muscles.tone)", "no field \"tone\"", "tone_scale"],
+        ),
+        (
+            "[[axis]]\nfield = \"fracture.translation_mm[5]\"\nvalues = [1.0]\n",
+            &["has 2 elements"],
+        ),
+        (
+            "[[axis]]\nfield = \"muscles.tone_scale\"\nrange = [0, 1]\n",
+            &["give exactly one of"],
+        ),
+        (
+            "[[axis]]\nfield = \"muscles.tone_scale\"\ndistribution = { kind = \"uniform\", min = 0, max = 1 }\n",
+            &["no [random] section"],
+        ),
+        ("fidelty = \"both\"\n", &["sweep.toml:2:1", "fidelity"]),
+        (
+            "[[axis]]\nfield = \"plan.triangulation\"\nvalues = [1.0]\n",
+            &["does not fit", "\"perspective\""],
+        ),
+    ];
+    for (body, needles) in cases {
+        let file = sweep_file(dir.path(), body);
+        fails_with(
+            &[
+                "sweep".as_ref(),
+                file.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+            ],
+            2,
+            needles,
+        );
+    }
+    fails_with(
+        &[
+            "sweep".as_ref(),
+            sweep_file(dir.path(), QUICK).as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--shard".as_ref(),
+            "3/2".as_ref(),
+        ],
+        2,
+        &["1 <= K <= N"],
+    );
+    assert!(!out.exists(), "nothing is written for a refused sweep");
+}
+
+#[test]
+fn every_shipped_sweep_file_loads() {
+    let dir = root().join("scenarios/sweeps");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let text = run_ok(&["sweep".as_ref(), path.as_os_str(), "--dry-run".as_ref()]);
+            assert!(text.contains("cases"), "{text}");
+            count += 1;
+        }
+    }
+    assert!(count >= 2);
+}

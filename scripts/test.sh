@@ -21,5 +21,6 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-echo "== Python cross-checks"
-ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python -q
+echo "== Python cross-checks (URDF parsers, imaging, recordings; the twin against MuJoCo)"
+# -s: the MuJoCo cross-check prints its agreement figures and the engines' speed ratio.
+ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python tests/mujoco -q -s

@@ -32,9 +32,17 @@ enum Command {
         /// Recording path (default: <outputs.dir>/<scenario>.rrd).
         #[arg(long, value_name = "OUT.rrd")]
         rrd: Option<PathBuf>,
+        /// Also write the twin's time series, every step, as CSV (for the MuJoCo cross-check).
+        #[arg(long, value_name = "OUT.csv")]
+        csv: Option<PathBuf>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Export for other tools: the model as MuJoCo MJCF, the planned setpoints as CSV.
+    Export {
+        #[command(subcommand)]
+        command: ExportCommand,
     },
     /// Validate a scenario and its plan without simulating.
     Check {
@@ -82,6 +90,28 @@ enum Command {
     Xray {
         #[command(subcommand)]
         command: XrayCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum ExportCommand {
+    /// The robot and fragments as MuJoCo MJCF (OUT.xml) and the controller and muscles as JSON
+    /// beside it (OUT.json), from the same models the twin uses.
+    Mjcf {
+        /// Scenario file (TOML); the built-in default when left out.
+        scenario: Option<PathBuf>,
+        /// Output MJCF file.
+        #[arg(long, value_name = "OUT.xml")]
+        out: PathBuf,
+    },
+    /// The planned actuator setpoints and rates at every twin step, as `robossis run` plans them
+    /// (imaging included), through the hold.
+    Trajectory {
+        /// Scenario file (TOML); the built-in default when left out.
+        scenario: Option<PathBuf>,
+        /// Output CSV file.
+        #[arg(long, value_name = "OUT.csv")]
+        out: PathBuf,
     },
 }
 
@@ -207,13 +237,20 @@ fn print(text: &str) -> Result<(), Failure> {
 /// Run one parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        None => run_command(None, None, None, false),
+        None => run_command(None, None, None, None, false),
         Some(Command::Run {
             scenario,
             report,
             rrd,
+            csv,
             quiet,
-        }) => run_command(scenario, report, rrd, quiet),
+        }) => run_command(scenario, report, rrd, csv, quiet),
+        Some(Command::Export {
+            command: ExportCommand::Mjcf { scenario, out },
+        }) => print(&(crate::export::mjcf(scenario.as_deref(), &out)? + "\n")),
+        Some(Command::Export {
+            command: ExportCommand::Trajectory { scenario, out },
+        }) => print(&(crate::export::trajectory(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Check { scenario }) => {
             let text = crate::run::check(scenario.as_deref())?;
             print(&text)
@@ -280,12 +317,14 @@ fn run_command(
     scenario: Option<PathBuf>,
     report: Option<PathBuf>,
     rrd: Option<PathBuf>,
+    csv: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), Failure> {
     let args = crate::run::RunArgs {
         scenario,
         report,
         rrd,
+        csv,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     let summary = crate::run::run(&args)?;

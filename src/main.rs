@@ -1,6 +1,7 @@
 //! `robossis`: the command-line front end of the Robossis digital twin.
 
 mod cli;
+mod export;
 mod pipeline;
 mod recording;
 mod robot_info;

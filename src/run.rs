@@ -19,11 +19,14 @@ pub struct RunArgs {
     pub report: Option<PathBuf>,
     /// Recording path (default `<outputs.dir>/<scenario>.rrd`).
     pub rrd: Option<PathBuf>,
+    /// Also write the twin's time series (every step) as CSV here.
+    pub csv: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
 }
 
-fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String), Failure> {
+/// Load a scenario (the built-in default for `None`) and prepare its models.
+pub fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String), Failure> {
     let (scenario, name) = crate::scenario_file::load(path).map_err(Failure::BadInput)?;
     let dir = path.and_then(Path::parent);
     Ok((pipeline::prepare(scenario, dir)?, name))
@@ -133,7 +136,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         )));
     }
     let simulated = t.time("simulation", || {
-        pipeline::simulate(&prep, &plan, args.progress)
+        pipeline::simulate(&prep, &plan, args.progress, args.csv.is_some())
     });
     let (end, peaks) = match simulated {
         Ok(v) => v,
@@ -147,7 +150,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     let (truth_plan, _) =
         pipeline::plan(&prep, &acq.marker_from_proximal, &acq.marker_from_distal)?;
     let (end_truth, _) = t.time("simulation from truth", || {
-        pipeline::simulate(&prep, &truth_plan, false)
+        pipeline::simulate(&prep, &truth_plan, false, false)
     })?;
     let actuators = prep.robot.actuators();
     let mut names: Vec<String> = plan
@@ -183,6 +186,11 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             .collect::<serde_json::Map<_, _>>()
     );
     write(&report)?;
+    if let (Some(path), Some(csv)) = (&args.csv, &peaks.csv) {
+        imaging::io::write_atomic(path, csv.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(Failure::CheckFailed)?;
+    }
     let rrd_path = args
         .rrd
         .clone()

@@ -11,6 +11,7 @@ pub mod checks;
 mod convert;
 pub mod error;
 pub mod fracture;
+pub mod mjcf;
 pub mod muscles;
 pub mod outcome;
 pub mod plan;

@@ -132,7 +132,8 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
     }
     if sweep.file.fidelity.dynamic() {
         r.simulated_s = plan.duration_s() + prep.scenario.simulation.hold_s;
-        let (end, peaks) = pipeline::simulate(&prep, &plan, false).map_err(|e| reason(&e))?;
+        let (end, peaks) =
+            pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;
         r.dynamic = Some(StepPeaks {
             efforts: peaks.efforts,
             muscle_n: peaks.muscle_n,

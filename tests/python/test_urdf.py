@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from conftest import run_json
+from conftest import run_json  # tests/conftest.py
 
 ACTUATED = ["arm1_swing", "arm1_extend", "arm2_swing", "arm2_extend", "arm3_swing", "arm3_extend"]
 

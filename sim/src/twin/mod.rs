@@ -21,6 +21,7 @@ use crate::muscles::MuscleState;
 use crate::outcome::{AlignmentError, twist_about};
 use crate::trajectory::ActuatorTrajectory;
 use build::Built;
+pub(crate) use build::fragment_inertial;
 pub use state::{RunSummary, TwinError, TwinObserver, TwinState};
 
 /// Step, solver, servo and divergence settings of the twin.
@@ -67,9 +68,12 @@ impl Default for TwinOptions {
             // Chosen from the settings table (benches/twin_settings.rs): force error and
             // closure gap scale with the substep squared; at 100 us per substep the closure
             // stays under 0.01 mm at full muscle pull and the hold forces within 0.1 % of the
-            // largest effort of each kind, at about 20x real time on one core.
+            // largest effort of each kind, at about 12x real time on one core.
             substeps: 20,
-            pgs_iterations: 1,
+            // Two Gauss-Seidel passes per substep: the MuJoCo cross-check (tests/mujoco) showed
+            // the ring sitting 0.08 mm off under the high-tone load with one (the solver not
+            // converging the closures); two halve that for 14 % more time, four quarter it.
+            pgs_iterations: 2,
             swing_stiffness_nm_per_rad: 2.0e4,
             swing_damping_nm_s_per_rad: 100.0,
             extend_stiffness_n_per_m: 2.0e6,
@@ -193,7 +197,44 @@ impl TwinModel {
         })
     }
 
-    fn servo_gains(&self, kind: JointKind) -> (f64, f64) {
+    /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium
+    /// against the muscles and gravity on the ring and the distal fragment (the statics of the
+    /// start pose over each servo's stiffness; rad or m). The arms' own weight is left to the
+    /// servos; zeros where the statics cannot be solved.
+    pub fn servo_preload(&self, base_from_ring_start: &Isometry3<f64>) -> [f64; ACTUATOR_COUNT] {
+        let anatomy = &self.anatomy;
+        let mut integral = [0.0; ACTUATOR_COUNT];
+        let Ok(ik) = self.robot.inverse_kinematics(base_from_ring_start) else {
+            return integral;
+        };
+        let load = crate::checks::ring_load_at(
+            &self.robot,
+            anatomy,
+            &anatomy.base_from_proximal,
+            &(anatomy.base_from_proximal.inverse() * base_from_ring_start * self.ring_from_distal),
+            None,
+            base_from_ring_start,
+            &mut MuscleState::default(),
+        );
+        if let Ok(statics) = self.robot.statics(&ik, &load) {
+            for (k, (i, effort)) in integral
+                .iter_mut()
+                .zip(statics.actuator_efforts)
+                .enumerate()
+            {
+                let kind = if k % 2 == 0 {
+                    JointKind::Revolute
+                } else {
+                    JointKind::Prismatic
+                };
+                *i = effort / self.servo_gains(kind).0;
+            }
+        }
+        integral
+    }
+
+    /// The servo stiffness and damping of an actuator kind: (N·m/rad, N·m·s/rad) or (N/m, N·s/m).
+    pub fn servo_gains(&self, kind: JointKind) -> (f64, f64) {
         match kind {
             JointKind::Revolute => (
                 self.options.swing_stiffness_nm_per_rad,
@@ -286,35 +327,7 @@ impl Twin {
             .inverse_kinematics(base_from_ring_start)
             .map_err(|source| TwinError::Start { source })?;
         let built = build::build(&model, &ik);
-        // Start in static equilibrium: the servos already hold the start pose against the
-        // muscles and gravity (as when the frame is locked onto the leg), instead of taking the
-        // whole load as a step at t = 0. The arms' own weight is left to the servos.
-        let anatomy = &model.anatomy;
-        let mut muscles = MuscleState::default();
-        let load = crate::checks::ring_load_at(
-            &model.robot,
-            anatomy,
-            &anatomy.base_from_proximal,
-            &(anatomy.base_from_proximal.inverse() * base_from_ring_start * model.ring_from_distal),
-            None,
-            base_from_ring_start,
-            &mut muscles,
-        );
-        let mut integral = [0.0; ACTUATOR_COUNT];
-        if let Ok(statics) = model.robot.statics(&ik, &load) {
-            for (k, (i, effort)) in integral
-                .iter_mut()
-                .zip(statics.actuator_efforts)
-                .enumerate()
-            {
-                let kind = if k % 2 == 0 {
-                    JointKind::Revolute
-                } else {
-                    JointKind::Prismatic
-                };
-                *i = effort / model.servo_gains(kind).0;
-            }
-        }
+        let integral = model.servo_preload(base_from_ring_start);
         let mut twin = Self {
             state: TwinState::empty(&model),
             built,
@@ -646,7 +659,8 @@ impl Twin {
         let mut summary = RunSummary::new(&self.model);
         observer.on_state(&self.state);
         for k in 1..=steps {
-            let (q, rates) = trajectory.at(self.state.time_s + dt);
+            // The instant this step ends at, computed as the step counter does (not time + dt).
+            let (q, rates) = trajectory.at((self.state.step + 1) as f64 * dt);
             let state = self.step(&q, &rates)?;
             summary.absorb(state);
             if k % record_every == 0 || k == steps {

@@ -1,11 +1,12 @@
-"""Shared fixtures for the Python cross-checks: the repository root and the release binary."""
+"""Shared fixtures of the Python cross-checks (tests/python, tests/mujoco): the repository root
+and the release binary."""
 import os
 import pathlib
 import subprocess
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")

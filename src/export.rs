@@ -1,0 +1,91 @@
+//! `robossis export`: the twin's model as MuJoCo MJCF with its controller sidecar, and the
+//! planned actuator setpoints as CSV, for the independent cross-check in `tests/mujoco/`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use sim::{ActuatorTrajectory, TwinModel};
+
+use crate::cli::Failure;
+use crate::pipeline;
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create {}", dir.display()))
+            .map_err(Failure::CheckFailed)?;
+    }
+    imaging::io::write_atomic(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
+        .map_err(Failure::CheckFailed)
+}
+
+/// `robossis export mjcf [SCENARIO] --out OUT.xml`: OUT.xml and OUT.json.
+pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
+    let (prep, name) = crate::run::load(scenario)?;
+    let model = TwinModel::new(
+        prep.robot.clone(),
+        prep.anatomy.clone(),
+        &prep.robot.base_from_ring_home,
+        prep.twin_options,
+    )
+    .context("the twin's model")
+    .map_err(Failure::BadInput)?;
+    let (xml, sidecar) = sim::mjcf::to_mjcf(&model)
+        .context("export mjcf")
+        .map_err(Failure::BadInput)?;
+    let json = serde_json::to_vec_pretty(&sidecar)
+        .context("cannot serialize the sidecar")
+        .map_err(Failure::CheckFailed)?;
+    let sidecar_path = out.with_extension("json");
+    write(out, xml.as_bytes())?;
+    write(&sidecar_path, &json)?;
+    Ok(format!(
+        "scenario {name}: wrote {} (MJCF) and {} (controller and muscles)",
+        out.display(),
+        sidecar_path.display()
+    ))
+}
+
+/// `robossis export trajectory [SCENARIO] --out OUT.csv`: the setpoints and rates of every twin
+/// step of the plan `robossis run` makes (from the synthetic X-rays), held to the end of the
+/// hold. Row k is the target of the step that ends at its time.
+pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
+    let (prep, name) = crate::run::load(scenario)?;
+    let acq = pipeline::acquire(&prep)?;
+    let est = pipeline::estimate(&prep, &acq)?;
+    let (plan, _) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
+    let trajectory = ActuatorTrajectory::from_plan(&plan)
+        .context("the plan's setpoints")
+        .map_err(Failure::CheckFailed)?;
+    let dt = prep.twin_options.dt_s;
+    let steps = ((plan.duration_s() + prep.scenario.simulation.hold_s) / dt).round() as usize;
+    let actuators = prep.robot.actuators();
+    let mut csv = String::from("time_s");
+    for j in &actuators {
+        let _ = write!(csv, ",{}_setpoint", j.name);
+    }
+    for j in &actuators {
+        let _ = write!(csv, ",{}_rate", j.name);
+    }
+    csv.push('\n');
+    for k in 0..=steps {
+        // The same instants as the twin's steps (`state.step * dt`).
+        let t = k as f64 * dt;
+        let (q, rates) = trajectory.at(t);
+        let _ = write!(csv, "{t}");
+        for v in q.iter().chain(&rates) {
+            let _ = write!(csv, ",{v}");
+        }
+        csv.push('\n');
+    }
+    write(out, csv.as_bytes())?;
+    Ok(format!(
+        "scenario {name}: wrote {} ({} rows at {} ms, {:.1} s)",
+        out.display(),
+        steps + 1,
+        dt * 1e3,
+        steps as f64 * dt
+    ))
+}

@@ -1,0 +1,97 @@
+//! End-to-end tests of `robossis export mjcf`, `export trajectory` and `run --csv`: what the
+//! MuJoCo cross-check (tests/mujoco) reads.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+
+fn robossis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robossis"))
+}
+
+#[test]
+fn mjcf_export_writes_the_model_and_its_sidecar() {
+    let dir = tempfile::tempdir().unwrap();
+    let xml = dir.path().join("model.xml");
+    let out = robossis()
+        .args(["export", "mjcf", "--out"])
+        .arg(&xml)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&xml).unwrap();
+    for needle in [
+        "<freejoint",
+        "<connect name=\"arm1_ball\"",
+        "<position name=\"arm3_extend\"",
+        "type=\"slide\"",
+        "armature=\"0.02\"",
+        "rect_fem_r_insertion",
+    ] {
+        assert!(text.contains(needle), "missing {needle}");
+    }
+    let side: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("model.json")).unwrap()).unwrap();
+    assert_eq!(side["actuators"].as_array().unwrap().len(), 6);
+    assert_eq!(side["muscles"].as_array().unwrap().len(), 10);
+    assert_eq!(side["timestep_s"].as_f64(), Some(0.002 / 20.0));
+}
+
+#[test]
+fn mjcf_export_refuses_compliant_pins() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("pins.toml");
+    std::fs::write(&scenario, "[pins]\ncompliant = true\n").unwrap();
+    let out = robossis()
+        .args(["export", "mjcf"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.path().join("m.xml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("compliant pins"));
+    assert!(!dir.path().join("m.xml").exists());
+}
+
+#[test]
+fn the_trajectory_and_the_twin_series_have_the_same_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("traj.csv");
+    let twin = dir.path().join("twin.csv");
+    let ok = |c: &mut Command| {
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    ok(robossis()
+        .args(["export", "trajectory", "--out"])
+        .arg(&traj));
+    ok(robossis()
+        .args(["run", "--quiet", "--csv"])
+        .arg(&twin)
+        .arg("--report")
+        .arg(dir.path().join("r.json"))
+        .arg("--rrd")
+        .arg(dir.path().join("r.rrd")));
+    let traj = std::fs::read_to_string(traj).unwrap();
+    let twin = std::fs::read_to_string(twin).unwrap();
+    assert_eq!(traj.lines().count(), twin.lines().count());
+    let header: Vec<&str> = twin.lines().next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 1 + 7 + 6 + 6 + 2);
+    assert!(header.contains(&"arm2_extend_effort_n"));
+    // The setpoints the twin reports are the trajectory's, row by row (row 1, t = 0, is the
+    // settled start, held at the inverse kinematics of home).
+    for (t, w) in traj.lines().zip(twin.lines()).skip(2).step_by(997) {
+        let t: Vec<f64> = t.split(',').map(|x| x.parse().unwrap()).collect();
+        let w: Vec<f64> = w.split(',').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(t[0], w[0], "same instants");
+        assert_eq!(&t[1..7], &w[8..14], "same setpoints at t = {}", t[0]);
+    }
+}

@@ -35,6 +35,14 @@ enum Command {
         /// Also write the twin's time series, every step, as CSV (for the MuJoCo cross-check).
         #[arg(long, value_name = "OUT.csv")]
         csv: Option<PathBuf>,
+        /// Open the recording in a new rerun viewer when the run ends (`rerun` on the PATH, or
+        /// the program in ROBOSSIS_RERUN).
+        #[arg(long, conflicts_with = "connect")]
+        spawn: bool,
+        /// Also stream the recording to a viewer or server listening at this URL, e.g.
+        /// rerun+http://127.0.0.1:9876/proxy (`rerun` or `rerun --serve-grpc` listen there).
+        #[arg(long, value_name = "URL")]
+        connect: Option<String>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -237,14 +245,23 @@ fn print(text: &str) -> Result<(), Failure> {
 /// Run one parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        None => run_command(None, None, None, None, false),
+        None => run_command(None, None, None, None, false, crate::run::Viewer::None),
         Some(Command::Run {
             scenario,
             report,
             rrd,
             csv,
+            spawn,
+            connect,
             quiet,
-        }) => run_command(scenario, report, rrd, csv, quiet),
+        }) => {
+            let viewer = match (spawn, connect) {
+                (true, _) => crate::run::Viewer::Spawn,
+                (false, Some(url)) => crate::run::Viewer::Connect(url),
+                (false, None) => crate::run::Viewer::None,
+            };
+            run_command(scenario, report, rrd, csv, quiet, viewer)
+        }
         Some(Command::Export {
             command: ExportCommand::Mjcf { scenario, out },
         }) => print(&(crate::export::mjcf(scenario.as_deref(), &out)? + "\n")),
@@ -319,12 +336,14 @@ fn run_command(
     rrd: Option<PathBuf>,
     csv: Option<PathBuf>,
     quiet: bool,
+    viewer: crate::run::Viewer,
 ) -> Result<(), Failure> {
     let args = crate::run::RunArgs {
         scenario,
         report,
         rrd,
         csv,
+        viewer,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     let summary = crate::run::run(&args)?;

@@ -9,8 +9,8 @@ use std::path::Path;
 use anyhow::Context;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{
-    ColorModel, Image, LineStrips3D, Pinhole, RecordingStream, RecordingStreamBuilder, Scalars,
-    TextLog, Transform3D,
+    Arrows3D, ColorModel, Image, LineStrips3D, Pinhole, RecordingStream, RecordingStreamBuilder,
+    Scalars, SeriesLines, TextLog, Transform3D,
 };
 use sim::{Plan, TwinState};
 
@@ -63,6 +63,27 @@ impl Recording {
         Ok(Self { rec })
     }
 
+    /// Start a recording streamed to a running viewer or server at `url`
+    /// (`rerun+http://HOST:PORT/proxy`).
+    pub fn connect(url: &str, name: &str) -> anyhow::Result<Self> {
+        let rec = RecordingStreamBuilder::new("robossis")
+            .recording_name(name)
+            .connect_grpc_opts(url)
+            .with_context(|| {
+                format!(
+                    "--connect {url}: not a viewer URL (write it as rerun+http://HOST:PORT/proxy)"
+                )
+            })?;
+        Ok(Self { rec })
+    }
+
+    /// Flush what was logged to a connection, waiting at most `timeout`.
+    pub fn finish_within(self, timeout: std::time::Duration) -> anyhow::Result<()> {
+        self.rec
+            .flush_with_timeout(timeout)
+            .map_err(|e| anyhow::anyhow!("the viewer did not take the recording: {e}"))
+    }
+
     /// The default layout: the 3D scene beside the two X-rays, with the plots below.
     pub fn send_layout(&self) -> anyhow::Result<()> {
         use rerun::blueprint::{
@@ -93,6 +114,7 @@ impl Recording {
                     series("actuators", "plots/actuators"),
                     series("muscles", "plots/muscles"),
                     series("joint reactions", "plots/reactions"),
+                    series("ball forces, base frame", "plots/reaction_components"),
                 ])
                 .into(),
                 Tabs::new([
@@ -127,6 +149,12 @@ impl Recording {
     ) -> anyhow::Result<()> {
         let r = &self.rec;
         let radius = prep.robot.characteristic_length_m;
+        for arm in &prep.robot.arms {
+            r.log_static(
+                format!("plots/reaction_components/{}_n", arm.ball.name).as_str(),
+                &SeriesLines::new().with_names(["x", "y", "z"]),
+            )?;
+        }
         r.log_static(
             "world/robot/fixed_ring",
             &LineStrips3D::new([ring(&Isometry3::identity(), radius)])
@@ -276,10 +304,29 @@ impl Recording {
                 &Scalars::new([s.actuator_efforts[k]]),
             )?;
         }
+        // The ball forces on the ring as arrows at the ball centres, 0.2 mm per N (500 N is
+        // 10 cm), and as components in the base frame.
+        let balls: Vec<[f32; 3]> = robot
+            .arms
+            .iter()
+            .map(|arm| v3(&(s.base_from_ring * arm.p_ball_in_ring).coords))
+            .collect();
+        let arrows: Vec<[f32; 3]> = s.ball_forces_n.iter().map(|f| v3(&(f * 2e-4))).collect();
+        r.log(
+            "world/robot/ball_forces",
+            &Arrows3D::from_vectors(arrows)
+                .with_origins(balls)
+                .with_colors([[255u8, 160, 0, 255]]),
+        )?;
         for (i, arm) in robot.arms.iter().enumerate() {
             r.log(
                 format!("plots/reactions/{}_ball_n", arm.ball.name).as_str(),
                 &Scalars::new([s.ball_forces_n[i].norm()]),
+            )?;
+            let f = s.ball_forces_n[i];
+            r.log(
+                format!("plots/reaction_components/{}_n", arm.ball.name).as_str(),
+                &Scalars::new([f.x, f.y, f.z]),
             )?;
             r.log(
                 format!("plots/reactions/{}_universal_n", arm.swing.name).as_str(),

@@ -11,6 +11,17 @@ use serde_json::json;
 use crate::cli::Failure;
 use crate::pipeline::{self, Timings};
 
+/// Where the recording goes besides its file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Viewer {
+    /// Only the file.
+    None,
+    /// Open the file in a new rerun viewer (the `rerun` program on the PATH).
+    Spawn,
+    /// Also stream it to a viewer or server listening at this URL.
+    Connect(String),
+}
+
 /// Where `run` writes, and whether to show progress.
 pub struct RunArgs {
     /// Scenario file (`None`: the built-in default).
@@ -23,6 +34,8 @@ pub struct RunArgs {
     pub csv: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
+    /// Open or stream the recording to a viewer.
+    pub viewer: Viewer,
 }
 
 /// Load a scenario (the built-in default for `None`) and prepare its models.
@@ -39,24 +52,40 @@ fn checks_json(report: &sim::CheckReport) -> serde_json::Value {
 /// The rerun version the recordings are written with.
 pub const RERUN_VERSION: &str = "0.36.3";
 
-/// Write the recording through a temporary file and a rename.
-fn write_recording(
-    path: &Path,
-    name: &str,
+/// Log the whole run into `rec`.
+fn log_run(
+    rec: &crate::recording::Recording,
     prep: &pipeline::Prepared,
     acq: &pipeline::Acquired,
     est: &pipeline::Estimated,
     plan: &sim::Plan,
     states: &[sim::TwinState],
+) -> anyhow::Result<()> {
+    rec.send_layout()?;
+    rec.log_static(prep, acq, est, plan)?;
+    for state in states {
+        rec.log_state(prep, state)?;
+    }
+    Ok(())
+}
+
+/// Write the recording through a temporary file and a rename.
+fn write_recording(
+    path: &Path,
+    name: &str,
+    run: (
+        &pipeline::Prepared,
+        &pipeline::Acquired,
+        &pipeline::Estimated,
+        &sim::Plan,
+    ),
+    states: &[sim::TwinState],
 ) -> Result<(), Failure> {
+    let (prep, acq, est, plan) = run;
     let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
     let result = (|| -> anyhow::Result<()> {
         let rec = crate::recording::Recording::save(&tmp, name)?;
-        rec.send_layout()?;
-        rec.log_static(prep, acq, est, plan)?;
-        for state in states {
-            rec.log_state(prep, state)?;
-        }
+        log_run(&rec, prep, acq, est, plan, states)?;
         rec.finish()?;
         std::fs::rename(&tmp, path)
             .with_context(|| format!("cannot move the recording to {}", path.display()))
@@ -65,6 +94,78 @@ fn write_recording(
         let _ = std::fs::remove_file(&tmp);
     }
     result.map_err(Failure::CheckFailed)
+}
+
+/// `host:port` of a viewer URL (`rerun+http://HOST:PORT/proxy`).
+fn viewer_address(url: &str) -> Option<String> {
+    let rest = url.split_once("://")?.1;
+    let authority = rest.split('/').next()?;
+    authority.contains(':').then(|| authority.to_string())
+}
+
+/// Hand the finished recording to a viewer: spawn one on the file, or stream to one listening.
+/// Refuses quickly, with what to do, when there is no viewer (never waits on an absent one).
+fn hand_to_viewer(
+    viewer: &Viewer,
+    path: &Path,
+    name: &str,
+    run: (
+        &pipeline::Prepared,
+        &pipeline::Acquired,
+        &pipeline::Estimated,
+        &sim::Plan,
+    ),
+    states: &[sim::TwinState],
+) -> Result<Option<String>, Failure> {
+    match viewer {
+        Viewer::None => Ok(None),
+        Viewer::Spawn => {
+            let viewer = std::env::var_os("ROBOSSIS_RERUN").unwrap_or_else(|| "rerun".into());
+            std::process::Command::new(&viewer)
+                .arg(path)
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .map_err(|e| {
+                    Failure::CheckFailed(anyhow!(
+                        "--spawn: cannot start the rerun viewer `{}` ({e}); install it with `pip install rerun-sdk=={RERUN_VERSION}` or `cargo install rerun-cli --version {RERUN_VERSION}`; the recording is at {}",
+                        viewer.to_string_lossy(),
+                        path.display()
+                    ))
+                })?;
+            Ok(Some(format!("viewer started on {}", path.display())))
+        }
+        Viewer::Connect(url) => {
+            let address = viewer_address(url).ok_or_else(|| {
+                Failure::BadInput(anyhow!(
+                    "--connect {url}: write the viewer URL as rerun+http://HOST:PORT/proxy"
+                ))
+            })?;
+            let listening = std::net::ToSocketAddrs::to_socket_addrs(&address)
+                .ok()
+                .into_iter()
+                .flatten()
+                .any(|a| {
+                    std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_secs(2))
+                        .is_ok()
+                });
+            if !listening {
+                return Err(Failure::CheckFailed(anyhow!(
+                    "--connect {url}: nothing listens at {address} (start a viewer with `rerun`, or a server with `rerun --serve-grpc`); the recording is at {}",
+                    path.display()
+                )));
+            }
+            let (prep, acq, est, plan) = run;
+            let sent = (|| -> anyhow::Result<()> {
+                let rec = crate::recording::Recording::connect(url, name)?;
+                log_run(&rec, prep, acq, est, plan, states)?;
+                rec.finish_within(std::time::Duration::from_secs(30))
+            })();
+            sent.map_err(Failure::CheckFailed)?;
+            Ok(Some(format!("recording streamed to {url}")))
+        }
+    }
 }
 
 /// `robossis check SCENARIO`: every stage up to the checked plan.
@@ -93,6 +194,13 @@ pub fn check(path: Option<&Path>) -> Result<String, Failure> {
 
 /// `robossis run`.
 pub fn run(args: &RunArgs) -> Result<String, Failure> {
+    if let Viewer::Connect(url) = &args.viewer
+        && viewer_address(url).is_none()
+    {
+        return Err(Failure::BadInput(anyhow!(
+            "--connect {url}: write the viewer URL as rerun+http://HOST:PORT/proxy"
+        )));
+    }
     let mut t = Timings::default();
     let (prep, name) = t.time("prepare", || load(args.scenario.as_deref()))?;
     let acq = t.time("acquisition", || pipeline::acquire(&prep))?;
@@ -195,8 +303,9 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         .rrd
         .clone()
         .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.rrd")));
+    let logged = (&prep, &acq, &est, &plan);
     t.time("recording", || {
-        write_recording(&rrd_path, &name, &prep, &acq, &est, &plan, &peaks.states)
+        write_recording(&rrd_path, &name, logged, &peaks.states)
     })?;
 
     // The summary table.
@@ -283,6 +392,15 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     );
     let timing: Vec<String> = t.0.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect();
     let _ = writeln!(s, "  timings: {}", timing.join(", "));
+    // Last, so that a missing viewer loses nothing: the files are written and the summary shown.
+    match hand_to_viewer(&args.viewer, &rrd_path, &name, logged, &peaks.states) {
+        Ok(Some(line)) => {
+            let _ = writeln!(s, "  {line}");
+        }
+        Ok(None) => {}
+        Err(Failure::BadInput(e)) => return Err(Failure::BadInput(anyhow!("{s}\n{e:#}"))),
+        Err(Failure::CheckFailed(e)) => return Err(Failure::CheckFailed(anyhow!("{s}\n{e:#}"))),
+    }
     if ok {
         Ok(s)
     } else {

@@ -47,6 +47,8 @@ def test_scene_cameras_and_series_are_recorded(recording):
     }
     for arm in (1, 2, 3):
         expected |= {f"/plots/actuators/arm{arm}_swing", f"/plots/actuators/arm{arm}_extend"}
+        expected |= {f"/plots/reaction_components/arm{arm}_ball_n"}
+    expected |= {"/world/robot/ball_forces"}
     assert expected <= paths, sorted(expected - paths)
     muscles = [p for p in paths if p.startswith("/plots/muscles/") and p != "/plots/muscles/total"]
     assert len(muscles) == 10
@@ -64,3 +66,51 @@ def test_counts_match_the_run(recording):
     assert counts["/plan/step"][0] == 5
     for path in ("/world/carm/view1/xray", "/xray/view2", "/world/bones/proximal"):
         assert counts[path][1], f"{path} should be static"
+
+
+def free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_connect_streams_the_recording_to_a_listening_server(tmp_path, robossis_bin):
+    """`run --connect URL` streams to a rerun gRPC server (here one that saves what it gets)."""
+    import pathlib
+    import socket
+    import sys
+    import time
+
+    rerun_cli = pathlib.Path(sys.executable).parent / "rerun"
+    port = free_port()
+    got = tmp_path / "streamed.rrd"
+    server = subprocess.Popen(
+        [str(rerun_cli), "--serve-grpc", "--port", str(port), "--save", str(got)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.time() + 30
+        while time.time() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+        out = subprocess.run(
+            [str(robossis_bin), "run", "--quiet", "--connect", f"rerun+http://127.0.0.1:{port}/proxy",
+             "--rrd", str(tmp_path / "run.rrd"), "--report", str(tmp_path / "run.json")],
+            capture_output=True, text=True,
+        )
+        assert out.returncode == 0, out.stderr
+        assert "recording streamed to" in out.stdout
+        time.sleep(2)
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    # The server's stream file has no footer (it was cut by the stop): read it eagerly.
+    store = rx.RrdReader(str(got)).stream().collect()
+    paths = set(store.schema().entity_paths())
+    assert {"/world/robot/moving_ring", "/xray/view1", "/plots/muscles/total"} <= paths

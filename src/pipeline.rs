@@ -46,7 +46,7 @@ pub struct Prepared {
 
 /// Stage 1: scenario -> models, every number checked.
 pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepared, Failure> {
-    let robot = match &scenario.robot.urdf {
+    let urdf_robot = match &scenario.robot.urdf {
         None => RobotModel::robossis()
             .context("the built-in URDF")
             .map_err(bad)?,
@@ -57,6 +57,11 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
                 .map_err(bad)?
         }
     };
+    let overrides = scenario.robot.overrides().map_err(|e| bad(anyhow!(e)))?;
+    let robot = urdf_robot
+        .with_overrides(&overrides)
+        .context("robot overrides")
+        .map_err(bad)?;
     let anatomy = Anatomy::new(&scenario.anatomy_spec())
         .context("the scenario's anatomy")
         .map_err(bad)?;

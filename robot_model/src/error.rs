@@ -40,6 +40,16 @@ pub enum ModelError {
         /// What is wrong and what is allowed.
         problem: String,
     },
+    /// An override of the compiled model is out of range.
+    #[error("{field} = {value}: {allowed}")]
+    Override {
+        /// The override.
+        field: &'static str,
+        /// Its value, in its SI unit.
+        value: f64,
+        /// What is allowed.
+        allowed: &'static str,
+    },
     /// A fault in a named file: the inner error with the file's path in front.
     #[error("{path}: {source}")]
     InFile {

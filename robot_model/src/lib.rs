@@ -13,6 +13,7 @@ mod jacobian;
 mod limits;
 mod load;
 mod model;
+mod overrides;
 mod statics;
 mod workspace;
 
@@ -25,6 +26,7 @@ pub use model::{
     ACTUATOR_COUNT, ARM_COUNT, ArmLinks, ArmModel, BallClosure, Inertial, JointKind, JointSpec,
     RobotModel,
 };
+pub use overrides::RobotOverrides;
 pub use statics::{ArmReactions, Statics};
 pub use workspace::{WorkspaceExtents, WorkspaceOptions};
 

@@ -39,12 +39,60 @@ pub struct Scenario {
     pub outputs: OutputsSection,
 }
 
-/// `[robot]`.
+/// `[robot]`: the URDF and overrides of its values (left out: the URDF's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotSection {
     /// URDF file, relative to the scenario file (default: the built-in urdf/robossis.urdf).
     pub urdf: Option<String>,
+    /// Rating of every swing actuator, N m (URDF: 80).
+    pub swing_rating_n_m: Option<f64>,
+    /// Rating of every extend actuator, N (URDF: 1500).
+    pub extend_rating_n: Option<f64>,
+    /// Speed rating of every swing actuator, deg/s (URDF: 10).
+    pub swing_speed_deg_per_s: Option<f64>,
+    /// Speed rating of every extend actuator, mm/s (URDF: 10).
+    pub extend_speed_mm_per_s: Option<f64>,
+    /// Stroke of every extend joint from its home length, [lower, upper] mm (URDF: -80, 140).
+    pub extend_range_mm: Option<[f64; 2]>,
+    /// Radius of both rings (universal joints and ball centres from the ring axis), mm (URDF:
+    /// 200); the rings keep their cross-section.
+    pub ring_radius_mm: Option<f64>,
+}
+
+impl RobotSection {
+    /// The overrides in SI units, or which field is out of range and what is allowed.
+    pub fn overrides(&self) -> Result<robot_model::RobotOverrides, String> {
+        let positive = |field: &str, v: Option<f64>, scale: f64| match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                Err(format!("robot.{field} = {x}: must be a number > 0"))
+            }
+            other => Ok(other.map(|x| x * scale)),
+        };
+        if let Some([lower, upper]) = self.extend_range_mm
+            && !(lower.is_finite() && upper.is_finite() && lower < 0.0 && upper > 0.0)
+        {
+            return Err(format!(
+                "robot.extend_range_mm = [{lower}, {upper}]: must be [lower, upper] with lower < 0 < upper (home inside the stroke)"
+            ));
+        }
+        Ok(robot_model::RobotOverrides {
+            swing_rating_n_m: positive("swing_rating_n_m", self.swing_rating_n_m, 1.0)?,
+            extend_rating_n: positive("extend_rating_n", self.extend_rating_n, 1.0)?,
+            swing_speed_rad_per_s: positive(
+                "swing_speed_deg_per_s",
+                self.swing_speed_deg_per_s,
+                1f64.to_radians(),
+            )?,
+            extend_speed_m_per_s: positive(
+                "extend_speed_mm_per_s",
+                self.extend_speed_mm_per_s,
+                1e-3,
+            )?,
+            extend_range_m: self.extend_range_mm.map(|[a, b]| [a * 1e-3, b * 1e-3]),
+            ring_radius_m: positive("ring_radius_mm", self.ring_radius_mm, 1e-3)?,
+        })
+    }
 }
 
 /// `[pins]`: the half-pins of the distal fragment.

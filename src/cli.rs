@@ -360,9 +360,10 @@ fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
 fn xray(command: XrayCommand) -> Result<(), Failure> {
     match command {
         XrayCommand::Render { scenario, out } => {
-            let (scenario, _) =
+            let dir = scenario.as_deref().and_then(std::path::Path::parent);
+            let (loaded, _) =
                 crate::scenario_file::load(scenario.as_deref()).map_err(Failure::BadInput)?;
-            let views = crate::xray::render_views(&scenario, &out)?;
+            let views = crate::xray::render_views(&loaded, dir, &out)?;
             let lines: Vec<String> = views
                 .iter()
                 .map(|v| format!("wrote {} (+ .json)", v.path.display()))

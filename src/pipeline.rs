@@ -42,6 +42,8 @@ pub struct Prepared {
     pub twin_options: TwinOptions,
     /// Triangulation method.
     pub method: Method,
+    /// The femur surface mesh the X-rays show, if the scenario gives one.
+    pub femur_mesh: Option<crate::xray::FemurMesh>,
 }
 
 /// Stage 1: scenario -> models, every number checked.
@@ -106,7 +108,9 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
             s.hold_s
         )));
     }
+    let femur_mesh = crate::xray::load_femur_mesh(&scenario, scenario_dir)?;
     Ok(Prepared {
+        femur_mesh,
         check_options: CheckOptions {
             min_inverse_condition: p.min_inverse_condition,
             ..CheckOptions::default()
@@ -147,7 +151,7 @@ pub struct Acquired {
 /// Stage 2: render both views.
 pub fn acquire(prep: &Prepared) -> Result<Acquired, Failure> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
-        crate::xray::phantom(&prep.scenario, &prep.anatomy);
+        crate::xray::phantom(&prep.scenario, &prep.anatomy, prep.femur_mesh.as_ref());
     let scene = phantom.scene();
     let c = &prep.scenario.carm;
     let mut out = Acquired {

@@ -22,10 +22,69 @@ pub struct RenderedView {
     pub path: PathBuf,
 }
 
+/// A femur surface mesh and where the proximal fragment's frame sits in it.
+#[derive(Debug, Clone)]
+pub struct FemurMesh {
+    /// The whole femur, metres.
+    pub mesh: std::sync::Arc<imaging::TriangleMesh>,
+    /// The proximal fragment frame (origin on the fitted shaft axis at the fracture, z
+    /// distal along it, x anterior) in mesh coordinates, inverted.
+    pub proximal_from_mesh: Isometry3<f64>,
+}
+
+/// Load `femur.mesh` of a scenario (relative to `scenario_dir`), and place the fracture on its
+/// fitted shaft axis.
+pub fn load_femur_mesh(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+) -> Result<Option<FemurMesh>, Failure> {
+    let Some(file) = &scenario.femur.mesh else {
+        return Ok(None);
+    };
+    let path = scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file));
+    let bad = |e: anyhow::Error| Failure::BadInput(e.context(format!("femur.mesh = \"{file}\"")));
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("cannot read {}", path.display()))
+        .map_err(bad)?;
+    let mesh = imaging::TriangleMesh::from_stl(&bytes, &path.display().to_string())
+        .map_err(|e| bad(e.into()))?;
+    // The femur bows (the gait2392 one by some 10 degrees over its proximal shaft): the axis
+    // is fitted locally, over 15 % of the length either side of the fracture.
+    let along = -Vector3::y();
+    let level = scenario.fracture.level;
+    let (point, axis) = mesh
+        .shaft_axis(&along, (level - 0.15).max(0.0), (level + 0.15).min(1.0))
+        .ok_or_else(|| {
+            bad(anyhow::anyhow!(
+                "no shaft axis: the mesh has no extent along y"
+            ))
+        })?;
+    let heights: Vec<f64> = mesh.vertices.iter().map(|p| p.coords.dot(&along)).collect();
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
+            (a.min(h), b.max(h))
+        });
+    let target = lo + level * (hi - lo);
+    let s = (target - point.coords.dot(&along)) / axis.dot(&along);
+    let fracture = point + axis * s;
+    let x = (Vector3::x() - axis * axis.x).normalize();
+    let y = axis.cross(&x);
+    let rotation =
+        nalgebra::UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, y, axis]));
+    let mesh_from_proximal =
+        Isometry3::from_parts(nalgebra::Translation3::from(fracture.coords), rotation);
+    Ok(Some(FemurMesh {
+        mesh: std::sync::Arc::new(mesh),
+        proximal_from_mesh: mesh_from_proximal.inverse(),
+    }))
+}
+
 /// The phantom of the anatomy in the marker frame, and the isocentre (the fracture).
 pub fn phantom(
     scenario: &Scenario,
     anatomy: &Anatomy,
+    femur_mesh: Option<&FemurMesh>,
 ) -> (Phantom, Point3<f64>, Isometry3<f64>, Isometry3<f64>) {
     let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
     let marker_from_proximal = base_from_marker.inverse() * anatomy.base_from_proximal;
@@ -58,6 +117,13 @@ pub fn phantom(
             thickness_mm: scenario.marker.thickness_mm,
         },
         pins: Vec::new(),
+        mesh: femur_mesh.map(|m| imaging::MeshFragments {
+            mesh: m.mesh.clone(),
+            marker_from_mesh: [
+                marker_from_proximal * m.proximal_from_mesh,
+                marker_from_distal * m.proximal_from_mesh,
+            ],
+        }),
     };
     (
         phantom,
@@ -116,15 +182,20 @@ fn axis_json(pose: &Isometry3<f64>) -> serde_json::Value {
 }
 
 /// Render both views of a scenario into `out_dir` (view1.png/.json, view2.png/.json).
-pub fn render_views(scenario: &Scenario, out_dir: &Path) -> Result<Vec<RenderedView>, Failure> {
+pub fn render_views(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+    out_dir: &Path,
+) -> Result<Vec<RenderedView>, Failure> {
     let anatomy = Anatomy::new(&scenario.anatomy_spec())
         .context("the scenario's anatomy")
         .map_err(Failure::BadInput)?;
+    let femur_mesh = load_femur_mesh(scenario, scenario_dir)?;
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))
         .map_err(Failure::BadInput)?;
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
-        phantom(scenario, &anatomy);
+        phantom(scenario, &anatomy, femur_mesh.as_ref());
     let scene = phantom.scene();
     let mut views = Vec::new();
     for k in 0..2 {

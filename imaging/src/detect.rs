@@ -233,10 +233,12 @@ fn centreline(
         s += 3.0;
     }
     // Where the other fragment touches this one in projection, the outer edge found on that
-    // side is the other's and the width grows: keep samples of the shaft's own (median) width.
+    // side is the other's and the width grows; towards the knee and the hip a real femur
+    // flares. Both only widen it: keep samples of the diaphysis' width, the narrow end of the
+    // distribution (its first quintile; on a cylinder the same as the median).
     let mut widths: Vec<f64> = samples.iter().map(|m| m.1).collect();
     widths.sort_by(f64::total_cmp);
-    let median_width = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
+    let median_width = widths.get(widths.len() / 5).copied().unwrap_or(0.0);
     let mut mids: Vec<[f64; 2]> = samples
         .iter()
         .filter(|m| (m.1 - median_width).abs() <= 0.04 * median_width + 1.0)

@@ -5,6 +5,14 @@ use std::path::PathBuf;
 /// Why an image could not be rendered, read, detected or triangulated.
 #[derive(Debug, thiserror::Error)]
 pub enum ImagingError {
+    /// A surface mesh cannot be used.
+    #[error("mesh {origin}: {problem}")]
+    BadMesh {
+        /// The file or source.
+        origin: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

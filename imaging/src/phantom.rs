@@ -1,10 +1,11 @@
 //! A femur phantom for the renderer: two hollow cortical fragments with plane-cut fracture ends,
 //! the soft tissue of the thigh, the coin and steel half-pins, in the marker frame.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 
 use crate::geometry::MarkerSize;
+use crate::mesh::{MeshBody, TriangleMesh};
 use crate::scene::{Body, Cylinder, HalfSpace, Scene, mu};
 
 /// One fragment: its axis from the fracture end, and the fracture plane.
@@ -39,6 +40,20 @@ pub struct Phantom {
     pub marker: MarkerSize,
     /// Half-pins: from a point at the bone to a point outside, and the radius, m.
     pub pins: Vec<(Point3<f64>, Point3<f64>, f64)>,
+    /// A surface mesh of the whole femur to render the fragments from instead of cylinders
+    /// (each fragment the mesh at its pose, cut by its fracture plane; the medullary canal stays
+    /// an analytic cylinder along the shaft axis).
+    #[serde(skip)]
+    pub mesh: Option<MeshFragments>,
+}
+
+/// The femur mesh and where each fragment's copy of it is (proximal, distal).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshFragments {
+    /// The whole femur.
+    pub mesh: std::sync::Arc<TriangleMesh>,
+    /// `marker_from_mesh` of the proximal and the distal fragment.
+    pub marker_from_mesh: [Isometry3<f64>; 2],
 }
 
 impl Phantom {
@@ -59,24 +74,56 @@ impl Phantom {
             mu: mu::MUSCLE,
             inner_mu: 0.0,
         });
-        for (name, f) in ["proximal", "distal"].iter().zip(&self.fragments) {
-            bodies.push(Body {
-                name: format!("{name} fragment"),
-                shape: Cylinder {
-                    // The cylinder runs from a little beyond the cut so the plane does the cutting.
-                    base: f.end_in_marker - f.into_fragment * (2.0 * self.outer_radius_m),
-                    axis: f.into_fragment,
-                    length: f.length_m + 2.0 * self.outer_radius_m,
-                    radius: self.outer_radius_m,
-                    inner_radius: self.canal_radius_m,
-                    cuts: vec![HalfSpace {
-                        point: f.end_in_marker,
-                        normal: f.cut_normal,
-                    }],
-                },
-                mu: mu::CORTICAL_BONE - mu::MUSCLE,
-                inner_mu: mu::MARROW - mu::MUSCLE,
-            });
+        let mut meshes = Vec::new();
+        for (k, (name, f)) in ["proximal", "distal"]
+            .iter()
+            .zip(&self.fragments)
+            .enumerate()
+        {
+            let cut = HalfSpace {
+                point: f.end_in_marker,
+                normal: f.cut_normal,
+            };
+            // The cylinder runs from a little beyond the cut so the plane does the cutting.
+            let base = f.end_in_marker - f.into_fragment * (2.0 * self.outer_radius_m);
+            match &self.mesh {
+                None => bodies.push(Body {
+                    name: format!("{name} fragment"),
+                    shape: Cylinder {
+                        base,
+                        axis: f.into_fragment,
+                        length: f.length_m + 2.0 * self.outer_radius_m,
+                        radius: self.outer_radius_m,
+                        inner_radius: self.canal_radius_m,
+                        cuts: vec![cut],
+                    },
+                    mu: mu::CORTICAL_BONE - mu::MUSCLE,
+                    inner_mu: mu::MARROW - mu::MUSCLE,
+                }),
+                Some(m) => {
+                    meshes.push(MeshBody {
+                        name: format!("{name} fragment (mesh)"),
+                        mesh: m.mesh.clone(),
+                        marker_from_mesh: m.marker_from_mesh[k],
+                        cuts: vec![cut],
+                        mu: mu::CORTICAL_BONE - mu::MUSCLE,
+                    });
+                    // The canal, marrow in place of bone, along the diaphysis only.
+                    bodies.push(Body {
+                        name: format!("{name} canal"),
+                        shape: Cylinder {
+                            base,
+                            axis: f.into_fragment,
+                            length: 0.6 * f.length_m + 2.0 * self.outer_radius_m,
+                            radius: self.canal_radius_m,
+                            inner_radius: 0.0,
+                            cuts: vec![cut],
+                        },
+                        mu: mu::MARROW - mu::CORTICAL_BONE,
+                        inner_mu: 0.0,
+                    });
+                }
+            }
         }
         let t = 1e-3 * self.marker.thickness_mm;
         bodies.push(Body {
@@ -108,6 +155,6 @@ impl Phantom {
                 inner_mu: 0.0,
             });
         }
-        Scene { bodies }
+        Scene { bodies, meshes }
     }
 }

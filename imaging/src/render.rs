@@ -62,6 +62,14 @@ pub fn render(
     let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
     let n = options.supersample.max(1);
     let offsets: Vec<f64> = (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect();
+    let mesh = crate::mesh::mesh_line_integrals(&scene.meshes, geometry, pose, n);
+    let mesh_at = |i: usize, j: usize, kx: usize, ky: usize| {
+        if scene.meshes.is_empty() {
+            0.0
+        } else {
+            mesh[(j * n as usize + ky) * w * n as usize + i * n as usize + kx]
+        }
+    };
     let mut transmission = vec![0.0f32; w * h];
     transmission
         .par_chunks_mut(w)
@@ -77,10 +85,11 @@ pub fn render(
                     continue;
                 }
                 let mut sum = 0.0;
-                for oy in &offsets {
-                    for ox in &offsets {
+                for (ky, oy) in offsets.iter().enumerate() {
+                    for (kx, ox) in offsets.iter().enumerate() {
                         let (o, d) = pose.ray(geometry, i as f64 + ox, j as f64 + oy);
-                        sum += (-scene.line_integral(&o, &d)).exp();
+                        let integral = scene.line_integral(&o, &d) + mesh_at(i, j, kx, ky);
+                        sum += (-integral).exp();
                     }
                 }
                 let expected = sum / (n * n) as f64;

@@ -61,8 +61,11 @@ pub struct Body {
 /// The bodies of one scene.
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct Scene {
-    /// All bodies; their line integrals add.
+    /// All analytic bodies; their line integrals add.
     pub bodies: Vec<Body>,
+    /// Surface-mesh bodies (rendered by splatting, see [`crate::mesh`]); they add too.
+    #[serde(skip)]
+    pub meshes: Vec<crate::mesh::MeshBody>,
 }
 
 /// `[t0, t1]` where a ray `o + t d` (unit d) is inside the infinite cylinder.

@@ -270,6 +270,12 @@ pub struct FemurSection {
     pub canal_diameter_mm: f64,
     /// Thigh (soft tissue) diameter, mm (default 150).
     pub thigh_diameter_mm: f64,
+    /// A surface mesh of the whole femur (STL, metres, OpenSim `femur_r` frame: x anterior,
+    /// y up the shaft), relative to the scenario file, to render in the X-rays in place of the
+    /// cylinders (default none). Its shaft axis is fitted over 15 % of its length either side of
+    /// the fracture, which is at `fracture.level` of its length from the top. Set `length_mm` to
+    /// the mesh's length.
+    pub mesh: Option<String>,
 }
 
 impl Default for FemurSection {
@@ -280,6 +286,7 @@ impl Default for FemurSection {
             shaft_diameter_mm: 2e3 * f.outer_radius_m,
             canal_diameter_mm: 2e3 * f.canal_radius_m,
             thigh_diameter_mm: 150.0,
+            mesh: None,
         }
     }
 }

@@ -83,5 +83,6 @@ pub fn phantom(proximal_from_distal: &Isometry3<f64>) -> Phantom {
             thickness_mm: 1.75,
         },
         pins: Vec::new(),
+        mesh: None,
     }
 }

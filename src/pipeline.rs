@@ -85,11 +85,19 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
             )));
         }
     };
-    if !matches!(p.rotation_from.as_str(), "clinical" | "none") {
-        return Err(bad(anyhow!(
-            "plan.rotation_from = \"{}\": allowed are \"clinical\" and \"none\"",
-            p.rotation_from
-        )));
+    match p.rotation_from.as_str() {
+        "clinical" | "none" => {}
+        "pins" if scenario.pins.in_view => {}
+        "pins" => {
+            return Err(bad(anyhow!(
+                "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true"
+            )));
+        }
+        other => {
+            return Err(bad(anyhow!(
+                "plan.rotation_from = \"{other}\": allowed are \"clinical\", \"pins\" and \"none\""
+            )));
+        }
     }
     let s = &scenario.simulation;
     let twin_options = TwinOptions {
@@ -210,8 +218,40 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
     )
     .context("triangulation")
     .map_err(Failure::CheckFailed)?;
-    let marker_from_proximal = triangulation.proximal.marker_from_fragment();
+    let mut marker_from_proximal = triangulation.proximal.marker_from_fragment();
     let mut marker_from_distal = triangulation.distal.marker_from_fragment();
+    if prep.scenario.plan.rotation_from == "pins" {
+        // Each fragment's frame from its axis and its pins' direction across it (the pins sit
+        // at the same angle in each fragment's own frame).
+        let views = [
+            (&acq.geometries[0], &detections[0]),
+            (&acq.geometries[1], &detections[1]),
+        ];
+        let [p, d] = imaging::pin_directions(views, &triangulation);
+        let a = prep.scenario.pins.direction_deg.to_radians();
+        for (frame, pin, axis, name) in [
+            (
+                &mut marker_from_proximal,
+                p,
+                &triangulation.proximal,
+                "proximal",
+            ),
+            (&mut marker_from_distal, d, &triangulation.distal, "distal"),
+        ] {
+            let pin = pin.ok_or_else(|| {
+                Failure::CheckFailed(anyhow!(
+                    "plan.rotation_from = \"pins\": the {name} fragment's pins are not seen alike in both views ({} and {} of them)",
+                    detections[0].pins.iter().filter(|q| q.holder == holder_of(name)).count(),
+                    detections[1].pins.iter().filter(|q| q.holder == holder_of(name)).count()
+                ))
+            })?;
+            let z = axis.direction;
+            let x = pin * a.cos() - z.cross(&pin) * a.sin();
+            let y = z.cross(&x);
+            frame.rotation =
+                UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, y, z]));
+        }
+    }
     if prep.scenario.plan.rotation_from == "clinical" {
         // The images do not show the rotation about the shaft: take the true relative twist
         // (plus the stated measurement error) and give the distal estimate that twist relative
@@ -230,6 +270,14 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
         marker_from_proximal,
         marker_from_distal,
     })
+}
+
+fn holder_of(name: &str) -> imaging::Holder {
+    if name == "proximal" {
+        imaging::Holder::Proximal
+    } else {
+        imaging::Holder::Distal
+    }
 }
 
 /// Stage 4: the plan from fragment poses in the marker frame, and its checks.

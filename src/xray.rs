@@ -116,7 +116,26 @@ pub fn phantom(
             diameter_mm: scenario.marker.diameter_mm,
             thickness_mm: scenario.marker.thickness_mm,
         },
-        pins: Vec::new(),
+        pins: if scenario.pins.in_view {
+            let p = &scenario.pins;
+            let across = p.direction_in_fragment() * (1e-3 * p.visible_length_mm);
+            let radius = 0.5e-3 * p.diameter_mm;
+            let place = |frame: &Isometry3<f64>, z: f64| {
+                let base = Point3::new(0.0, 0.0, z);
+                (frame * base, frame * (base + across), radius)
+            };
+            p.proximal_positions_mm
+                .iter()
+                .map(|d| place(&marker_from_proximal, -1e-3 * d))
+                .chain(
+                    p.distal_positions_mm
+                        .iter()
+                        .map(|d| place(&marker_from_distal, 1e-3 * d)),
+                )
+                .collect()
+        } else {
+            Vec::new()
+        },
         mesh: femur_mesh.map(|m| imaging::MeshFragments {
             mesh: m.mesh.clone(),
             marker_from_mesh: [
@@ -268,6 +287,7 @@ pub fn detection_json(path: &Path, d: &Detection) -> serde_json::Value {
         "theta_deg": m.theta_deg,
         "scale_mm_per_px": m.scale_mm_per_px,
         "fragments": { "proximal": line(&d.proximal), "distal": line(&d.distal) },
+        "pins": d.pins,
     })
 }
 

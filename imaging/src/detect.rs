@@ -21,6 +21,8 @@ const FACTOR: usize = 4;
 const LEVELS_PER_UNIT: f32 = 40.0;
 /// Residual attenuation above the background that counts as metal.
 const METAL_RESIDUAL: f32 = 1.5;
+/// Residual attenuation somewhere along a pin (steel across a 5 mm pin adds about 4.5).
+const PIN_RESIDUAL: f32 = 3.0;
 
 /// One fragment's centreline in the image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -46,6 +48,8 @@ pub struct Detection {
     pub proximal: Centreline,
     /// The knee-side fragment.
     pub distal: Centreline,
+    /// The half-pins seen, each with the fragment that holds it.
+    pub pins: Vec<crate::pins::PinImage>,
 }
 
 struct Component {
@@ -286,27 +290,68 @@ fn centreline(
     } else {
         (middle, hi)
     };
-    // Mean attenuation across the central half of the shaft, every 0.5 px along the line.
+    // Mean and largest attenuation across the central half of the shaft, every 0.5 px along
+    // the line.
     let band = |s: f64| {
         let normal = [-d[1], d[0]];
         let p = [c[0] + s * d[0], c[1] + s * d[1]];
         let n = 9;
-        (0..n)
-            .map(|k| {
-                let o = (k as f64 / (n - 1) as f64 - 0.5) * half_width;
-                att.sample(p[0] + o * normal[0], p[1] + o * normal[1])
-            })
-            .sum::<f64>()
-            / n as f64
+        let values = (0..n).map(|k| {
+            let o = (k as f64 / (n - 1) as f64 - 0.5) * half_width;
+            att.sample(p[0] + o * normal[0], p[1] + o * normal[1])
+        });
+        let (sum, max) = values.fold((0.0, f64::MIN), |(s, m), v| (s + v, m.max(v)));
+        (sum / n as f64, max)
     };
     let step = 0.5;
     // The end lies between this fragment's own part and the other fragment's: never search past
     // the other's centre (beyond it lie the coin, pins and the field's edge).
     let reach = reach.min(((along(towards) - start_s) * facing).max(0.0) + half_width);
     let count = (reach / step) as usize;
-    let profile: Vec<f64> = (0..count)
+    let (profile, peaks): (Vec<f64>, Vec<f64>) = (0..count)
         .map(|k| band(start_s + facing * k as f64 * step))
-        .collect();
+        .unzip();
+    // A pin across the shaft is a spike of metal, not the fracture: candidates whose window
+    // comes within a third of a shaft half-width of a sample denser than bones could make it (the
+    // profile's median plus 1.5; steel across a 5 mm pin adds some 4.5) are skipped.
+    let mut sorted = profile.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let guard = (0.35 * half_width / step) as usize;
+    let mut near_metal = vec![false; profile.len()];
+    for (k, v) in peaks.iter().enumerate() {
+        if *v > median + 1.5 {
+            let lo = k.saturating_sub(guard);
+            let hi = (k + guard).min(profile.len() - 1);
+            near_metal[lo..=hi].iter_mut().for_each(|m| *m = true);
+        }
+    }
+    // Bridge each guarded run linearly between the samples either side of it, so that the
+    // blurred flanks of a pin do not pose as the end.
+    let mut profile = profile;
+    let mut k = 0;
+    while k < profile.len() {
+        if !near_metal[k] {
+            k += 1;
+            continue;
+        }
+        let start = k;
+        while k < profile.len() && near_metal[k] {
+            k += 1;
+        }
+        let before = start.checked_sub(1).map(|i| profile[i]);
+        let after = profile.get(k).copied();
+        let (a, b) = match (before, after) {
+            (Some(a), Some(b)) => (a, b),
+            (Some(a), None) => (a, a),
+            (None, Some(b)) => (b, b),
+            (None, None) => (median, median),
+        };
+        let span = (k - start + 1) as f64;
+        for (j, v) in profile[start..k].iter_mut().enumerate() {
+            *v = a + (b - a) * (j + 1) as f64 / span;
+        }
+    }
     let lag = (0.25 * half_width / step).max(2.0) as usize;
     let mut best = None;
     for k in 0..profile.len().saturating_sub(lag) {
@@ -316,6 +361,9 @@ fn centreline(
             .contains(c[0] + s * d[0], c[1] + s * d[1], 0.5 * half_width)
         {
             break;
+        }
+        if near_metal[k] || near_metal[k + lag] {
+            continue;
         }
         let drop = profile[k] - profile[k + lag];
         if best.is_none_or(|(_, b)| drop > b) {
@@ -393,8 +441,9 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
         ])
     });
     let expected_area = std::f64::consts::PI * coin_radius_low * coin_radius_low;
-    let coin = components(&metal, 6)
-        .into_iter()
+    let metal_parts = components(&metal, 6);
+    let coin = metal_parts
+        .iter()
         .filter(|c| {
             let (major, minor) = c.spread();
             let area = c.pixels.len() as f64;
@@ -413,14 +462,36 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
         .ok_or(ImagingError::NoMarker {
             reason: "no compact dense blob of the coin's size in the field".into(),
         })?;
+    // Every other dense part is a pin (seen end-on, a short blob); the elongated ones give
+    // segments between the extremes of their pixels along their principal axis.
+    // (Overlapping cortices seen edge-on can pass the metal threshold; steel across a pin adds
+    // several times more.)
+    let pin_parts: Vec<&Component> = metal_parts
+        .iter()
+        .filter(|c| !std::ptr::eq(*c, coin))
+        .filter(|c| {
+            c.pixels
+                .iter()
+                .any(|&(x, y)| residual[y * w + x] > PIN_RESIDUAL)
+        })
+        .collect();
     let coin_centre = coin.centroid();
     let seed = [
         coin_centre[0] * FACTOR as f64 + 2.0,
         coin_centre[1] * FACTOR as f64 + 2.0,
     ];
     let marker = fit_marker(&att, geometry, seed, coin_radius_low * FACTOR as f64)?;
-    // Bone: above the background, not metal (with a margin), cleaned up.
-    let metal_margin = close(&metal, Norm::LInf, 1);
+    // Bone: above the background, not metal (with a margin), cleaned up. Pins are kept in
+    // (cutting them out would cut the shaft at every pin) and their parts outside the bone
+    // opened away: they are far thinner than a shaft.
+    let half_width_px = 13.5 / magnified_mm_per_px;
+    let mut excluded = metal.clone();
+    for c in &pin_parts {
+        for &(x, y) in &c.pixels {
+            excluded.put_pixel(x as u32, y as u32, Luma([0]));
+        }
+    }
+    let metal_margin = close(&excluded, Norm::LInf, 1);
     let metal_margin = imageproc::morphology::dilate(&metal_margin, Norm::LInf, 3);
     let bone = GrayImage::from_fn(w as u32, h as u32, |x, y| {
         let k = y as usize * w + x as usize;
@@ -429,8 +500,15 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
             && metal_margin.as_raw()[k] == 0;
         Luma([if keep { 255 } else { 0 }])
     });
+    let bone = if pin_parts.is_empty() {
+        bone
+    } else {
+        let radius = (0.35 * half_width_px / FACTOR as f64)
+            .round()
+            .clamp(2.0, 30.0) as u8;
+        open(&bone, Norm::L2, radius)
+    };
     let bone = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
-    let half_width_px = 13.5 / magnified_mm_per_px;
     let min_area = (half_width_px / FACTOR as f64).powi(2) * 8.0;
     let mut fragments = components(&bone, min_area as usize);
     fragments.retain(|c| {
@@ -505,10 +583,40 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
         reach,
     )
     .ok_or(ImagingError::Fragments { found: 1 })?;
+    let segments: Vec<([f64; 2], [f64; 2], f64)> = pin_parts
+        .iter()
+        .filter(|c| {
+            let (major, minor) = c.spread();
+            major > 0.0 && (minor / major).sqrt() < 0.6
+        })
+        .filter_map(|c| {
+            let points: Vec<[f64; 2]> = c
+                .pixels
+                .iter()
+                .map(|&(x, y)| to_full(x as f64, y as f64))
+                .collect();
+            let (centre, d) = fit_line(&points)?;
+            let along = |p: &[f64; 2]| (p[0] - centre[0]) * d[0] + (p[1] - centre[1]) * d[1];
+            let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+                (lo.min(along(p)), hi.max(along(p)))
+            });
+            let at = |s: f64| [centre[0] + s * d[0], centre[1] + s * d[1]];
+            let (a, b) = (at(lo), at(hi));
+            // A pin cut by the field's edge has no visible tip.
+            let margin = 2.0 * FACTOR as f64;
+            // A uniform bar of width w has a spread of w^2 / 12 across it.
+            let (_, minor) = c.spread();
+            let half_width = 0.5 * (12.0 * minor).sqrt() * FACTOR as f64;
+            (field.contains(a[0], a[1], margin) && field.contains(b[0], b[1], margin))
+                .then_some((a, b, half_width))
+        })
+        .collect();
+    let pins = crate::pins::assign(&segments, &proximal, &distal, 1.5 * half_width_px);
     Ok(Detection {
         field,
         marker,
         proximal,
         distal,
+        pins,
     })
 }

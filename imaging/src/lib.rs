@@ -13,6 +13,7 @@ pub mod marker;
 pub mod mesh;
 pub mod overlay;
 pub mod phantom;
+pub mod pins;
 pub mod render;
 pub mod scene;
 pub mod thinning;
@@ -24,5 +25,6 @@ pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose}
 pub use marker::MarkerDetection;
 pub use mesh::{MeshBody, TriangleMesh};
 pub use phantom::{FragmentShape, MeshFragments, Phantom};
+pub use pins::{Holder, PinImage, pin_directions};
 pub use render::{Image16, RenderOptions, render};
 pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};

@@ -105,6 +105,19 @@ pub struct PinsSection {
     pub stiffness_n_per_mm: f64,
     /// Simulate the pins' bending (default false: rigid pins).
     pub compliant: bool,
+    /// Show the pins in the X-rays (default false), both fragments' (the distal ones at
+    /// `distal_positions_mm`, the proximal at `proximal_positions_mm`); only those inside the
+    /// field of view are seen, so put them within about 70 mm of the fracture.
+    pub in_view: bool,
+    /// Where the proximal pins enter: distance from the fracture end, mm (default 120, 160).
+    pub proximal_positions_mm: Vec<f64>,
+    /// Direction of every pin across its shaft, about the shaft from anterior towards lateral,
+    /// deg, the same in each fragment's own frame (default 30).
+    pub direction_deg: f64,
+    /// Length of the pins from the shaft axis to their free end, mm (default 50).
+    pub visible_length_mm: f64,
+    /// Pin diameter, mm (default 5).
+    pub diameter_mm: f64,
 }
 
 impl Default for PinsSection {
@@ -113,7 +126,20 @@ impl Default for PinsSection {
             distal_positions_mm: vec![120.0, 160.0],
             stiffness_n_per_mm: 18.0,
             compliant: false,
+            in_view: false,
+            proximal_positions_mm: vec![120.0, 160.0],
+            direction_deg: 30.0,
+            visible_length_mm: 50.0,
+            diameter_mm: 5.0,
         }
+    }
+}
+
+impl PinsSection {
+    /// A pin's direction across its shaft in its fragment's frame (unit, z = 0).
+    pub fn direction_in_fragment(&self) -> Vector3<f64> {
+        let a = self.direction_deg.to_radians();
+        Vector3::new(a.cos(), a.sin(), 0.0)
     }
 }
 
@@ -136,8 +162,8 @@ pub struct PlanSection {
     /// Refuse samples conditioned worse than this inverse condition number (default 0.05).
     pub min_inverse_condition: f64,
     /// Where the axial rotation comes from: `"clinical"` (measured outside the images, as the
-    /// true rotation plus `rotation_error_deg`; default) or `"none"` (imaging alone, which does
-    /// not see it without pins in view).
+    /// true rotation plus `rotation_error_deg`; default), `"pins"` (from the pins in both views;
+    /// needs `pins.in_view`) or `"none"` (the shaft axes alone, which do not show it).
     pub rotation_from: String,
     /// Error of the clinical rotation measurement, deg (default 0).
     pub rotation_error_deg: f64,

@@ -1,0 +1,185 @@
+//! Half-pins in the images and in 3D: each pin's projected segment (from the metal mask), which
+//! fragment holds it, and from two views the direction each fragment's pins point across its
+//! shaft, which fixes the fragment's rotation about its own axis.
+//!
+//! A pin through a shaft lies in a plane perpendicular to the shaft, which is (nearly) an
+//! epipolar plane of two views turned about the C-arm axis: the two back-projected planes of
+//! its image line are the same plane, so its direction cannot be had the way a shaft's is. Its
+//! tip, a point, triangulates fine from two rays; the direction is from the shaft axis to it.
+
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+
+use crate::detect::{Centreline, Detection};
+use crate::geometry::ViewGeometry;
+use crate::triangulate::{ShaftAxis, Triangulation};
+
+/// Which fragment a pin holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Holder {
+    /// The hip-side fragment.
+    Proximal,
+    /// The knee-side fragment.
+    Distal,
+}
+
+/// One pin's image: its two ends, px.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PinImage {
+    /// The end in the shaft (where the pin meets the fragment's centreline).
+    pub base_px: [f64; 2],
+    /// The free end, outside the bone.
+    pub tip_px: [f64; 2],
+    /// Half the pin's width in the image, px.
+    pub half_width_px: f64,
+    /// The fragment it holds.
+    pub holder: Holder,
+}
+
+/// Perpendicular distance of `p` from the line through a centreline, px.
+fn distance_to(line: &Centreline, p: [f64; 2]) -> f64 {
+    let d = [
+        line.far_px[0] - line.end_px[0],
+        line.far_px[1] - line.end_px[1],
+    ];
+    let n = d[0].hypot(d[1]).max(1e-9);
+    ((p[0] - line.end_px[0]) * d[1] - (p[1] - line.end_px[1]) * d[0]).abs() / n
+}
+
+/// How far along a centreline (from its fracture end) `p` lies, px.
+fn along(line: &Centreline, p: [f64; 2]) -> f64 {
+    let d = [
+        line.far_px[0] - line.end_px[0],
+        line.far_px[1] - line.end_px[1],
+    ];
+    let n = d[0].hypot(d[1]).max(1e-9);
+    ((p[0] - line.end_px[0]) * d[0] + (p[1] - line.end_px[1]) * d[1]) / n
+}
+
+/// Pins from their image segments (two ends each, either order): the end nearer a centreline
+/// is the base, and that centreline's fragment holds the pin. Segments that meet neither
+/// shaft (within `reach` px) are not pins of the frame and are dropped.
+pub fn assign(
+    segments: &[([f64; 2], [f64; 2], f64)],
+    proximal: &Centreline,
+    distal: &Centreline,
+    reach: f64,
+) -> Vec<PinImage> {
+    let mut out = Vec::new();
+    for &(a, b, half_width_px) in segments {
+        let mut best: Option<(f64, PinImage)> = None;
+        for (line, holder) in [(proximal, Holder::Proximal), (distal, Holder::Distal)] {
+            for (base, tip) in [(a, b), (b, a)] {
+                let d = distance_to(line, base);
+                // The base must sit on the fragment's own side of its fracture end.
+                if along(line, base) > 0.0 && d < reach && best.is_none_or(|(e, _)| d < e) {
+                    best = Some((
+                        d,
+                        PinImage {
+                            base_px: base,
+                            tip_px: tip,
+                            half_width_px,
+                            holder,
+                        },
+                    ));
+                }
+            }
+        }
+        if let Some((_, pin)) = best {
+            out.push(pin);
+        }
+    }
+    out
+}
+
+/// The closest point between two rays, halfway between them; `None` for parallel rays.
+fn meet(
+    o1: &Point3<f64>,
+    d1: &Vector3<f64>,
+    o2: &Point3<f64>,
+    d2: &Vector3<f64>,
+) -> Option<Point3<f64>> {
+    let w = o1 - o2;
+    let (a, b, c) = (d1.dot(d1), d1.dot(d2), d2.dot(d2));
+    let (d, e) = (d1.dot(&w), d2.dot(&w));
+    let denom = a * c - b * b;
+    if denom.abs() < 1e-12 * a * c {
+        return None;
+    }
+    let s = (b * e - c * d) / denom;
+    let t = (a * e - b * d) / denom;
+    Some(Point3::from(
+        ((o1 + d1 * s).coords + (o2 + d2 * t).coords) * 0.5,
+    ))
+}
+
+/// For one fragment: the mean unit direction, perpendicular to its axis, from the axis to its
+/// pins' tips, triangulated from two views; pins are matched between the views in their order
+/// along the shaft. `None` when a view shows none of its pins or the views show different
+/// numbers of them.
+pub fn pin_direction(
+    views: [(&ViewGeometry, &Detection); 2],
+    axis: &ShaftAxis,
+    holder: Holder,
+) -> Option<Vector3<f64>> {
+    let mut per_view = Vec::new();
+    for (_, det) in &views {
+        let line = match holder {
+            Holder::Proximal => &det.proximal,
+            Holder::Distal => &det.distal,
+        };
+        let mut pins: Vec<&PinImage> = det.pins.iter().filter(|p| p.holder == holder).collect();
+        pins.sort_by(|a, b| along(line, a.base_px).total_cmp(&along(line, b.base_px)));
+        per_view.push(pins);
+    }
+    if per_view[0].is_empty() || per_view[0].len() != per_view[1].len() {
+        return None;
+    }
+    let a = axis.direction;
+    let mut sum = Vector3::zeros();
+    for (p1, p2) in per_view[0].iter().zip(&per_view[1]) {
+        let pair = [(views[0], *p1), (views[1], *p2)];
+        // The image's far end is the silhouette of the pin's end cap, a disk across the pin:
+        // it reaches past the pin's axis by the pin's radius times the sine of the angle between
+        // the pin and the image plane. Triangulate once, take that angle, pull each image tip
+        // back by it, and triangulate again.
+        let mut tips = [p1.tip_px, p2.tip_px];
+        let mut across = None;
+        for _ in 0..2 {
+            let rays: Vec<_> = pair
+                .iter()
+                .zip(&tips)
+                .map(|(((g, det), _), tip)| det.marker.pose.ray(g, tip[0], tip[1]))
+                .collect();
+            let tip = meet(&rays[0].0, &rays[0].1, &rays[1].0, &rays[1].1)?;
+            let from_axis = tip - axis.point_in_marker;
+            let u = (from_axis - a * a.dot(&from_axis)).try_normalize(1e-9)?;
+            across = Some(u);
+            for (k, (((_, _), pin), ray)) in pair.iter().zip(&rays).enumerate() {
+                let sine = u.dot(&ray.1).abs();
+                let (base, seen) = (pin.base_px, pin.tip_px);
+                let length = (seen[0] - base[0]).hypot(seen[1] - base[1]).max(1e-9);
+                let back = pin.half_width_px * sine / length;
+                tips[k] = [
+                    seen[0] - (seen[0] - base[0]) * back,
+                    seen[1] - (seen[1] - base[1]) * back,
+                ];
+            }
+        }
+        sum += across?;
+    }
+    let a = axis.direction;
+    (sum - a * a.dot(&sum)).try_normalize(1e-9)
+}
+
+/// The pins' directions of both fragments (proximal, distal), where both views show them.
+pub fn pin_directions(
+    views: [(&ViewGeometry, &Detection); 2],
+    triangulation: &Triangulation,
+) -> [Option<Vector3<f64>>; 2] {
+    [
+        pin_direction(views, &triangulation.proximal, Holder::Proximal),
+        pin_direction(views, &triangulation.distal, Holder::Distal),
+    ]
+}

@@ -48,6 +48,28 @@ fn tension_colour(t: f64, max: f64) -> [u8; 4] {
     ]
 }
 
+/// The half-pins of one fragment as segments in the base frame: from its axis at each position
+/// (mm from the fracture, towards `side` = -1 proximal or +1 distal along the fragment's z) out
+/// across the shaft in the scenario's pin direction, to the ring's radius.
+fn pin_strips(
+    prep: &Prepared,
+    base_from_fragment: &Isometry3<f64>,
+    positions_mm: &[f64],
+    side: f64,
+) -> Vec<[[f32; 3]; 2]> {
+    let across = prep.scenario.pins.direction_in_fragment() * prep.robot.characteristic_length_m;
+    positions_mm
+        .iter()
+        .map(|d| {
+            let base = Point3::new(0.0, 0.0, side * 1e-3 * d);
+            [
+                p3(&(base_from_fragment * base)),
+                p3(&(base_from_fragment * (base + across))),
+            ]
+        })
+        .collect()
+}
+
 /// An open recording.
 pub struct Recording {
     rec: RecordingStream,
@@ -172,6 +194,18 @@ impl Recording {
             .with_radii([a.femur.outer_radius_m as f32])
             .with_colors([[235, 225, 200, 255]]),
         )?;
+        let pins = pin_strips(
+            prep,
+            &proximal,
+            &prep.scenario.pins.proximal_positions_mm,
+            -1.0,
+        );
+        r.log_static(
+            "world/pins/proximal",
+            &LineStrips3D::new(pins)
+                .with_radii([(0.5e-3 * prep.scenario.pins.diameter_mm) as f32])
+                .with_colors([[170, 180, 195, 255]]),
+        )?;
         for (k, ((image, geometry), detection)) in acq
             .images
             .iter()
@@ -272,6 +306,13 @@ impl Recording {
             ]])
             .with_radii([a.femur.outer_radius_m as f32])
             .with_colors([[235, 215, 180, 255]]),
+        )?;
+        let pins = pin_strips(prep, &d, &prep.scenario.pins.distal_positions_mm, 1.0);
+        r.log(
+            "world/pins/distal",
+            &LineStrips3D::new(pins)
+                .with_radii([(0.5e-3 * prep.scenario.pins.diameter_mm) as f32])
+                .with_colors([[170, 180, 195, 255]]),
         )?;
         let proximal = a.base_from_proximal;
         let lines: Vec<[[f32; 3]; 2]> = a

@@ -48,7 +48,7 @@ def test_scene_cameras_and_series_are_recorded(recording):
     for arm in (1, 2, 3):
         expected |= {f"/plots/actuators/arm{arm}_swing", f"/plots/actuators/arm{arm}_extend"}
         expected |= {f"/plots/reaction_components/arm{arm}_ball_n"}
-    expected |= {"/world/robot/ball_forces"}
+    expected |= {"/world/robot/ball_forces", "/world/pins/proximal", "/world/pins/distal"}
     assert expected <= paths, sorted(expected - paths)
     muscles = [p for p in paths if p.startswith("/plots/muscles/") and p != "/plots/muscles/total"]
     assert len(muscles) == 10

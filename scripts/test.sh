@@ -13,7 +13,8 @@ echo "== Rust tests (release)"
 cargo test --workspace --release
 
 echo "== release binary"
-cargo build --release --bins
+# cargo test has built it (the integration tests run it): the same build, no second one.
+test -x target/release/robossis || cargo build --release --bins
 
 echo "== Python environment (.venv)"
 if [ ! -x .venv/bin/python ]; then

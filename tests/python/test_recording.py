@@ -86,10 +86,13 @@ def test_connect_streams_the_recording_to_a_listening_server(tmp_path, robossis_
     rerun_cli = pathlib.Path(sys.executable).parent / "rerun"
     port = free_port()
     got = tmp_path / "streamed.rrd"
+    # The `rerun` on the PATH is a Python wrapper around the native server: start it in its own
+    # process group, so that stopping the group stops the server too.
     server = subprocess.Popen(
         [str(rerun_cli), "--serve-grpc", "--port", str(port), "--save", str(got)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     try:
         deadline = time.time() + 30
@@ -108,7 +111,10 @@ def test_connect_streams_the_recording_to_a_listening_server(tmp_path, robossis_
         assert "recording streamed to" in out.stdout
         time.sleep(2)
     finally:
-        server.terminate()
+        import os
+        import signal
+
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
     # The server's stream file has no footer (it was cut by the stop): read it eagerly.
     store = rx.RrdReader(str(got)).stream().collect()

@@ -114,17 +114,20 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
         }
     }
     if let Some(t) = summary.get("timing") {
-        let _ = writeln!(
+        let _ = write!(
             s,
-            "\n{:.1} s wall on {} threads: {:.2} cases/s; quasi-static {:.0} poses/s per thread; twin real-time factor {:.1} (all threads)",
+            "\n{:.1} s wall on {} threads: {:.2} cases/s",
             t["wall_s"].as_f64().unwrap_or(f64::NAN),
             t["threads"],
             t["cases_per_s"].as_f64().unwrap_or(f64::NAN),
-            t["quasi_static_poses_per_s_per_thread"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            t["dynamic_real_time_factor"].as_f64().unwrap_or(f64::NAN),
         );
+        if let Some(p) = t["quasi_static_poses_per_s_per_thread"].as_f64() {
+            let _ = write!(s, "; quasi-static {p:.0} poses/s per thread");
+        }
+        if let Some(r) = t["dynamic_real_time_factor"].as_f64() {
+            let _ = write!(s, "; twin {r:.1}x real time (all threads)");
+        }
+        s.push('\n');
     }
     let _ = write!(
         s,

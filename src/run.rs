@@ -243,9 +243,22 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             list.join("\n  ")
         )));
     }
-    let simulated = t.time("simulation", || {
-        pipeline::simulate(&prep, &plan, args.progress, args.csv.is_some())
+    // The same plan from the true poses (the twin's own share of the error) runs on the other
+    // core at the same time.
+    let (truth_plan, _) =
+        pipeline::plan(&prep, &acq.marker_from_proximal, &acq.marker_from_distal)?;
+    let (simulated, truth) = std::thread::scope(|scope| {
+        let truth = scope.spawn(|| {
+            let start = std::time::Instant::now();
+            let out = pipeline::simulate(&prep, &truth_plan, false, false);
+            (out, start.elapsed().as_secs_f64())
+        });
+        let start = std::time::Instant::now();
+        let main = pipeline::simulate(&prep, &plan, args.progress, args.csv.is_some());
+        ((main, start.elapsed().as_secs_f64()), truth.join())
     });
+    let (simulated, main_s) = simulated;
+    t.0.push(("simulation", main_s));
     let (end, peaks) = match simulated {
         Ok(v) => v,
         Err(e) => {
@@ -254,12 +267,13 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             return Err(e);
         }
     };
-    // The same plan from the true poses: the twin's own share of the error.
-    let (truth_plan, _) =
-        pipeline::plan(&prep, &acq.marker_from_proximal, &acq.marker_from_distal)?;
-    let (end_truth, _) = t.time("simulation from truth", || {
-        pipeline::simulate(&prep, &truth_plan, false, false)
+    let (truth, truth_s) = truth.map_err(|_| {
+        Failure::CheckFailed(anyhow!(
+            "the simulation from the true poses stopped unexpectedly"
+        ))
     })?;
+    t.0.push(("simulation from truth (alongside)", truth_s));
+    let (end_truth, _) = truth?;
     let actuators = prep.robot.actuators();
     let mut names: Vec<String> = plan
         .steps

@@ -245,11 +245,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
                     detections[1].pins.iter().filter(|q| q.holder == holder_of(name)).count()
                 ))
             })?;
-            let z = axis.direction;
-            let x = pin * a.cos() - z.cross(&pin) * a.sin();
-            let y = z.cross(&x);
-            frame.rotation =
-                UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, y, z]));
+            frame.rotation = imaging::fragment_frame(axis, &pin, a).rotation;
         }
     }
     if prep.scenario.plan.rotation_from == "clinical" {

@@ -335,18 +335,33 @@ pub fn detect_command(
 }
 
 /// Triangulation of two detected views as JSON.
-pub fn triangulation_json(t: &Triangulation, thetas: [f64; 2]) -> serde_json::Value {
+pub fn triangulation_json(
+    t: &Triangulation,
+    thetas: [f64; 2],
+    pins: [Option<Vector3<f64>>; 2],
+) -> serde_json::Value {
     let axis = |a: &imaging::ShaftAxis| {
         let p = a.point_in_marker.coords * 1e3;
         json!({ "point_mm": [p.x, p.y, p.z], "direction": [a.direction.x, a.direction.y, a.direction.z] })
     };
+    // With both fragments' pins seen, their frames (the pins taken at the same angle in each)
+    // give the axial rotation too; without, it is not measured.
+    let (distal_from_proximal, measured) = match pins {
+        [Some(p), Some(d)] => {
+            let proximal = imaging::fragment_frame(&t.proximal, &p, 0.0);
+            let distal = imaging::fragment_frame(&t.distal, &d, 0.0);
+            (distal.inverse() * proximal, true)
+        }
+        _ => (t.proximal_from_distal().inverse(), false),
+    };
+    let distal_from_proximal = PoseRecord::from(&distal_from_proximal);
     json!({
         "method": t.method,
         "views_theta_deg": thetas,
         "proximal": axis(&t.proximal),
         "distal": axis(&t.distal),
-        "distal_from_proximal": PoseRecord::from(&t.proximal_from_distal().inverse()),
-        "axial_rotation_measured": false,
+        "distal_from_proximal": distal_from_proximal,
+        "axial_rotation_measured": measured,
     })
 }
 
@@ -365,8 +380,10 @@ pub fn locate_command(
             views[1].display()
         )));
     }
-    let t = triangulate([(&a.1.geometry, &a.2), (&b.1.geometry, &b.2)], method).map_err(bad)?;
-    let value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg]);
+    let pairs = [(&a.1.geometry, &a.2), (&b.1.geometry, &b.2)];
+    let t = triangulate(pairs, method).map_err(bad)?;
+    let pins = imaging::pin_directions(pairs, &t);
+    let value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
     if let Some(path) = json_out {
         write_json(path, &value)?;
     }

@@ -225,3 +225,44 @@ fn every_shipped_scenario_loads() {
     }
     assert!(count >= 1);
 }
+
+#[test]
+fn locate_measures_the_axial_rotation_when_the_pins_are_in_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pins_in_view.toml");
+    let render = robossis()
+        .args(["xray", "render"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        render.status.success(),
+        "{}",
+        String::from_utf8_lossy(&render.stderr)
+    );
+    let out = robossis()
+        .args(["xray", "locate"])
+        .arg(dir.path().join("view1.png"))
+        .arg(dir.path().join("view2.png"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["axial_rotation_measured"], true);
+    // The scenario's 12 deg malrotation: distal_from_proximal twists by -12 deg about z.
+    let q = &v["distal_from_proximal"]["quaternion_xyzw"];
+    let (z, w) = (q[2].as_f64().unwrap(), q[3].as_f64().unwrap());
+    let mut twist = 2.0 * z.atan2(w).to_degrees();
+    if twist > 180.0 {
+        twist -= 360.0;
+    } else if twist < -180.0 {
+        twist += 360.0;
+    }
+    assert!((twist + 12.0).abs() < 1.0, "twist {twist} deg");
+}

@@ -25,6 +25,6 @@ pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose}
 pub use marker::MarkerDetection;
 pub use mesh::{MeshBody, TriangleMesh};
 pub use phantom::{FragmentShape, MeshFragments, Phantom};
-pub use pins::{Holder, PinImage, pin_directions};
+pub use pins::{Holder, PinImage, fragment_frame, pin_directions};
 pub use render::{Image16, RenderOptions, render};
 pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};

@@ -7,7 +7,7 @@
 //! its image line are the same plane, so its direction cannot be had the way a shaft's is. Its
 //! tip, a point, triangulates fine from two rays; the direction is from the shaft axis to it.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::detect::{Centreline, Detection};
@@ -182,4 +182,17 @@ pub fn pin_directions(
         pin_direction(views, &triangulation.proximal, Holder::Proximal),
         pin_direction(views, &triangulation.distal, Holder::Distal),
     ]
+}
+
+/// A fragment's frame in the marker frame from its axis and its pins' direction across it, the
+/// pins pointing at `pin_angle_rad` about z from the frame's x: z along the axis (distally),
+/// origin at the fracture end.
+pub fn fragment_frame(axis: &ShaftAxis, pin: &Vector3<f64>, pin_angle_rad: f64) -> Isometry3<f64> {
+    let z = axis.direction;
+    let x = pin * pin_angle_rad.cos() - z.cross(pin) * pin_angle_rad.sin();
+    let y = z.cross(&x);
+    Isometry3::from_parts(
+        Translation3::from(axis.point_in_marker.coords),
+        UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, y, z])),
+    )
 }

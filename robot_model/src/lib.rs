@@ -6,6 +6,7 @@
 //! ring's: origin at its centre, z along the femur pointing distally, x towards the rings'
 //! open side. Poses are `base_from_ring` (the moving ring's frame in the base frame).
 
+mod arm_weight;
 mod error;
 mod fk;
 mod ik;

@@ -63,7 +63,8 @@ pub enum BudgetError {
 
 /// The quasi-static efforts of every sample of `plan` with the muscles of `anatomy`: the load
 /// of [`ring_load`] (muscles at the planned pose and velocity, gravity on the distal fragment
-/// and the moving ring; arms massless) balanced by the actuators.
+/// and the moving ring) and the arms' own weight ([`RobotModel::arm_weight_wrench`]) balanced
+/// by the actuators.
 pub fn quasi_static_budget(
     model: &RobotModel,
     anatomy: &Anatomy,
@@ -91,6 +92,10 @@ pub fn quasi_static_budget(
         let ik = model
             .inverse_kinematics(&sample.base_from_ring)
             .map_err(fail)?;
+        let load = load
+            + model
+                .arm_weight_wrench(&ik, &anatomy.gravity_in_base)
+                .map_err(fail)?;
         let statics = model.statics(&ik, &load).map_err(fail)?;
         for (peak, effort) in budget.peak_efforts[sample.step]
             .iter_mut()

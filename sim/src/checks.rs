@@ -3,8 +3,8 @@
 //! the quasi-static actuator efforts and speeds inside their ratings.
 //!
 //! The quasi-static load on the moving ring is the muscles' pull on the distal fragment (at the
-//! planned pose and velocity) plus gravity on the distal fragment and the moving ring; the arms
-//! are taken as massless, as in [`RobotModel::statics`].
+//! planned pose and velocity), gravity on the distal fragment and the moving ring, and the
+//! arms' own weight carried to the ring ([`RobotModel::arm_weight_wrench`]).
 
 use nalgebra::{Isometry3, Vector3, Vector6};
 use robot_model::{ACTUATOR_COUNT, RobotModel};
@@ -247,7 +247,8 @@ pub fn check_plan(
                         options.min_inverse_condition
                     )));
                 }
-                match model.statics(&ik, &load) {
+                let arms = model.arm_weight_wrench(&ik, &anatomy.gravity_in_base);
+                match arms.and_then(|w| model.statics(&ik, &(load + w))) {
                     Err(e) => found.push((
                         CheckKind::Conditioning,
                         "mechanism".into(),

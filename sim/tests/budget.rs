@@ -2,9 +2,8 @@
 //! sweep must give the same peaks, per step and actuator, within a stated tolerance.
 //!
 //! The stated tolerance: 0.2 % of the case's largest effort of the same kind (swing or extend),
-//! plus, with gravity on, the arms' own weight, which the quasi-static model leaves out (it takes
-//! the arms as massless): for a swing, the arm's weight times the distance of its heaviest reach
-//! (the arm at full extension), for an extend the weight of the arm.
+//! per step and actuator. (Before the quasi-static model carried the arms' own weight, the swings
+//! differed by 3 N m, the weight of an arm at its reach.)
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::sync::Arc;
@@ -73,14 +72,6 @@ fn run_twin(robot: &Arc<RobotModel>, anatomy: &Arc<Anatomy>, plan: &Plan) -> Ste
     peaks
 }
 
-/// The arms' weight allowance per actuator: (swing N·m, extend N).
-fn arm_weight_allowance(robot: &RobotModel, gravity: f64) -> (f64, f64) {
-    let arm = &robot.arms[0];
-    let mass: f64 = arm.links.inertials.iter().map(|i| i.mass_kg).sum();
-    let reach = arm.length_at_zero_extension_m + arm.extend.upper;
-    (mass * gravity * reach, mass * gravity)
-}
-
 fn largest_of_kind(peaks: &[[f64; ACTUATOR_COUNT]]) -> [f64; 2] {
     let mut out = [0.0f64; 2];
     for step in peaks {
@@ -106,8 +97,7 @@ fn spec(tone: f64, overlap_mm: f64, shift_mm: f64, gravity: bool) -> AnatomySpec
 #[test]
 fn quasi_static_peaks_agree_with_the_twin_on_the_reference_set() {
     let robot = Arc::new(RobotModel::robossis().unwrap());
-    // Default; high tone; relaxed; a large displacement; and the default without gravity,
-    // where only the 1 % term is allowed.
+    // Default; high tone; relaxed; a large displacement; and the default without gravity.
     let cases = [
         ("default", spec(1.0, 20.0, 28.0, true)),
         ("tone x2", spec(2.0, 20.0, 28.0, true)),
@@ -118,24 +108,17 @@ fn quasi_static_peaks_agree_with_the_twin_on_the_reference_set() {
     let mut report = Vec::new();
     let mut failures = Vec::new();
     for (name, spec) in cases {
-        let gravity = spec.gravity_in_base.norm();
         let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
         let plan = plan_from_truth(&robot, &anatomy);
         let qs =
             quasi_static_budget(&robot, &anatomy, &plan, &mut BudgetWorkspace::default()).unwrap();
         let dynamic = run_twin(&robot, &anatomy, &plan);
         let largest = largest_of_kind(&qs.peak_efforts);
-        let (swing_weight, extend_weight) = arm_weight_allowance(&robot, gravity);
         let mut worst = [0.0f64; 2];
         for (step, (q, d)) in qs.peak_efforts.iter().zip(&dynamic.peaks).enumerate() {
             for k in 0..ACTUATOR_COUNT {
                 let kind = k % 2;
-                let weight = if kind == 0 {
-                    swing_weight
-                } else {
-                    extend_weight
-                };
-                let allowed = 0.002 * largest[kind] + weight;
+                let allowed = 0.002 * largest[kind];
                 let diff = (q[k] - d[k]).abs();
                 worst[kind] = worst[kind].max(diff);
                 if diff > allowed {

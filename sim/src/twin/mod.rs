@@ -199,8 +199,8 @@ impl TwinModel {
 
     /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium
     /// against the muscles and gravity on the ring and the distal fragment (the statics of the
-    /// start pose over each servo's stiffness; rad or m). The arms' own weight is left to the
-    /// servos; zeros where the statics cannot be solved.
+    /// start pose, the arms' weight included, over each servo's stiffness; rad or m); zeros
+    /// where the statics cannot be solved.
     pub fn servo_preload(&self, base_from_ring_start: &Isometry3<f64>) -> [f64; ACTUATOR_COUNT] {
         let anatomy = &self.anatomy;
         let mut integral = [0.0; ACTUATOR_COUNT];
@@ -216,6 +216,10 @@ impl TwinModel {
             base_from_ring_start,
             &mut MuscleState::default(),
         );
+        let load = self
+            .robot
+            .arm_weight_wrench(&ik, &anatomy.gravity_in_base)
+            .map_or(load, |arms| load + arms);
         if let Ok(statics) = self.robot.statics(&ik, &load) {
             for (k, (i, effort)) in integral
                 .iter_mut()

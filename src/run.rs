@@ -69,16 +69,19 @@ fn log_run(
     Ok(())
 }
 
+/// What a recording shows of a run: the models, the X-rays, the estimates and the plan.
+type Logged<'a> = (
+    &'a pipeline::Prepared,
+    &'a pipeline::Acquired,
+    &'a pipeline::Estimated,
+    &'a sim::Plan,
+);
+
 /// Write the recording through a temporary file and a rename.
 fn write_recording(
     path: &Path,
     name: &str,
-    run: (
-        &pipeline::Prepared,
-        &pipeline::Acquired,
-        &pipeline::Estimated,
-        &sim::Plan,
-    ),
+    run: Logged<'_>,
     states: &[sim::TwinState],
 ) -> Result<(), Failure> {
     let (prep, acq, est, plan) = run;
@@ -109,12 +112,7 @@ fn hand_to_viewer(
     viewer: &Viewer,
     path: &Path,
     name: &str,
-    run: (
-        &pipeline::Prepared,
-        &pipeline::Acquired,
-        &pipeline::Estimated,
-        &sim::Plan,
-    ),
+    run: Logged<'_>,
     states: &[sim::TwinState],
 ) -> Result<Option<String>, Failure> {
     match viewer {

@@ -158,19 +158,9 @@ fn peak_vs<DB: DrawingBackend>(
         let mut ys = Vec::new();
         for &k in &actuators {
             for (prefix, _) in FIDELITIES {
-                ys.extend(
-                    table
-                        .numbers(&format!("{prefix}_peak_{}", ACTUATORS[k]))
-                        .into_iter()
-                        .flatten(),
-                );
+                ys.extend(table.values(&format!("{prefix}_peak_{}", ACTUATORS[k])));
             }
-            ys.extend(
-                table
-                    .numbers(&format!("rating_{}", ACTUATORS[k]))
-                    .into_iter()
-                    .flatten(),
-            );
+            ys.extend(table.values(&format!("rating_{}", ACTUATORS[k])));
         }
         let spec = PanelSpec {
             title: format!("peak {what} against {field}"),
@@ -225,12 +215,7 @@ fn peak_vs<DB: DrawingBackend>(
 fn median_rating(table: &Table, actuators: &[usize]) -> f64 {
     let mut ratings: Vec<f64> = actuators
         .iter()
-        .flat_map(|&k| {
-            table
-                .numbers(&format!("rating_{}", ACTUATORS[k]))
-                .into_iter()
-                .flatten()
-        })
+        .flat_map(|&k| table.values(&format!("rating_{}", ACTUATORS[k])))
         .collect();
     ratings.sort_by(f64::total_cmp);
     quantile(&ratings, 0.5)
@@ -275,9 +260,7 @@ fn envelope<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::R
                 .enumerate()
                 .filter_map(|(s, step)| {
                     let mut v: Vec<f64> = table
-                        .numbers(&format!("{prefix}_{step}_{}", ACTUATORS[k]))
-                        .into_iter()
-                        .flatten()
+                        .values(&format!("{prefix}_{step}_{}", ACTUATORS[k]))
                         .collect();
                     v.sort_by(f64::total_cmp);
                     (!v.is_empty()).then(|| (s as f64, quantile(&v, q)))
@@ -289,12 +272,7 @@ fn envelope<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::R
             for (prefix, _) in FIDELITIES {
                 ys.extend(series(prefix, k, 1.0).iter().map(|p| p.1));
             }
-            ys.extend(
-                table
-                    .numbers(&format!("rating_{}", ACTUATORS[k]))
-                    .into_iter()
-                    .flatten(),
-            );
+            ys.extend(table.values(&format!("rating_{}", ACTUATORS[k])));
         }
         let spec = PanelSpec {
             title: format!("{what} per step: max over cases (solid), median (dashed)"),
@@ -355,25 +333,9 @@ fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow:
         let mut top: f64 = 0.0;
         for &k in &actuators {
             for (prefix, _) in FIDELITIES {
-                top = top.max(
-                    bounds(
-                        table
-                            .numbers(&format!("{prefix}_peak_{}", ACTUATORS[k]))
-                            .into_iter()
-                            .flatten(),
-                    )
-                    .1,
-                );
+                top = top.max(bounds(table.values(&format!("{prefix}_peak_{}", ACTUATORS[k]))).1);
             }
-            top = top.max(
-                bounds(
-                    table
-                        .numbers(&format!("rating_{}", ACTUATORS[k]))
-                        .into_iter()
-                        .flatten(),
-                )
-                .1,
-            );
+            top = top.max(bounds(table.values(&format!("rating_{}", ACTUATORS[k]))).1);
         }
         let top = if top.is_finite() && top > 0.0 {
             1.1 * top
@@ -395,9 +357,7 @@ fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow:
             let colour = ARM_COLOURS[arm_of(k)];
             for (prefix, name) in FIDELITIES {
                 let peaks: Vec<f64> = table
-                    .numbers(&format!("{prefix}_peak_{}", ACTUATORS[k]))
-                    .into_iter()
-                    .flatten()
+                    .values(&format!("{prefix}_peak_{}", ACTUATORS[k]))
                     .collect();
                 if peaks.is_empty() {
                     continue;

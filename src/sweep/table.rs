@@ -191,6 +191,11 @@ impl Table {
         }
     }
 
+    /// The numbers of a column, blanks left out.
+    pub fn values(&self, name: &str) -> std::iter::Flatten<std::vec::IntoIter<Option<f64>>> {
+        self.numbers(name).into_iter().flatten()
+    }
+
     /// A column as text.
     pub fn texts(&self, name: &str) -> Vec<&str> {
         match self.column(name) {

@@ -1,5 +1,6 @@
 //! An overlay image for people: the radiograph with the field mask, the coin's outline and
-//! fitted ellipse, and both centrelines with their fracture ends drawn on it.
+//! fitted ellipse, both centrelines with their fracture ends, and the pins (in their fragment's
+//! colour, a circle at the free end) drawn on it.
 
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_cross_mut, draw_hollow_circle_mut, draw_line_segment_mut};
@@ -58,7 +59,26 @@ pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
             colour,
         );
     };
-    line(&detection.proximal, Rgb([60, 255, 60]));
-    line(&detection.distal, Rgb([255, 60, 255]));
+    let (proximal, distal) = (Rgb([60, 255, 60]), Rgb([255, 60, 255]));
+    line(&detection.proximal, proximal);
+    line(&detection.distal, distal);
+    for pin in &detection.pins {
+        let colour = match pin.holder {
+            crate::pins::Holder::Proximal => proximal,
+            crate::pins::Holder::Distal => distal,
+        };
+        draw_line_segment_mut(
+            &mut out,
+            (pin.base_px[0] as f32, pin.base_px[1] as f32),
+            (pin.tip_px[0] as f32, pin.tip_px[1] as f32),
+            colour,
+        );
+        draw_hollow_circle_mut(
+            &mut out,
+            (pin.tip_px[0] as i32, pin.tip_px[1] as i32),
+            4,
+            colour,
+        );
+    }
     out
 }

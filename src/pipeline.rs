@@ -229,20 +229,30 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
         ];
         let [p, d] = imaging::pin_directions(views, &triangulation);
         let a = prep.scenario.pins.direction_deg.to_radians();
-        for (frame, pin, axis, name) in [
+        for (frame, pin, axis, holder) in [
             (
                 &mut marker_from_proximal,
                 p,
                 &triangulation.proximal,
-                "proximal",
+                imaging::Holder::Proximal,
             ),
-            (&mut marker_from_distal, d, &triangulation.distal, "distal"),
+            (
+                &mut marker_from_distal,
+                d,
+                &triangulation.distal,
+                imaging::Holder::Distal,
+            ),
         ] {
             let pin = pin.ok_or_else(|| {
+                let seen = |k: usize| detections[k].pins.iter().filter(|q| q.holder == holder).count();
+                let name = match holder {
+                    imaging::Holder::Proximal => "proximal",
+                    imaging::Holder::Distal => "distal",
+                };
                 Failure::CheckFailed(anyhow!(
                     "plan.rotation_from = \"pins\": the {name} fragment's pins are not seen alike in both views ({} and {} of them)",
-                    detections[0].pins.iter().filter(|q| q.holder == holder_of(name)).count(),
-                    detections[1].pins.iter().filter(|q| q.holder == holder_of(name)).count()
+                    seen(0),
+                    seen(1)
                 ))
             })?;
             frame.rotation = imaging::fragment_frame(axis, &pin, a).rotation;
@@ -266,14 +276,6 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
         marker_from_proximal,
         marker_from_distal,
     })
-}
-
-fn holder_of(name: &str) -> imaging::Holder {
-    if name == "proximal" {
-        imaging::Holder::Proximal
-    } else {
-        imaging::Holder::Distal
-    }
 }
 
 /// Stage 4: the plan from fragment poses in the marker frame, and its checks.

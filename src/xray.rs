@@ -59,12 +59,7 @@ pub fn load_femur_mesh(
                 "no shaft axis: the mesh has no extent along y"
             ))
         })?;
-    let heights: Vec<f64> = mesh.vertices.iter().map(|p| p.coords.dot(&along)).collect();
-    let (lo, hi) = heights
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
-            (a.min(h), b.max(h))
-        });
+    let (lo, hi) = mesh.extent_along(&along);
     let target = lo + level * (hi - lo);
     let s = (target - point.coords.dot(&along)) / axis.dot(&along);
     let fracture = point + axis * s;

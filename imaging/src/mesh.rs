@@ -123,6 +123,16 @@ impl TriangleMesh {
             .sum()
     }
 
+    /// The smallest and largest of `p . along` over the vertices, m (`along` unit).
+    pub fn extent_along(&self, along: &Vector3<f64>) -> (f64, f64) {
+        self.vertices
+            .iter()
+            .map(|p| p.coords.dot(along))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+                (a.min(h), b.max(h))
+            })
+    }
+
     /// The shaft axis of a long bone: the least-squares line through the centroids of the
     /// mesh's outlines in 20 planes perpendicular to `along`, evenly between the fractions
     /// `from` and `to` of its extent along `along` (0 at the minimum). A point on it and its
@@ -135,11 +145,7 @@ impl TriangleMesh {
     ) -> Option<(Point3<f64>, Vector3<f64>)> {
         let along = along.try_normalize(1e-12)?;
         let heights: Vec<f64> = self.vertices.iter().map(|p| p.coords.dot(&along)).collect();
-        let (lo, hi) = heights
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
-                (a.min(h), b.max(h))
-            });
+        let (lo, hi) = self.extent_along(&along);
         let planes = 20;
         let mut centroids = Vec::new();
         for s in 0..planes {

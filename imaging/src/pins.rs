@@ -114,8 +114,8 @@ fn meet(
     ))
 }
 
-/// For one fragment: the mean unit direction, perpendicular to its axis, from the axis to its
-/// pins' tips, triangulated from two views; pins are matched between the views in their order
+/// For one fragment: the mean unit direction (marker frame), perpendicular to its axis, from
+/// the axis to its pins' tips, triangulated from two views; pins are matched between the views in their order
 /// along the shaft. `None` when a view shows none of its pins or the views show different
 /// numbers of them.
 pub fn pin_direction(
@@ -173,7 +173,8 @@ pub fn pin_direction(
     (sum - a * a.dot(&sum)).try_normalize(1e-9)
 }
 
-/// The pins' directions of both fragments (proximal, distal), where both views show them.
+/// The pins' directions of both fragments (proximal, distal; unit, marker frame), where both
+/// views show them.
 pub fn pin_directions(
     views: [(&ViewGeometry, &Detection); 2],
     triangulation: &Triangulation,

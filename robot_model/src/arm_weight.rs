@@ -10,6 +10,18 @@ use crate::jacobian::Vector6f;
 use crate::model::{JointKind, RobotModel};
 
 impl RobotModel {
+    /// [`RobotModel::statics`] under `load` (force N, moment about the ring origin N·m, base
+    /// frame) plus the arms' own weight under `gravity_m_per_s2` (base frame).
+    pub fn statics_with_arm_weight(
+        &self,
+        ik: &IkSolution,
+        load: &Vector6f,
+        gravity_m_per_s2: &Vector3<f64>,
+    ) -> Result<crate::statics::Statics, KinematicsError> {
+        let arms = self.arm_weight_wrench(ik, gravity_m_per_s2)?;
+        self.statics(ik, &(load + arms))
+    }
+
     /// The wrench on the moving ring (force N, moment about the ring origin N·m, base frame)
     /// that does the same virtual work as gravity `gravity_m_per_s2` (base frame) on every arm
     /// link at `ik`: `statics(ik, load + this)` is then the statics with the arms' weight.

@@ -92,11 +92,9 @@ pub fn quasi_static_budget(
         let ik = model
             .inverse_kinematics(&sample.base_from_ring)
             .map_err(fail)?;
-        let load = load
-            + model
-                .arm_weight_wrench(&ik, &anatomy.gravity_in_base)
-                .map_err(fail)?;
-        let statics = model.statics(&ik, &load).map_err(fail)?;
+        let statics = model
+            .statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base)
+            .map_err(fail)?;
         for (peak, effort) in budget.peak_efforts[sample.step]
             .iter_mut()
             .zip(statics.actuator_efforts)

@@ -247,8 +247,7 @@ pub fn check_plan(
                         options.min_inverse_condition
                     )));
                 }
-                let arms = model.arm_weight_wrench(&ik, &anatomy.gravity_in_base);
-                match arms.and_then(|w| model.statics(&ik, &(load + w))) {
+                match model.statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base) {
                     Err(e) => found.push((
                         CheckKind::Conditioning,
                         "mechanism".into(),

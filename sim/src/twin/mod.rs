@@ -216,11 +216,10 @@ impl TwinModel {
             base_from_ring_start,
             &mut MuscleState::default(),
         );
-        let load = self
-            .robot
-            .arm_weight_wrench(&ik, &anatomy.gravity_in_base)
-            .map_or(load, |arms| load + arms);
-        if let Ok(statics) = self.robot.statics(&ik, &load) {
+        if let Ok(statics) =
+            self.robot
+                .statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base)
+        {
             for (k, (i, effort)) in integral
                 .iter_mut()
                 .zip(statics.actuator_efforts)

@@ -1,5 +1,6 @@
 //! `robossis`: the command-line front end of the Robossis digital twin.
 
+mod acquisition;
 mod cli;
 mod export;
 mod pipeline;

@@ -8,16 +8,17 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
-use imaging::{Detection, Image16, Method, RenderOptions, Triangulation, ViewGeometry, ViewPose};
+use imaging::{Detection, Method, Triangulation};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use robot_model::RobotModel;
 use serde_json::json;
-use sim::scenario::Scenario;
+use sim::scenario::{PlanTarget, RotationSource, Scenario, TriangulationChoice};
 use sim::{
     ActuatorTrajectory, AlignmentError, Anatomy, CheckOptions, CheckReport, CheckWorkspace,
     PinCompliance, Plan, PlanInput, PlanOptions, TwinObserver, TwinOptions, TwinState,
 };
 
+pub use crate::acquisition::{Acquired, acquire};
 use crate::cli::Failure;
 
 fn bad(e: impl Into<anyhow::Error>) -> Failure {
@@ -42,8 +43,9 @@ pub struct Prepared {
     pub twin_options: TwinOptions,
     /// Triangulation method.
     pub method: Method,
-    /// The femur surface mesh the X-rays show, if the scenario gives one.
-    pub femur_mesh: Option<crate::xray::FemurMesh>,
+    /// Where the plan puts the distal fragment's estimated frame in the proximal one's: the
+    /// identity (coaxial) or the template's intact relation.
+    pub proximal_from_distal_target: Isometry3<f64>,
 }
 
 /// Stage 1: scenario -> models, every number checked.
@@ -64,7 +66,9 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         .with_overrides(&overrides)
         .context("robot overrides")
         .map_err(bad)?;
-    let anatomy = Anatomy::new(&scenario.anatomy_spec())
+    let shape = crate::acquisition::load_femur_shape(&scenario, scenario_dir)?;
+    let spec = scenario.anatomy_spec(shape);
+    let anatomy = Anatomy::new(&spec)
         .context("the scenario's anatomy")
         .map_err(bad)?;
     let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
@@ -76,29 +80,57 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),
         sample_rate_hz: p.sample_rate_hz,
     };
-    let method = match p.triangulation.as_str() {
-        "perspective" => Method::Perspective,
-        "paper" => Method::Paper,
-        other => {
-            return Err(bad(anyhow!(
-                "plan.triangulation = \"{other}\": allowed are \"perspective\" and \"paper\""
-            )));
+    let method = match p.triangulation {
+        TriangulationChoice::Perspective => Method::Perspective,
+        TriangulationChoice::Paper => Method::Paper,
+    };
+    if p.rotation_from == RotationSource::Pins && !scenario.pins.in_view {
+        return Err(bad(anyhow!(
+            "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true"
+        )));
+    }
+    let proximal_from_distal_target = match p.target {
+        PlanTarget::Coaxial => Isometry3::identity(),
+        PlanTarget::Template => {
+            for (field, value, range) in [
+                ("plan.template_scale", p.template_scale, 0.8..=1.2),
+                (
+                    "plan.template_extra_bow_deg",
+                    p.template_extra_bow_deg,
+                    -10.0..=10.0,
+                ),
+            ] {
+                if !range.contains(&value) {
+                    return Err(bad(anyhow!(
+                        "{field} = {value}: allowed is {} to {}",
+                        range.start(),
+                        range.end()
+                    )));
+                }
+            }
+            let template =
+                crate::acquisition::load_template_shape(&scenario, scenario_dir, &spec.shape)?;
+            let f = &spec.femur;
+            sim::FemurModel::template_relation(
+                &sim::femur::FemurSpec {
+                    shape: &spec.shape,
+                    length_m: f.length_m,
+                    outer_radius_m: f.outer_radius_m,
+                    canal_radius_m: f.canal_radius_m,
+                    level: spec.fracture.level,
+                    obliquity_rad: spec.fracture.obliquity_rad,
+                    axis_fit_length_m: f.axis_fit_length_m,
+                },
+                &sim::femur::TemplateSpec {
+                    shape: &template,
+                    scale: p.template_scale,
+                    extra_bow_rad: p.template_extra_bow_deg.to_radians(),
+                },
+            )
+            .context("plan.template_mesh: the template femur")
+            .map_err(bad)?
         }
     };
-    match p.rotation_from.as_str() {
-        "clinical" | "none" => {}
-        "pins" if scenario.pins.in_view => {}
-        "pins" => {
-            return Err(bad(anyhow!(
-                "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true"
-            )));
-        }
-        other => {
-            return Err(bad(anyhow!(
-                "plan.rotation_from = \"{other}\": allowed are \"clinical\", \"pins\" and \"none\""
-            )));
-        }
-    }
     let s = &scenario.simulation;
     let twin_options = TwinOptions {
         dt_s: s.step_ms * 1e-3,
@@ -116,9 +148,8 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
             s.hold_s
         )));
     }
-    let femur_mesh = crate::xray::load_femur_mesh(&scenario, scenario_dir)?;
     Ok(Prepared {
-        femur_mesh,
+        proximal_from_distal_target,
         check_options: CheckOptions {
             min_inverse_condition: p.min_inverse_condition,
             ..CheckOptions::default()
@@ -142,50 +173,6 @@ pub fn true_poses(prep: &Prepared) -> (Isometry3<f64>, Isometry3<f64>) {
     )
 }
 
-/// Stage 2's output: the two radiographs and what is true about them.
-pub struct Acquired {
-    /// The images.
-    pub images: Vec<Image16>,
-    /// Their sidecar geometry.
-    pub geometries: Vec<ViewGeometry>,
-    /// The true view poses (marker frame).
-    pub true_poses: Vec<ViewPose>,
-    /// True fragment poses in the marker frame.
-    pub marker_from_proximal: Isometry3<f64>,
-    /// True fragment poses in the marker frame.
-    pub marker_from_distal: Isometry3<f64>,
-}
-
-/// Stage 2: render both views.
-pub fn acquire(prep: &Prepared) -> Result<Acquired, Failure> {
-    let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
-        crate::xray::phantom(&prep.scenario, &prep.anatomy, prep.femur_mesh.as_ref());
-    let scene = phantom.scene();
-    let c = &prep.scenario.carm;
-    let mut out = Acquired {
-        images: Vec::new(),
-        geometries: Vec::new(),
-        true_poses: Vec::new(),
-        marker_from_proximal,
-        marker_from_distal,
-    };
-    for k in 0..2 {
-        let geometry = crate::xray::view_geometry(&prep.scenario, k)?;
-        let pose = ViewPose::from_angle(&geometry, &isocenter, c.view_angles_deg[k].to_radians());
-        let options = RenderOptions {
-            photons_per_pixel: c.photons_per_pixel,
-            blur_sigma_px: c.blur_px,
-            seed: c.seed.wrapping_add(k as u64),
-            ..RenderOptions::default()
-        };
-        out.images
-            .push(imaging::render(&scene, &geometry, &pose, &options));
-        out.geometries.push(geometry);
-        out.true_poses.push(pose);
-    }
-    Ok(out)
-}
-
 /// Stage 3's output.
 pub struct Estimated {
     /// Per view.
@@ -204,9 +191,15 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
     let mut detections = Vec::new();
     for (k, (image, geometry)) in acq.images.iter().zip(&acq.geometries).enumerate() {
         detections.push(
-            imaging::detect(image, geometry)
-                .with_context(|| format!("view {}", k + 1))
-                .map_err(Failure::CheckFailed)?,
+            imaging::detect_with(
+                image,
+                geometry,
+                &imaging::DetectOptions {
+                    axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
+                },
+            )
+            .with_context(|| format!("view {}", k + 1))
+            .map_err(Failure::CheckFailed)?,
         );
     }
     let triangulation = imaging::triangulate(
@@ -220,7 +213,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
     .map_err(Failure::CheckFailed)?;
     let mut marker_from_proximal = triangulation.proximal.marker_from_fragment();
     let mut marker_from_distal = triangulation.distal.marker_from_fragment();
-    if prep.scenario.plan.rotation_from == "pins" {
+    if prep.scenario.plan.rotation_from == RotationSource::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).
         let views = [
@@ -258,7 +251,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
             frame.rotation = imaging::fragment_frame(axis, &pin, a).rotation;
         }
     }
-    if prep.scenario.plan.rotation_from == "clinical" {
+    if prep.scenario.plan.rotation_from == RotationSource::Clinical {
         // The images do not show the rotation about the shaft: take the true relative twist
         // (plus the stated measurement error) and give the distal estimate that twist relative
         // to the proximal estimate.
@@ -289,6 +282,7 @@ pub fn plan(
         marker_from_distal: *marker_from_distal,
         base_from_marker: prep.base_from_marker,
         base_from_ring_start: prep.robot.base_from_ring_home,
+        proximal_from_distal_target: prep.proximal_from_distal_target,
     };
     let plan = Plan::new(&prep.robot, &input, &prep.plan_options).map_err(bad)?;
     let report = sim::check_plan(
@@ -402,7 +396,7 @@ pub fn simulate(
     plan: &Plan,
     progress: bool,
     csv: bool,
-) -> Result<(AlignmentError, Peaks), Failure> {
+) -> Result<(Ended, Peaks), Failure> {
     let mut twin = sim::Twin::start(
         prep.robot.clone(),
         prep.anatomy.clone(),
@@ -440,9 +434,35 @@ pub fn simulate(
     let summary = summary?;
     let end = summary
         .final_state
-        .map(|s| s.alignment)
+        .map(|s| Ended {
+            error: s.alignment,
+            proximal_from_distal: prep.anatomy.base_from_proximal.inverse() * s.base_from_distal,
+        })
         .ok_or_else(|| Failure::CheckFailed(anyhow!("the twin ran no step")))?;
     Ok((end, peaks))
+}
+
+/// Where a simulation ended.
+#[derive(Debug, Clone, Copy)]
+pub struct Ended {
+    /// The alignment error against the intact bone.
+    pub error: AlignmentError,
+    /// The true distal fragment's pose in the true proximal frame.
+    pub proximal_from_distal: Isometry3<f64>,
+}
+
+/// Where the plan would put the true distal fragment (in the true proximal frame) if the
+/// robot tracked it exactly: its last ring pose carrying the fragment as it is held.
+pub fn planned_end(prep: &Prepared, plan: &Plan) -> Isometry3<f64> {
+    let a = &prep.anatomy;
+    let ring_from_distal = prep.robot.base_from_ring_home.inverse()
+        * a.base_from_proximal
+        * a.proximal_from_distal_start;
+    let ring = plan
+        .samples
+        .last()
+        .map_or(prep.robot.base_from_ring_home, |s| s.base_from_ring);
+    a.base_from_proximal.inverse() * ring * ring_from_distal
 }
 
 /// Alignment error in report units.
@@ -480,6 +500,7 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
         "proximal_axis_error": proximal,
         "distal_axis_error": distal,
         "rotation_from": prep.scenario.plan.rotation_from,
+        "shaft_half_width_px": est.detections.iter().map(|d| [d.proximal.half_width_px, d.distal.half_width_px]).collect::<Vec<_>>(),
     })
 }
 

@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use anyhow::Context;
+use imaging::TriangleMesh;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{
-    Arrows3D, ColorModel, Image, LineStrips3D, Pinhole, RecordingStream, RecordingStreamBuilder,
-    Scalars, SeriesLines, TextLog, Transform3D,
+    Arrows3D, ColorModel, Image, LineStrips3D, Mesh3D, Pinhole, RecordingStream,
+    RecordingStreamBuilder, Scalars, SeriesLines, TextLog, Transform3D,
 };
 use sim::{Plan, TwinState};
 
@@ -27,14 +28,80 @@ fn v3(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// A polyline of a 270-degree ring arc of radius `r` (open towards +x) in the pose's frame.
-fn ring(pose: &Isometry3<f64>, r: f64) -> Vec<[f32; 3]> {
-    (0..=54)
-        .map(|k| {
-            let a = (45.0 + 5.0 * f64::from(k)).to_radians();
-            p3(&(pose * Point3::new(r * a.cos(), r * a.sin(), 0.0)))
-        })
-        .collect()
+/// A rigid transform for rerun.
+fn transform(pose: &Isometry3<f64>) -> Transform3D {
+    let q = pose.rotation.coords;
+    Transform3D::from_translation_rotation(
+        v3(&pose.translation.vector),
+        rerun::Quaternion::from_xyzw([q.x as f32, q.y as f32, q.z as f32, q.w as f32]),
+    )
+}
+
+/// A closed mesh as a rerun mesh with smooth vertex normals and one colour.
+fn mesh3d(mesh: &TriangleMesh, rgba: [u8; 4]) -> Mesh3D {
+    let mut normals = vec![Vector3::zeros(); mesh.vertices.len()];
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.vertices[i]);
+        let n = (b - a).cross(&(c - a));
+        for i in t {
+            normals[*i] += n;
+        }
+    }
+    Mesh3D::new(mesh.vertices.iter().map(p3))
+        .with_triangle_indices(mesh.triangles.iter().map(|t| t.map(|i| i as u32)))
+        .with_vertex_normals(
+            normals
+                .iter()
+                .map(|n| v3(&n.try_normalize(1e-18).unwrap_or_else(Vector3::z))),
+        )
+        .with_albedo_factor(rgba)
+}
+
+/// A link's URDF visuals as one mesh in the link's frame, with per-vertex colours.
+fn link_mesh(visuals: &[robot_model::Visual]) -> Option<Mesh3D> {
+    let mut all = TriangleMesh {
+        vertices: Vec::new(),
+        triangles: Vec::new(),
+    };
+    let mut colours = Vec::new();
+    for v in visuals {
+        let shape = match v.shape {
+            robot_model::VisualShape::Box(size) => TriangleMesh::cuboid(size),
+            robot_model::VisualShape::Cylinder { radius_m, length_m } => {
+                TriangleMesh::cylinder(radius_m, -0.5 * length_m, 0.5 * length_m, 24, 2)
+            }
+            robot_model::VisualShape::Sphere(r) => TriangleMesh::cylinder(r, -r, r, 16, 2),
+        }
+        .transformed(&v.link_from_visual);
+        let offset = all.vertices.len();
+        let rgba = v.rgba.map(|c| (255.0 * c.clamp(0.0, 1.0)) as u8);
+        colours.extend(std::iter::repeat_n(rgba, shape.vertices.len()));
+        all.vertices.extend(shape.vertices);
+        all.triangles
+            .extend(shape.triangles.iter().map(|t| t.map(|i| i + offset)));
+    }
+    (!all.triangles.is_empty())
+        .then(|| mesh3d(&all, [255, 255, 255, 255]).with_vertex_colors(colours))
+}
+
+/// Poses of every robot link with visuals at a moving-ring pose (`None`: out of reach), by
+/// link name: the fixed ring, the moving ring, and each arm's cardan, cylinder and rod.
+fn link_poses(
+    robot: &robot_model::RobotModel,
+    base_from_ring: &Isometry3<f64>,
+) -> Option<Vec<(String, Isometry3<f64>)>> {
+    let ik = robot.inverse_kinematics(base_from_ring).ok()?;
+    let arms = robot.arm_link_poses(&ik.joints);
+    let mut out = vec![
+        (robot.fixed_ring_link.clone(), Isometry3::identity()),
+        (robot.moving_ring_link.clone(), *base_from_ring),
+    ];
+    for (arm, poses) in robot.arms.iter().zip(arms) {
+        for (name, pose) in arm.links.names.iter().zip(poses) {
+            out.push((name.clone(), pose));
+        }
+    }
+    Some(out)
 }
 
 /// Tension (N, up to the muscle's maximum) as a colour: blue (slack) to red (at its maximum).
@@ -170,42 +237,48 @@ impl Recording {
         plan: &Plan,
     ) -> anyhow::Result<()> {
         let r = &self.rec;
-        let radius = prep.robot.characteristic_length_m;
         for arm in &prep.robot.arms {
             r.log_static(
                 format!("plots/reaction_components/{}_n", arm.ball.name).as_str(),
                 &SeriesLines::new().with_names(["x", "y", "z"]),
             )?;
         }
-        r.log_static(
-            "world/robot/fixed_ring",
-            &LineStrips3D::new([ring(&Isometry3::identity(), radius)])
-                .with_radii([0.006f32])
-                .with_colors([[190, 190, 200, 255]]),
-        )?;
+        // The robot: each link's URDF visuals logged once in its own frame, moved by its
+        // transform at every state.
+        for (link, visuals) in &prep.robot.visuals {
+            if let Some(mesh) = link_mesh(visuals) {
+                r.log_static(format!("world/robot/{link}").as_str(), &mesh)?;
+            }
+        }
+        if let Some(poses) = link_poses(&prep.robot, &prep.robot.base_from_ring_home) {
+            for (link, pose) in poses {
+                r.log(format!("world/robot/{link}").as_str(), &transform(&pose))?;
+            }
+        }
+        // The bones: the same closed fragment meshes as the X-rays and the checks, the
+        // proximal fixed, the distal moved by its transform.
         let a = &prep.anatomy;
-        let proximal = a.base_from_proximal;
         r.log_static(
             "world/bones/proximal",
-            &LineStrips3D::new([[
-                p3(&(proximal * Point3::new(0.0, 0.0, -a.proximal.length_m))),
-                p3(&(proximal * Point3::origin())),
-            ]])
-            .with_radii([a.femur.outer_radius_m as f32])
-            .with_colors([[235, 225, 200, 255]]),
+            &mesh3d(&a.model.proximal.mesh, [235, 225, 200, 255]),
         )?;
-        let pins = pin_strips(
-            prep,
-            &proximal,
-            &prep.scenario.pins.proximal_positions_mm,
-            -1.0,
-        );
+        r.log_static("world/bones/proximal", &transform(&a.base_from_proximal))?;
         r.log_static(
-            "world/pins/proximal",
-            &LineStrips3D::new(pins)
-                .with_radii([(0.5e-3 * prep.scenario.pins.diameter_mm) as f32])
-                .with_colors([[170, 180, 195, 255]]),
+            "world/bones/distal",
+            &mesh3d(&a.model.distal.mesh, [235, 215, 180, 255]),
         )?;
+        let pin_radius = (0.5e-3 * prep.scenario.pins.diameter_mm) as f32;
+        for (side, positions, sign) in [
+            ("proximal", &prep.scenario.pins.proximal_positions_mm, -1.0),
+            ("distal", &prep.scenario.pins.distal_positions_mm, 1.0),
+        ] {
+            r.log_static(
+                format!("world/bones/{side}/pins").as_str(),
+                &LineStrips3D::new(pin_strips(prep, &Isometry3::identity(), positions, sign))
+                    .with_radii([pin_radius])
+                    .with_colors([[170, 180, 195, 255]]),
+            )?;
+        }
         for (k, ((image, geometry), detection)) in acq
             .images
             .iter()
@@ -223,15 +296,22 @@ impl Recording {
                 to_base.rotation * pose.w,
             );
             let entity = format!("world/carm/view{}", k + 1);
+            // The camera frame must be a rotation: when (u, v, w) is left-handed, its y axis is
+            // -v and the pinhole's y focal length is negative, which flips the image back.
+            let handed = u.cross(&v).dot(&w).signum();
             r.log_static(
                 entity.as_str(),
-                &Transform3D::from_translation(p3(&origin)).with_mat3x3([v3(&u), v3(&v), v3(&w)]),
+                &Transform3D::from_translation(p3(&origin)).with_mat3x3([
+                    v3(&u),
+                    v3(&(v * handed)),
+                    v3(&w),
+                ]),
             )?;
             let focal = (geometry.source_to_detector_mm / geometry.pixel_pitch_mm) as f32;
             r.log_static(
                 entity.as_str(),
                 &Pinhole::from_focal_length_and_resolution(
-                    [focal, focal],
+                    [focal, focal * handed as f32],
                     [geometry.width_px as f32, geometry.height_px as f32],
                 )
                 .with_principal_point([
@@ -274,46 +354,14 @@ impl Recording {
         let r = &self.rec;
         r.set_duration_secs(TIMELINE, s.time_s);
         let robot = &prep.robot;
-        r.log(
-            "world/robot/moving_ring",
-            &LineStrips3D::new([ring(&s.base_from_ring, robot.characteristic_length_m)])
-                .with_radii([0.006f32])
-                .with_colors([[160, 170, 220, 255]]),
-        )?;
-        let arms: Vec<[[f32; 3]; 2]> = robot
-            .arms
-            .iter()
-            .map(|arm| {
-                [
-                    p3(&arm.p_universal_in_base),
-                    p3(&(s.base_from_ring * arm.p_ball_in_ring)),
-                ]
-            })
-            .collect();
-        r.log(
-            "world/robot/arms",
-            &LineStrips3D::new(arms)
-                .with_radii([0.012f32])
-                .with_colors([[60, 100, 200, 255]]),
-        )?;
+        if let Some(poses) = link_poses(robot, &s.base_from_ring) {
+            for (link, pose) in poses.iter().skip(1) {
+                r.log(format!("world/robot/{link}").as_str(), &transform(pose))?;
+            }
+        }
         let a = &prep.anatomy;
         let d = s.base_from_distal;
-        r.log(
-            "world/bones/distal",
-            &LineStrips3D::new([[
-                p3(&(d * Point3::origin())),
-                p3(&(d * Point3::new(0.0, 0.0, a.distal.length_m))),
-            ]])
-            .with_radii([a.femur.outer_radius_m as f32])
-            .with_colors([[235, 215, 180, 255]]),
-        )?;
-        let pins = pin_strips(prep, &d, &prep.scenario.pins.distal_positions_mm, 1.0);
-        r.log(
-            "world/pins/distal",
-            &LineStrips3D::new(pins)
-                .with_radii([(0.5e-3 * prep.scenario.pins.diameter_mm) as f32])
-                .with_colors([[170, 180, 195, 255]]),
-        )?;
+        r.log("world/bones/distal", &transform(&d))?;
         let proximal = a.base_from_proximal;
         let lines: Vec<[[f32; 3]; 2]> = a
             .muscles

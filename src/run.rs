@@ -296,8 +296,20 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         })
         .collect();
     report["steps"] = json!(steps);
-    report["final_error"] = pipeline::error_json(&end);
-    report["final_error_from_truth"] = pipeline::error_json(&end_truth);
+    // The error against the intact bone, and its parts: the twin's own (against the plan's
+    // end), the plan's (imaging and template, if tracked exactly), the template's target.
+    let anatomy = &prep.anatomy;
+    let planned = pipeline::planned_end(&prep, &plan);
+    report["final_error"] = pipeline::error_json(&end.error);
+    report["final_error_parts"] = json!({
+        "twin_against_plan_end": pipeline::error_json(&sim::AlignmentError::against(&end.proximal_from_distal, &planned)),
+        "plan_end_against_intact": pipeline::error_json(&anatomy.alignment_error(&planned)),
+        "template_target_against_intact": pipeline::error_json(&anatomy.alignment_error(&prep.proximal_from_distal_target)),
+    });
+    report["final_error_from_truth"] = pipeline::error_json(&end_truth.error);
+    report["target"] = json!(prep.scenario.plan.target);
+    let end = end.error;
+    let end_truth = end_truth.error;
     let ok = pipeline::within_tolerance(&prep.scenario, &end);
     report["within_tolerance"] = json!(ok);
     report["timings_s"] = json!(
@@ -383,12 +395,12 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     let _ = writeln!(
         s,
         "  axes ({}): proximal {:.2} deg / {:.2} mm, distal {:.2} deg / {:.2} mm off the truth; rotation from: {}",
-        prep.scenario.plan.triangulation,
+        json!(prep.scenario.plan.triangulation),
         f(&img["proximal_axis_error"], "direction_deg"),
         f(&img["proximal_axis_error"], "point_mm"),
         f(&img["distal_axis_error"], "direction_deg"),
         f(&img["distal_axis_error"], "point_mm"),
-        prep.scenario.plan.rotation_from
+        json!(prep.scenario.plan.rotation_from)
     );
     let _ = writeln!(
         s,

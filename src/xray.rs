@@ -5,14 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use imaging::io::{Sidecar, read_view, write_atomic, write_view};
-use imaging::{
-    Detection, FragmentShape, MarkerSize, Method, Phantom, Projection, ProximalSide, RenderOptions,
-    Triangulation, ViewGeometry, ViewPose, detect, render, triangulate,
-};
+use imaging::{Detection, Method, Triangulation, detect, triangulate};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde_json::json;
+use sim::PoseRecord;
 use sim::scenario::Scenario;
-use sim::{Anatomy, PoseRecord};
 
 use crate::cli::Failure;
 
@@ -20,173 +17,6 @@ use crate::cli::Failure;
 pub struct RenderedView {
     /// Where the PNG was written.
     pub path: PathBuf,
-}
-
-/// A femur surface mesh and where the proximal fragment's frame sits in it.
-#[derive(Debug, Clone)]
-pub struct FemurMesh {
-    /// The whole femur, metres.
-    pub mesh: std::sync::Arc<imaging::TriangleMesh>,
-    /// The proximal fragment frame (origin on the fitted shaft axis at the fracture, z
-    /// distal along it, x anterior) in mesh coordinates, inverted.
-    pub proximal_from_mesh: Isometry3<f64>,
-}
-
-/// Load `femur.mesh` of a scenario (relative to `scenario_dir`), and place the fracture on its
-/// fitted shaft axis.
-pub fn load_femur_mesh(
-    scenario: &Scenario,
-    scenario_dir: Option<&Path>,
-) -> Result<Option<FemurMesh>, Failure> {
-    let Some(file) = &scenario.femur.mesh else {
-        return Ok(None);
-    };
-    let path = scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file));
-    let bad = |e: anyhow::Error| Failure::BadInput(e.context(format!("femur.mesh = \"{file}\"")));
-    let bytes = std::fs::read(&path)
-        .with_context(|| format!("cannot read {}", path.display()))
-        .map_err(bad)?;
-    let mesh = imaging::TriangleMesh::from_stl(&bytes, &path.display().to_string())
-        .map_err(|e| bad(e.into()))?;
-    // The femur bows (the gait2392 one by some 10 degrees over its proximal shaft): the axis
-    // is fitted locally, over 15 % of the length either side of the fracture.
-    let along = -Vector3::y();
-    let level = scenario.fracture.level;
-    let (point, axis) = mesh
-        .shaft_axis(&along, (level - 0.15).max(0.0), (level + 0.15).min(1.0))
-        .ok_or_else(|| {
-            bad(anyhow::anyhow!(
-                "no shaft axis: the mesh has no extent along y"
-            ))
-        })?;
-    let (lo, hi) = mesh.extent_along(&along);
-    let target = lo + level * (hi - lo);
-    let s = (target - point.coords.dot(&along)) / axis.dot(&along);
-    let fracture = point + axis * s;
-    let x = (Vector3::x() - axis * axis.x).normalize();
-    let y = axis.cross(&x);
-    let rotation =
-        nalgebra::UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, y, axis]));
-    let mesh_from_proximal =
-        Isometry3::from_parts(nalgebra::Translation3::from(fracture.coords), rotation);
-    Ok(Some(FemurMesh {
-        mesh: std::sync::Arc::new(mesh),
-        proximal_from_mesh: mesh_from_proximal.inverse(),
-    }))
-}
-
-/// The phantom of the anatomy in the marker frame, and the isocentre (the fracture).
-pub fn phantom(
-    scenario: &Scenario,
-    anatomy: &Anatomy,
-    femur_mesh: Option<&FemurMesh>,
-) -> (Phantom, Point3<f64>, Isometry3<f64>, Isometry3<f64>) {
-    let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
-    let marker_from_proximal = base_from_marker.inverse() * anatomy.base_from_proximal;
-    let marker_from_distal = marker_from_proximal * anatomy.proximal_from_distal_start;
-    let normal = anatomy.fracture.plane_normal();
-    let z = |pose: &Isometry3<f64>| pose.rotation * Vector3::z();
-    let origin = |pose: &Isometry3<f64>| Point3::from(pose.translation.vector);
-    let phantom = Phantom {
-        fragments: [
-            FragmentShape {
-                end_in_marker: origin(&marker_from_proximal),
-                into_fragment: -z(&marker_from_proximal),
-                length_m: anatomy.proximal.length_m,
-                cut_normal: marker_from_proximal.rotation * normal,
-            },
-            FragmentShape {
-                end_in_marker: origin(&marker_from_distal),
-                into_fragment: z(&marker_from_distal),
-                length_m: anatomy.distal.length_m,
-                cut_normal: -(marker_from_distal.rotation * normal),
-            },
-        ],
-        outer_radius_m: anatomy.femur.outer_radius_m,
-        canal_radius_m: anatomy.femur.canal_radius_m,
-        thigh_axis: (origin(&marker_from_proximal), z(&marker_from_proximal)),
-        thigh_radius_m: 0.5e-3 * scenario.femur.thigh_diameter_mm,
-        thigh_length_m: 0.6,
-        marker: MarkerSize {
-            diameter_mm: scenario.marker.diameter_mm,
-            thickness_mm: scenario.marker.thickness_mm,
-        },
-        pins: if scenario.pins.in_view {
-            let p = &scenario.pins;
-            let across = p.direction_in_fragment() * (1e-3 * p.visible_length_mm);
-            let radius = 0.5e-3 * p.diameter_mm;
-            let place = |frame: &Isometry3<f64>, z: f64| {
-                let base = Point3::new(0.0, 0.0, z);
-                (frame * base, frame * (base + across), radius)
-            };
-            p.proximal_positions_mm
-                .iter()
-                .map(|d| place(&marker_from_proximal, -1e-3 * d))
-                .chain(
-                    p.distal_positions_mm
-                        .iter()
-                        .map(|d| place(&marker_from_distal, 1e-3 * d)),
-                )
-                .collect()
-        } else {
-            Vec::new()
-        },
-        mesh: femur_mesh.map(|m| imaging::MeshFragments {
-            mesh: m.mesh.clone(),
-            marker_from_mesh: [
-                marker_from_proximal * m.proximal_from_mesh,
-                marker_from_distal * m.proximal_from_mesh,
-            ],
-        }),
-    };
-    (
-        phantom,
-        origin(&marker_from_proximal),
-        marker_from_proximal,
-        marker_from_distal,
-    )
-}
-
-/// The sidecar geometry of view `k` of a scenario.
-pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry, Failure> {
-    let c = &scenario.carm;
-    let projection = match c.projection.as_str() {
-        "perspective" => Projection::Perspective,
-        "parallel" => Projection::Parallel,
-        other => {
-            return Err(Failure::BadInput(anyhow::anyhow!(
-                "carm.projection = \"{other}\": allowed are \"perspective\" and \"parallel\""
-            )));
-        }
-    };
-    let g = ViewGeometry {
-        projection,
-        source_to_detector_mm: c.source_to_detector_mm,
-        source_to_isocenter_mm: c.source_to_isocenter_mm,
-        pixel_pitch_mm: c.pixel_pitch_mm,
-        width_px: c.size_px[0],
-        height_px: c.size_px[1],
-        principal_point_px: [0.5 * f64::from(c.size_px[0]), 0.5 * f64::from(c.size_px[1])],
-        field_of_view_diameter_mm: Some(c.field_of_view_diameter_mm),
-        angle_sign: if c.view_angles_deg[k] < 0.0 { -1 } else { 1 },
-        marker: MarkerSize {
-            diameter_mm: scenario.marker.diameter_mm,
-            thickness_mm: scenario.marker.thickness_mm,
-        },
-        proximal_side: ProximalSide::Top,
-        intensity: "transmission".into(),
-        pixel_center_convention: "i+0.5".into(),
-    };
-    g.validate().map_err(|(field, problem)| {
-        Failure::BadInput(anyhow::anyhow!("carm/marker: {field}: {problem}"))
-    })?;
-    if !(1.0..=89.0).contains(&c.view_angles_deg[k].abs()) {
-        return Err(Failure::BadInput(anyhow::anyhow!(
-            "carm.view_angles_deg[{k}] = {}: each view must be 1 to 89 degrees from face-on (the marker's angle is undefined at 0)",
-            c.view_angles_deg[k]
-        )));
-    }
-    Ok(g)
 }
 
 fn axis_json(pose: &Isometry3<f64>) -> serde_json::Value {
@@ -201,28 +31,23 @@ pub fn render_views(
     scenario_dir: Option<&Path>,
     out_dir: &Path,
 ) -> Result<Vec<RenderedView>, Failure> {
-    let anatomy = Anatomy::new(&scenario.anatomy_spec())
-        .context("the scenario's anatomy")
-        .map_err(Failure::BadInput)?;
-    let femur_mesh = load_femur_mesh(scenario, scenario_dir)?;
+    let prep = crate::pipeline::prepare(scenario.clone(), scenario_dir)?;
+    let acq = crate::acquisition::acquire(&prep)?;
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))
         .map_err(Failure::BadInput)?;
-    let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
-        phantom(scenario, &anatomy, femur_mesh.as_ref());
-    let scene = phantom.scene();
+    let (marker_from_proximal, marker_from_distal) =
+        (acq.marker_from_proximal, acq.marker_from_distal);
+    let anatomy = &prep.anatomy;
     let mut views = Vec::new();
-    for k in 0..2 {
-        let geometry = view_geometry(scenario, k)?;
+    for (k, ((image, geometry), pose)) in acq
+        .images
+        .iter()
+        .zip(&acq.geometries)
+        .zip(&acq.true_poses)
+        .enumerate()
+    {
         let theta = scenario.carm.view_angles_deg[k];
-        let pose = ViewPose::from_angle(&geometry, &isocenter, theta.to_radians());
-        let options = RenderOptions {
-            photons_per_pixel: scenario.carm.photons_per_pixel,
-            blur_sigma_px: scenario.carm.blur_px,
-            seed: scenario.carm.seed.wrapping_add(k as u64),
-            ..RenderOptions::default()
-        };
-        let image = render(&scene, &geometry, &pose, &options);
         let coin_centre = pose.project(&geometry, &Point3::origin());
         // The coin's mid-plane circle as projected: the ellipse a perfect detector would fit.
         let r = 0.5e-3 * scenario.marker.diameter_mm;
@@ -246,7 +71,7 @@ pub fn render_views(
         let path = out_dir.join(format!("view{}.png", k + 1));
         write_view(
             &path,
-            &image,
+            image,
             &Sidecar {
                 geometry: geometry.clone(),
                 truth: Some(truth),
@@ -266,7 +91,7 @@ fn bad(e: imaging::ImagingError) -> Failure {
 /// The detection of one view file as JSON.
 pub fn detection_json(path: &Path, d: &Detection) -> serde_json::Value {
     let m = &d.marker;
-    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples });
+    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
     json!({
         "image": path.display().to_string(),
         "field": { "centre_px": d.field.centre_px, "radius_px": d.field.radius_px },

@@ -219,7 +219,7 @@ fn every_shipped_scenario_loads() {
             );
             let scenario: sim::scenario::Scenario =
                 toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            sim::Anatomy::new(&scenario.anatomy_spec()).unwrap();
+            sim::Anatomy::new(&scenario.anatomy_spec(sim::FemurShape::Cylinder)).unwrap();
             count += 1;
         }
     }
@@ -229,7 +229,7 @@ fn every_shipped_scenario_loads() {
 #[test]
 fn locate_measures_the_axial_rotation_when_the_pins_are_in_view() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pins_in_view.toml");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default.toml");
     let render = robossis()
         .args(["xray", "render"])
         .arg(&scenario)

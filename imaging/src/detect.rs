@@ -35,6 +35,26 @@ pub struct Centreline {
     pub rms_px: f64,
     /// Edge midpoints used.
     pub samples: usize,
+    /// Length of the axis fit, from the fracture end, px.
+    pub fit_length_px: f64,
+    /// Half the shaft's width measured in this image, px.
+    pub half_width_px: f64,
+}
+
+/// Settings of the detection that are not in the view's sidecar.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DetectOptions {
+    /// Length of diaphysis from each fracture end over which the shaft axis is fitted, mm at
+    /// the isocentre (default 60, as the twin's anatomical frames).
+    pub axis_fit_length_mm: f64,
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        Self {
+            axis_fit_length_mm: 60.0,
+        }
+    }
 }
 
 /// Everything detected in one view.
@@ -213,12 +233,37 @@ fn to_full(x: f64, y: f64) -> [f64; 2] {
 /// attenuation along the line, walking from its own part towards `towards` (where the bone ends,
 /// the attenuation drops by the bone's share whether or not the other fragment continues
 /// alongside in projection).
+/// The points within three median absolute deviations (and half a pixel) of their fitted line;
+/// `None` for fewer than five points.
+fn trim_outliers(points: &[[f64; 2]]) -> Option<Vec<[f64; 2]>> {
+    if points.len() < 5 {
+        return None;
+    }
+    let (c0, d0) = fit_line(points)?;
+    let dist: Vec<f64> = points
+        .iter()
+        .map(|m| ((m[0] - c0[0]) * -d0[1] + (m[1] - c0[1]) * d0[0]).abs())
+        .collect();
+    let mut sorted = dist.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mad = sorted[sorted.len() / 2].max(0.05);
+    Some(
+        points
+            .iter()
+            .zip(&dist)
+            .filter(|(_, e)| **e <= 3.0 * mad + 0.5)
+            .map(|(m, _)| *m)
+            .collect(),
+    )
+}
+
 fn centreline(
     att: &Attenuation,
     own: &[[f64; 2]],
     half_width: f64,
     towards: [f64; 2],
     reach: f64,
+    fit_px: f64,
 ) -> Option<Centreline> {
     let (c, d) = fit_line(own)?;
     let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
@@ -249,35 +294,13 @@ fn centreline(
         .map(|m| m.0)
         .collect();
     // Trim outliers (3 median absolute deviations) and refit.
-    let (c, d) = if mids.len() >= 5 {
-        let (c0, d0) = fit_line(&mids)?;
-        let dist: Vec<f64> = mids
-            .iter()
-            .map(|m| ((m[0] - c0[0]) * -d0[1] + (m[1] - c0[1]) * d0[0]).abs())
-            .collect();
-        let mut sorted = dist.clone();
-        sorted.sort_by(f64::total_cmp);
-        let mad = sorted[sorted.len() / 2].max(0.05);
-        let kept: Vec<[f64; 2]> = mids
-            .iter()
-            .zip(&dist)
-            .filter(|(_, e)| **e <= 3.0 * mad + 0.5)
-            .map(|(m, _)| *m)
-            .collect();
+    if let Some(kept) = trim_outliers(&mids) {
         mids = kept;
+    }
+    let (c, d) = if mids.len() >= 5 {
         fit_line(&mids)?
     } else {
         (c, d)
-    };
-    let rms = if mids.is_empty() {
-        0.0
-    } else {
-        (mids
-            .iter()
-            .map(|m| ((m[0] - c[0]) * -d[1] + (m[1] - c[1]) * d[0]).powi(2))
-            .sum::<f64>()
-            / mids.len() as f64)
-            .sqrt()
     };
     let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
     let (lo, hi) = own.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
@@ -285,11 +308,7 @@ fn centreline(
     });
     let middle = 0.5 * (lo + hi);
     let facing = if along(towards) >= middle { 1.0 } else { -1.0 };
-    let (start_s, far_s) = if facing > 0.0 {
-        (middle, lo)
-    } else {
-        (middle, hi)
-    };
+    let start_s = middle;
     // Mean and largest attenuation across the central half of the shaft, every 0.5 px along
     // the line.
     let band = |s: f64| {
@@ -386,16 +405,73 @@ fn centreline(
         }
     }
     let end = start_s + facing * end_k * step;
+    let end_px = [c[0] + end * d[0], c[1] + end * d[1]];
+    // The local axis: refit on the diaphysis within the stated length of the fracture end (a
+    // bowed shaft's axis turns along it; the metaphysis flares), as the anatomical frames do.
+    // There the shaft's width changes slowly; where the other fragment overlaps in projection,
+    // or a pin crosses, the measured width grows by far more than a quarter: those samples are
+    // left out, then outliers beyond three median deviations.
+    let in_span: Vec<([f64; 2], f64)> = samples
+        .iter()
+        .filter(|m| (0.0..=fit_px).contains(&(facing * (end - along(m.0)))))
+        .copied()
+        .collect();
+    let mut widths: Vec<f64> = in_span.iter().map(|m| m.1).collect();
+    widths.sort_by(f64::total_cmp);
+    let narrow = widths.get(widths.len() / 5).copied().unwrap_or(0.0);
+    let near: Vec<[f64; 2]> = in_span
+        .iter()
+        .filter(|m| m.1 >= 0.8 * narrow && m.1 <= 1.25 * narrow)
+        .map(|m| m.0)
+        .collect();
+    let near = trim_outliers(&near).unwrap_or(near);
+    let (c, d, mids) = match (near.len() >= 5).then(|| fit_line(&near)).flatten() {
+        Some((c2, mut d2)) => {
+            if d2[0] * d[0] + d2[1] * d[1] < 0.0 {
+                d2 = [-d2[0], -d2[1]];
+            }
+            (c2, d2, near)
+        }
+        None => (c, d, mids),
+    };
+    let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
+    let end = along(end_px);
+    let span = mids
+        .iter()
+        .map(|m| (facing * (end - along(*m))).max(0.0))
+        .fold(0.0, f64::max);
+    let rms = if mids.is_empty() {
+        0.0
+    } else {
+        (mids
+            .iter()
+            .map(|m| ((m[0] - c[0]) * -d[1] + (m[1] - c[1]) * d[0]).powi(2))
+            .sum::<f64>()
+            / mids.len() as f64)
+            .sqrt()
+    };
+    let far = end - facing * span.max(half_width);
     Some(Centreline {
         end_px: [c[0] + end * d[0], c[1] + end * d[1]],
-        far_px: [c[0] + far_s * d[0], c[1] + far_s * d[1]],
+        far_px: [c[0] + far * d[0], c[1] + far * d[1]],
         rms_px: rms,
         samples: mids.len(),
+        fit_length_px: span,
+        half_width_px: half_width,
     })
 }
 
-/// Run the whole chain on one image with its geometry.
+/// Run the whole chain on one image with its geometry, with the default options.
 pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, ImagingError> {
+    detect_with(image, geometry, &DetectOptions::default())
+}
+
+/// Run the whole chain on one image with its geometry.
+pub fn detect_with(
+    image: &Image16,
+    geometry: &ViewGeometry,
+    options: &DetectOptions,
+) -> Result<Detection, ImagingError> {
     if image.width() != geometry.width_px || image.height() != geometry.height_px {
         return Err(ImagingError::SizeMismatch {
             image: [image.width(), image.height()],
@@ -484,7 +560,6 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
     // Bone: above the background, not metal (with a margin), cleaned up. Pins are kept in
     // (cutting them out would cut the shaft at every pin) and their parts outside the bone
     // opened away: they are far thinner than a shaft.
-    let half_width_px = 13.5 / magnified_mm_per_px;
     let mut excluded = metal.clone();
     for c in &pin_parts {
         for &(x, y) in &c.pixels {
@@ -500,6 +575,45 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
             && metal_margin.as_raw()[k] == 0;
         Luma([if keep { 255 } else { 0 }])
     });
+    // The shafts' half-width, from the image itself: inside a ribbon of half-width w the
+    // distance to the background is spread evenly over [0, w], so w is twice its median. The
+    // candidates are the parts larger than the coin (whose size the sidecar states) and longer
+    // than wide; the shafts are the thickest of them (the soft tissue's edges leave thin
+    // ribbons; an overlap in projection or a pin moves a shaft's median little).
+    let half_width_px = {
+        let cleaned = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
+        let outside = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+            Luma([255 - cleaned.get_pixel(x, y)[0]])
+        });
+        let depth = imageproc::distance_transform::euclidean_squared_distance_transform(&outside);
+        let mut thickness: Vec<f64> = components(&cleaned, expected_area as usize)
+            .iter()
+            .filter(|c| {
+                let (major, minor) = c.spread();
+                major > 4.0 * minor.max(1e-9)
+            })
+            .map(|c| {
+                let mut inside: Vec<f64> = c
+                    .pixels
+                    .iter()
+                    .map(|&(x, y)| depth.get_pixel(x as u32, y as u32)[0].sqrt())
+                    .collect();
+                inside.sort_by(f64::total_cmp);
+                2.0 * inside[inside.len() / 2]
+            })
+            .collect();
+        thickness.sort_by(|a, b| b.total_cmp(a));
+        let Some(&thickest) = thickness.first() else {
+            return Err(ImagingError::Fragments { found: 0 });
+        };
+        let shafts: Vec<f64> = thickness
+            .iter()
+            .take(2)
+            .copied()
+            .filter(|t| *t > 0.5 * thickest)
+            .collect();
+        shafts.iter().sum::<f64>() / shafts.len() as f64 * FACTOR as f64
+    };
     let bone = if pin_parts.is_empty() {
         bone
     } else {
@@ -567,12 +681,14 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
         ]
     };
     let reach = 2.0 * field.radius_px;
+    let fit_px = options.axis_fit_length_mm / magnified_mm_per_px;
     let proximal = centreline(
         &att,
         &prox_points,
         half_width_px,
         centroid(&dist_points),
         reach,
+        fit_px,
     )
     .ok_or(ImagingError::Fragments { found: 1 })?;
     let distal = centreline(
@@ -581,6 +697,7 @@ pub fn detect(image: &Image16, geometry: &ViewGeometry) -> Result<Detection, Ima
         half_width_px,
         centroid(&prox_points),
         reach,
+        fit_px,
     )
     .ok_or(ImagingError::Fragments { found: 1 })?;
     let segments: Vec<([f64; 2], [f64; 2], f64)> = pin_parts

@@ -93,16 +93,32 @@ impl TriangleMesh {
         Ok(out)
     }
 
-    /// Every directed edge must have its reverse exactly once.
+    /// Whether every edge is shared by exactly two triangles, once in each direction.
+    pub fn is_closed(&self) -> bool {
+        self.check_closed().is_ok()
+    }
+
+    /// Every edge must be shared by exactly two triangles, once in each direction (a closed,
+    /// consistently wound, edge-manifold surface).
     fn check_closed(&self) -> Result<(), String> {
-        let mut edges: HashMap<(usize, usize), i32> = HashMap::new();
+        // Per undirected edge: (uses, direction balance).
+        let mut edges: HashMap<(usize, usize), (u32, i32)> = HashMap::new();
         for t in &self.triangles {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                *edges.entry((a.min(b), a.max(b))).or_insert(0) += if a < b { 1 } else { -1 };
+                let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+                e.0 += 1;
+                e.1 += if a < b { 1 } else { -1 };
             }
         }
-        let open = edges.values().filter(|&&n| n != 0).count();
+        let open = edges.values().filter(|(n, d)| *n < 2 || *d != 0).count();
+        let shared = edges.values().filter(|(n, _)| *n > 2).count();
+        if shared > 0 {
+            return Err(format!(
+                "the surface is not manifold: {shared} of {} edges are shared by more than two triangles",
+                edges.len()
+            ));
+        }
         if open > 0 {
             return Err(format!(
                 "the surface is not closed or not consistently wound: {open} of {} edges are open",

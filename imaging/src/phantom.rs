@@ -40,20 +40,20 @@ pub struct Phantom {
     pub marker: MarkerSize,
     /// Half-pins: from a point at the bone to a point outside, and the radius, m.
     pub pins: Vec<(Point3<f64>, Point3<f64>, f64)>,
-    /// A surface mesh of the whole femur to render the fragments from instead of cylinders
-    /// (each fragment the mesh at its pose, cut by its fracture plane; the medullary canal stays
-    /// an analytic cylinder along the shaft axis).
+    /// Closed fragment meshes to render instead of the cylinders (proximal, distal).
     #[serde(skip)]
-    pub mesh: Option<MeshFragments>,
+    pub mesh: Option<[MeshFragment; 2]>,
 }
 
-/// The femur mesh and where each fragment's copy of it is (proximal, distal).
+/// One fragment as closed meshes (the fracture cap included) and where it is.
 #[derive(Debug, Clone, PartialEq)]
-pub struct MeshFragments {
-    /// The whole femur.
-    pub mesh: std::sync::Arc<TriangleMesh>,
-    /// `marker_from_mesh` of the proximal and the distal fragment.
-    pub marker_from_mesh: [Isometry3<f64>; 2],
+pub struct MeshFragment {
+    /// The bone's outer surface, in the fragment's frame.
+    pub bone: std::sync::Arc<TriangleMesh>,
+    /// The medullary canal (marrow), in the fragment's frame; may be empty.
+    pub canal: std::sync::Arc<TriangleMesh>,
+    /// `marker_from_fragment`.
+    pub marker_from_fragment: Isometry3<f64>,
 }
 
 impl Phantom {
@@ -101,27 +101,24 @@ impl Phantom {
                     inner_mu: mu::MARROW - mu::MUSCLE,
                 }),
                 Some(m) => {
+                    let m = &m[k];
                     meshes.push(MeshBody {
                         name: format!("{name} fragment (mesh)"),
-                        mesh: m.mesh.clone(),
-                        marker_from_mesh: m.marker_from_mesh[k],
-                        cuts: vec![cut],
+                        mesh: m.bone.clone(),
+                        marker_from_mesh: m.marker_from_fragment,
+                        cuts: Vec::new(),
                         mu: mu::CORTICAL_BONE - mu::MUSCLE,
                     });
-                    // The canal, marrow in place of bone, along the diaphysis only.
-                    bodies.push(Body {
-                        name: format!("{name} canal"),
-                        shape: Cylinder {
-                            base,
-                            axis: f.into_fragment,
-                            length: 0.6 * f.length_m + 2.0 * self.outer_radius_m,
-                            radius: self.canal_radius_m,
-                            inner_radius: 0.0,
-                            cuts: vec![cut],
-                        },
-                        mu: mu::MARROW - mu::CORTICAL_BONE,
-                        inner_mu: 0.0,
-                    });
+                    if !m.canal.triangles.is_empty() {
+                        // The canal, marrow in place of bone.
+                        meshes.push(MeshBody {
+                            name: format!("{name} canal (mesh)"),
+                            mesh: m.canal.clone(),
+                            marker_from_mesh: m.marker_from_fragment,
+                            cuts: Vec::new(),
+                            mu: mu::MARROW - mu::CORTICAL_BONE,
+                        });
+                    }
                 }
             }
         }

@@ -25,7 +25,7 @@ pub use jacobian::Vector6f;
 pub use limits::LimitViolation;
 pub use model::{
     ACTUATOR_COUNT, ARM_COUNT, ArmLinks, ArmModel, BallClosure, Inertial, JointKind, JointSpec,
-    RobotModel,
+    RobotModel, Visual, VisualShape,
 };
 pub use overrides::RobotOverrides;
 pub use statics::{ArmReactions, Statics};

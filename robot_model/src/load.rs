@@ -384,7 +384,61 @@ impl<'a> Compiler<'a> {
             base_from_ring_home,
             arms,
             characteristic_length_m,
+            visuals: self.visuals(),
         })
+    }
+
+    /// The links' visual elements that are primitives, with their materials' colours.
+    fn visuals(&self) -> Vec<(String, Vec<crate::model::Visual>)> {
+        use crate::model::{Visual, VisualShape};
+        let named: HashMap<&str, [f64; 4]> = self
+            .robot
+            .materials
+            .iter()
+            .filter_map(|m| Some((m.name.as_str(), m.color.as_ref()?.rgba.0)))
+            .collect();
+        let mut out: Vec<(String, Vec<Visual>)> = self
+            .robot
+            .links
+            .iter()
+            .map(|link| {
+                let visuals = link
+                    .visual
+                    .iter()
+                    .filter_map(|v| {
+                        let shape = match &v.geometry {
+                            urdf_rs::Geometry::Box { size } => VisualShape::Box(size.0),
+                            urdf_rs::Geometry::Cylinder { radius, length } => {
+                                VisualShape::Cylinder {
+                                    radius_m: *radius,
+                                    length_m: *length,
+                                }
+                            }
+                            urdf_rs::Geometry::Sphere { radius } => VisualShape::Sphere(*radius),
+                            _ => return None,
+                        };
+                        let rgba = v
+                            .material
+                            .as_ref()
+                            .and_then(|m| {
+                                m.color
+                                    .as_ref()
+                                    .map(|c| c.rgba.0)
+                                    .or_else(|| named.get(m.name.as_str()).copied())
+                            })
+                            .unwrap_or([0.8, 0.8, 0.8, 1.0]);
+                        Some(Visual {
+                            link_from_visual: pose_from(v.origin.xyz.0, v.origin.rpy.0),
+                            shape,
+                            rgba,
+                        })
+                    })
+                    .collect();
+                (link.name.clone(), visuals)
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
     }
 
     fn ring_joint(

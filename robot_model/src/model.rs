@@ -132,6 +132,33 @@ pub struct ArmModel {
     pub length_at_zero_extension_m: f64,
 }
 
+/// The shape of a URDF `<visual>` element, in its own frame (SI units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum VisualShape {
+    /// A box of these full side lengths, m, centred.
+    Box([f64; 3]),
+    /// A cylinder about z, centred: radius and length, m.
+    Cylinder {
+        /// m.
+        radius_m: f64,
+        /// m.
+        length_m: f64,
+    },
+    /// A sphere, m.
+    Sphere(f64),
+}
+
+/// One `<visual>` element of a link: for drawing only.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Visual {
+    /// The shape's frame in the link's frame.
+    pub link_from_visual: Isometry3<f64>,
+    /// The shape.
+    pub shape: VisualShape,
+    /// Colour as RGBA in 0..1 (the material's, or a light grey).
+    pub rgba: [f64; 4],
+}
+
 /// The immutable Robossis model, compiled from a URDF (the `mjModel` of this project).
 #[derive(Debug, Clone, Serialize)]
 pub struct RobotModel {
@@ -152,6 +179,9 @@ pub struct RobotModel {
     /// Length that makes rotations and translations commensurable in the conditioning
     /// measure: the mean distance of the ball centres from the moving ring's origin, m.
     pub characteristic_length_m: f64,
+    /// Each link's `<visual>` elements (boxes, cylinders, spheres; meshes are left out), by
+    /// link name, sorted.
+    pub visuals: Vec<(String, Vec<Visual>)>,
 }
 
 impl RobotModel {

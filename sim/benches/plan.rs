@@ -21,6 +21,7 @@ fn planning(c: &mut Criterion) {
         marker_from_distal: anatomy.base_from_proximal * anatomy.proximal_from_distal_start,
         base_from_marker: Isometry3::identity(),
         base_from_ring_start: model.base_from_ring_home,
+        proximal_from_distal_target: nalgebra::Isometry3::identity(),
     };
     let options = PlanOptions::default();
     let checks = CheckOptions::default();

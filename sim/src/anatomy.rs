@@ -1,27 +1,28 @@
-//! The compiled anatomy (immutable, shared): femur fragments, their true poses, and the muscles
+//! The compiled anatomy (immutable, shared): femur fragments (closed meshes cut from the
+//! femur, with their mass properties), their intact and true displaced poses, and the muscles
 //! that span the fracture.
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::AnatomyError;
+use crate::femur::{FemurModel, FemurShape, FemurSpec, FragmentModel};
 use crate::fracture::Fracture;
 use crate::muscles::{MuscleSet, MuscleSpec};
+use crate::penetration::MeshContact;
 
-/// Cortical bone density, kg/m³.
-const CORTICAL_DENSITY_KG_PER_M3: f64 = 1900.0;
-/// Marrow density, kg/m³.
-const MARROW_DENSITY_KG_PER_M3: f64 = 1000.0;
-
-/// The femur as a straight hollow shaft (DESIGN §7).
+/// The femur's dimensions (DESIGN §7). SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FemurGeometry {
-    /// Hip centre to knee, m.
+    /// Proximal end (top of the head) to the far end of the condyles, m; a mesh is scaled to it.
     pub length_m: f64,
-    /// Outer (periosteal) radius of the shaft, m.
+    /// Outer (periosteal) radius of the parametric shaft, m (a mesh has its own).
     pub outer_radius_m: f64,
     /// Radius of the medullary canal, m.
     pub canal_radius_m: f64,
+    /// Length of diaphysis each side of the fracture over which a fragment's local shaft axis
+    /// is fitted, m (the anatomical frames, and the images' axis fits).
+    pub axis_fit_length_m: f64,
 }
 
 impl Default for FemurGeometry {
@@ -30,6 +31,7 @@ impl Default for FemurGeometry {
             length_m: 0.45,
             outer_radius_m: 0.0135,
             canal_radius_m: 0.0055,
+            axis_fit_length_m: 0.06,
         }
     }
 }
@@ -59,8 +61,11 @@ pub fn default_distal_pins() -> Vec<PinSpec> {
 /// Everything needed to build an [`Anatomy`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AnatomySpec {
-    /// The femur.
+    /// The femur's dimensions.
     pub femur: FemurGeometry,
+    /// The femur's shape (not serialized: a mesh is read from its file).
+    #[serde(skip)]
+    pub shape: FemurShape,
     /// The fracture.
     pub fracture: Fracture,
     /// The muscle model.
@@ -77,6 +82,7 @@ impl Default for AnatomySpec {
     fn default() -> Self {
         Self {
             femur: FemurGeometry::default(),
+            shape: FemurShape::Cylinder,
             fracture: Fracture::default(),
             muscles: MuscleSpec::default(),
             // The fracture midway between the rings (0.28 m apart at home), on the ring axis.
@@ -90,23 +96,40 @@ impl Default for AnatomySpec {
     }
 }
 
-/// A femur fragment: a hollow shaft from its fracture end (frame origin, z distal) to the hip
-/// (proximal, towards -z) or the knee (distal, towards +z).
+/// A femur fragment's rigid-body figures, in its anatomical frame (origin at the fracture site
+/// on its local shaft axis, z distal): it reaches from there to the hip (proximal, towards -z)
+/// or the knee (distal, towards +z).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Fragment {
-    /// Length along the axis from the fracture end, m.
+    /// Length along the axis from the fracture site, m.
     pub length_m: f64,
     /// Mass (cortex and marrow), kg.
     pub mass_kg: f64,
     /// Centre of mass in the fragment frame, m.
     pub p_com_in_fragment: Point3<f64>,
+    /// Inertia about the centre of mass, fragment-frame axes, kg·m².
+    pub inertia_about_com_kg_m2: Matrix3<f64>,
+}
+
+impl Fragment {
+    fn of(model: &FragmentModel) -> Self {
+        Self {
+            length_m: model.length_m,
+            mass_kg: model.mass.mass_kg,
+            p_com_in_fragment: model.mass.p_com,
+            inertia_about_com_kg_m2: model.mass.inertia_about_com_kg_m2,
+        }
+    }
 }
 
 /// The compiled anatomy.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Anatomy {
-    /// The femur.
+    /// The femur's dimensions.
     pub femur: FemurGeometry,
+    /// The femur's meshes and anatomical frames (serialized as its summary only).
+    #[serde(skip)]
+    pub model: FemurModel,
     /// The fracture.
     pub fracture: Fracture,
     /// Proximal fragment (hip side), fixed to the fixed ring.
@@ -115,6 +138,9 @@ pub struct Anatomy {
     pub distal: Fragment,
     /// The proximal fragment's frame in the base frame.
     pub base_from_proximal: Isometry3<f64>,
+    /// The distal fragment's pose in the proximal frame in the intact bone: where a perfect
+    /// reduction puts it.
+    pub proximal_from_distal_intact: Isometry3<f64>,
     /// The true displaced pose of the distal fragment before reduction.
     pub proximal_from_distal_start: Isometry3<f64>,
     /// The spanning muscles.
@@ -123,6 +149,9 @@ pub struct Anatomy {
     pub gravity_in_base: Vector3<f64>,
     /// The distal fragment's half-pins.
     pub distal_pins: Vec<PinSpec>,
+    /// The fragments' meshes for the interpenetration check.
+    #[serde(skip)]
+    contact: MeshContact,
 }
 
 impl Anatomy {
@@ -196,8 +225,50 @@ impl Anatomy {
                 allowed: "finite".into(),
             });
         }
-        let muscles = MuscleSet::gait2392(f.level, femur.length_m, &spec.muscles)?;
-        let distal_length = femur.length_m * (1.0 - f.level);
+        let range = |field: &str, value: f64, ok: bool, allowed: &str| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(AnatomyError::OutOfRange {
+                    field: field.to_string(),
+                    value,
+                    allowed: allowed.to_string(),
+                })
+            }
+        };
+        range(
+            "femur length",
+            femur.length_m,
+            (0.3..=0.6).contains(&femur.length_m),
+            "0.3 to 0.6 m",
+        )?;
+        range(
+            "fracture level",
+            f.level,
+            (0.2..=0.8).contains(&f.level),
+            "0.2 to 0.8 of the femur's length (the shaft)",
+        )?;
+        range(
+            "femur axis fit length",
+            femur.axis_fit_length_m,
+            (0.02..=0.15).contains(&femur.axis_fit_length_m),
+            "20 to 150 mm",
+        )?;
+        let model = FemurModel::new(&FemurSpec {
+            shape: &spec.shape,
+            length_m: femur.length_m,
+            outer_radius_m: femur.outer_radius_m,
+            canal_radius_m: femur.canal_radius_m,
+            level: f.level,
+            obliquity_rad: f.obliquity_rad,
+            axis_fit_length_m: femur.axis_fit_length_m,
+        })?;
+        let muscles = if model.is_mesh {
+            MuscleSet::gait2392_on(&model, &spec.muscles)?
+        } else {
+            MuscleSet::gait2392(f.level, femur.length_m, &spec.muscles)?
+        };
+        let distal_length = model.distal.length_m;
         for (k, pin) in spec.distal_pins.iter().enumerate() {
             let ok_at =
                 pin.distance_from_fracture_m > 0.0 && pin.distance_from_fracture_m < distal_length;
@@ -217,38 +288,39 @@ impl Anatomy {
                 });
             }
         }
-        let proximal_length = f.level * femur.length_m;
-        let distal_length = femur.length_m - proximal_length;
-        let fragment = |length: f64, sign: f64| {
-            let area_cortex = std::f64::consts::PI
-                * (femur.outer_radius_m.powi(2) - femur.canal_radius_m.powi(2));
-            let area_canal = std::f64::consts::PI * femur.canal_radius_m.powi(2);
-            Fragment {
-                length_m: length,
-                mass_kg: length
-                    * (area_cortex * CORTICAL_DENSITY_KG_PER_M3
-                        + area_canal * MARROW_DENSITY_KG_PER_M3),
-                p_com_in_fragment: Point3::new(0.0, 0.0, sign * 0.5 * length),
-            }
-        };
+        let intact = model.proximal_from_distal_intact;
         Ok(Self {
             femur: *femur,
             fracture: *f,
-            proximal: fragment(proximal_length, -1.0),
-            distal: fragment(distal_length, 1.0),
+            proximal: Fragment::of(&model.proximal),
+            distal: Fragment::of(&model.distal),
             base_from_proximal: spec.base_from_proximal,
-            proximal_from_distal_start: f.proximal_from_distal(),
+            proximal_from_distal_intact: intact,
+            proximal_from_distal_start: f.displaced(&intact),
             muscles,
             gravity_in_base: spec.gravity_in_base,
             distal_pins: spec.distal_pins.clone(),
+            contact: MeshContact::new(&model, femur.axis_fit_length_m),
+            model,
         })
+    }
+
+    /// The alignment error of the distal fragment at `proximal_from_distal` against its intact
+    /// pose.
+    pub fn alignment_error(&self, proximal_from_distal: &Isometry3<f64>) -> crate::AlignmentError {
+        crate::AlignmentError::against(proximal_from_distal, &self.proximal_from_distal_intact)
     }
 
     /// How deep the two fragments interpenetrate, m (0 when they do not), for the distal
     /// fragment at `proximal_from_distal`. Points on each fragment's outer surface and end face
     /// within `reach_m` of its fracture end are tested against the other fragment's solid (the
     /// shaft cylinder cut by the fracture plane).
+    /// For a femur mesh the fragments' meshes are tested against each other instead
+    /// ([`MeshContact`]).
     pub fn penetration_m(&self, proximal_from_distal: &Isometry3<f64>, reach_m: f64) -> f64 {
+        if self.model.is_mesh {
+            return self.contact.penetration_m(proximal_from_distal);
+        }
         let r = self.femur.outer_radius_m;
         let normal = self.fracture.plane_normal();
         // Quick rejection: each fragment's part within `reach_m` of its end lies inside a

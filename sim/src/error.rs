@@ -15,6 +15,24 @@ pub enum AnatomyError {
         /// What is allowed.
         allowed: String,
     },
+    /// A femur mesh is unusable (open, not manifold, in the wrong units).
+    #[error("femur mesh ({origin}): {problem}")]
+    Mesh {
+        /// Where the mesh came from.
+        origin: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The fracture plane does not cut the femur into two pieces.
+    #[error(
+        "the fracture plane does not cut the femur ({origin}): {problem}; move fracture.level inside the bone or lower fracture.obliquity_deg"
+    )]
+    FractureMissesBone {
+        /// Where the femur came from.
+        origin: String,
+        /// What the cut found.
+        problem: String,
+    },
     /// The muscle table could not be read.
     #[error("muscle table, line {line}: {problem}")]
     MuscleTable {

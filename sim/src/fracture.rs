@@ -51,6 +51,22 @@ impl Fracture {
         Isometry3::from_parts(Translation3::new(tx, ty, -self.overlap_m), rotation)
     }
 
+    /// `proximal_from_distal` of the displaced fragments when the intact bone has the distal
+    /// frame at `intact`: the axial rotation about the distal fragment's own axis, then the
+    /// angulation and translation in the proximal frame,
+    /// `Trans(tx, ty, -overlap) * Rx(angulation x) * Ry(angulation y) * intact * Rz(rotation)`.
+    /// For a straight bone (`intact` the identity) this is [`Self::proximal_from_distal`].
+    pub fn displaced(&self, intact: &Isometry3<f64>) -> Isometry3<f64> {
+        let [tx, ty] = self.translation_m;
+        let [ax, ay] = self.angulation_rad;
+        let angulation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), ax)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), ay);
+        let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.rotation_rad);
+        Isometry3::from_parts(Translation3::new(tx, ty, -self.overlap_m), angulation)
+            * intact
+            * Isometry3::from_parts(Translation3::identity(), twist)
+    }
+
     /// Unit normal of the fracture plane in the proximal fragment's frame; the proximal fragment
     /// lies on the side where `normal . p <= 0`.
     pub fn plane_normal(&self) -> Vector3<f64> {

@@ -1,5 +1,5 @@
-//! Thigh muscles that span the fracture: lines of action from the OpenSim gait2392 model, mapped
-//! onto the twin's straight femur, with a pull-only linear spring-damper law capped at each
+//! Thigh muscles that span the fracture: lines of action from the OpenSim gait2392 model, at
+//! their anatomical sites on the femur mesh (or mapped onto the straight parametric femur), with a pull-only linear spring-damper law capped at each
 //! muscle's maximum isometric force.
 //!
 //! Source data: `sim/data/gait2392_thigh_muscles.csv`, from the OpenSim gait2392 model
@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::AnatomyError;
+use crate::femur::FemurModel;
 
 /// The gait2392 thigh-muscle table, compiled into the library.
 pub const GAIT2392_MUSCLES_CSV: &str = include_str!("../data/gait2392_thigh_muscles.csv");
@@ -290,6 +291,60 @@ impl MuscleSet {
             (0.3..=0.6).contains(&femur_length_m),
             "0.3 to 0.6 m",
         )?;
+        let y_fracture = -level * GAIT2392_HIP_TO_KNEE_M;
+        let scale = femur_length_m / GAIT2392_HIP_TO_KNEE_M;
+        let (axis_at_zero, axis_slope) = shaft_axis();
+        let to_proximal = |p: &Point3<f64>| {
+            let ax = axis_at_zero[0] + axis_slope[0] * p.y;
+            let az = axis_at_zero[1] + axis_slope[1] * p.y;
+            Point3::new(
+                (p.x - ax) * scale,
+                (p.z - az) * scale,
+                -(p.y - y_fracture) * scale,
+            )
+        };
+        // In alignment the distal frame coincides with the proximal one.
+        Self::from_table(y_fracture, &to_proximal, &Isometry3::identity(), spec)
+    }
+
+    /// The muscles that span the fracture of a femur model built from the gait2392 mesh (or a
+    /// mesh in its frame): each attachment is the anatomical site of the OpenSim data in the
+    /// femur's own frame, scaled with the mesh, and carried into the fragment frames of the
+    /// intact bone.
+    pub fn gait2392_on(femur: &FemurModel, spec: &MuscleSpec) -> Result<Self, AnatomyError> {
+        let femur_from_proximal = femur.femur_from_proximal;
+        let y_fracture = femur_from_proximal.translation.vector.y / femur.scale;
+        let proximal_from_femur = femur_from_proximal.inverse();
+        let scale = femur.scale;
+        let to_proximal = |p: &Point3<f64>| proximal_from_femur * (p * scale);
+        Self::from_table(
+            y_fracture,
+            &to_proximal,
+            &femur.proximal_from_distal_intact.inverse(),
+            spec,
+        )
+    }
+
+    /// The spanning muscles of the gait2392 table for a fracture at height `y_fracture` of the
+    /// femur_r frame (m, unscaled), with `to_proximal` mapping femur_r points into the proximal
+    /// fragment's frame and `distal_from_proximal` the intact relation of the fragment frames.
+    fn from_table(
+        y_fracture: f64,
+        to_proximal: &dyn Fn(&Point3<f64>) -> Point3<f64>,
+        distal_from_proximal: &Isometry3<f64>,
+        spec: &MuscleSpec,
+    ) -> Result<Self, AnatomyError> {
+        let range = |field: &str, value: f64, ok: bool, allowed: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(AnatomyError::OutOfRange {
+                    field: field.to_string(),
+                    value,
+                    allowed: allowed.to_string(),
+                })
+            }
+        };
         for (field, value) in [
             ("total muscle stiffness", spec.total_stiffness_n_per_m),
             ("total muscle pretension", spec.total_pretension_n),
@@ -305,18 +360,6 @@ impl MuscleSet {
                 "a finite number >= 0",
             )?;
         }
-        let y_fracture = -level * GAIT2392_HIP_TO_KNEE_M;
-        let scale = femur_length_m / GAIT2392_HIP_TO_KNEE_M;
-        let (axis_at_zero, axis_slope) = shaft_axis();
-        let to_twin = |p: &Point3<f64>| {
-            let ax = axis_at_zero[0] + axis_slope[0] * p.y;
-            let az = axis_at_zero[1] + axis_slope[1] * p.y;
-            Point3::new(
-                (p.x - ax) * scale,
-                (p.z - az) * scale,
-                -(p.y - y_fracture) * scale,
-            )
-        };
         let raw = parse_table(GAIT2392_MUSCLES_CSV, spec.knee_angle_rad)?;
         let mut spanning = Vec::new();
         for muscle in &raw {
@@ -336,8 +379,8 @@ impl MuscleSet {
                 .windows(2)
                 .position(|w| w[0] > y_fracture && w[1] <= y_fracture);
             let Some(k) = crossing else { continue };
-            let origin = to_twin(&muscle.points[k]);
-            let insertion = to_twin(&muscle.points[k + 1]);
+            let origin = to_proximal(&muscle.points[k]);
+            let insertion = distal_from_proximal * to_proximal(&muscle.points[k + 1]);
             spanning.push((muscle, origin, insertion));
         }
         let total_force: f64 = spanning.iter().map(|(m, _, _)| m.max_force_n).sum();
@@ -349,9 +392,8 @@ impl MuscleSet {
                     name: m.name.clone(),
                     max_force_n: m.max_force_n,
                     p_origin_in_proximal: origin,
-                    // In alignment the distal frame coincides with the proximal one.
                     p_insertion_in_distal: insertion,
-                    rest_length_m: (insertion - origin).norm(),
+                    rest_length_m: (distal_from_proximal.inverse() * insertion - origin).norm(),
                     stiffness_n_per_m: spec.total_stiffness_n_per_m * spec.stiffness_scale * share,
                     pretension_n: spec.total_pretension_n * spec.pretension_scale * share,
                     damping_n_s_per_m: spec.total_damping_n_s_per_m * spec.damping_scale * share,

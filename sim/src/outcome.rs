@@ -27,6 +27,24 @@ pub struct AlignmentError {
 }
 
 impl AlignmentError {
+    /// The error of the distal fragment at `proximal_from_distal` against its pose `target`
+    /// (both in the proximal anatomical frame): the offset of the distal fracture-site point
+    /// from its target across the proximal axis and along it, the angle between the distal
+    /// axis and its target direction, and the twist of the relative rotation about that target
+    /// direction. For the identity target this is [`Self::of`].
+    pub fn against(proximal_from_distal: &Isometry3<f64>, target: &Isometry3<f64>) -> Self {
+        let d = proximal_from_distal.translation.vector - target.translation.vector;
+        let delta = proximal_from_distal.rotation * target.rotation.inverse();
+        let axis = proximal_from_distal.rotation * Vector3::z();
+        let target_axis = target.rotation * Vector3::z();
+        Self {
+            translation_m: d.x.hypot(d.y),
+            angulation_rad: axis.dot(&target_axis).clamp(-1.0, 1.0).acos(),
+            rotation_rad: twist_about(&delta, &target_axis),
+            length_m: d.z,
+        }
+    }
+
     /// The error of the distal fragment at `proximal_from_distal`.
     pub fn of(proximal_from_distal: &Isometry3<f64>) -> Self {
         let p = proximal_from_distal.translation.vector;

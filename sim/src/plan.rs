@@ -92,6 +92,9 @@ pub struct PlanInput {
     pub base_from_marker: Isometry3<f64>,
     /// The moving ring's pose when the images were taken.
     pub base_from_ring_start: Isometry3<f64>,
+    /// Where the plan puts the distal frame, in the proximal frame: the identity for coaxial
+    /// fragments, the template's intact relation of the two local axes for a bowed bone.
+    pub proximal_from_distal_target: Isometry3<f64>,
 }
 
 /// One step of the plan.
@@ -287,6 +290,10 @@ impl Plan {
         finite("marker_from_distal", &input.marker_from_distal)?;
         finite("base_from_marker", &input.base_from_marker)?;
         finite("base_from_ring_start", &input.base_from_ring_start)?;
+        finite(
+            "proximal_from_distal_target",
+            &input.proximal_from_distal_target,
+        )?;
         let positive = |field: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -319,8 +326,11 @@ impl Plan {
         let base_from_distal = input.base_from_marker * input.marker_from_distal;
         let ring_from_distal = input.base_from_ring_start.inverse() * base_from_distal;
         let distal_from_ring = ring_from_distal.inverse();
-        let start = base_from_proximal.inverse() * base_from_distal;
-        let steps = steps(&start, options);
+        // The steps bring a virtual distal frame, `target` off the real one, onto the proximal
+        // frame; the samples and steps carry the real frame.
+        let target = input.proximal_from_distal_target;
+        let start = base_from_proximal.inverse() * base_from_distal * target.inverse();
+        let mut steps = steps(&start, options);
         let total = steps.last().map_or(0.0, |s| s.end_s);
         let dt = 1.0 / options.sample_rate_hz;
         let count = (total / dt).ceil() as usize;
@@ -340,7 +350,7 @@ impl Plan {
             } else {
                 (1.0, 0.0)
             };
-            let proximal_from_distal = step.motion(s) * step.start;
+            let proximal_from_distal = step.motion(s) * step.start * target;
             // Velocity of the distal origin under the screw motion.
             let omega = step.rotation_rad * ds;
             let r = proximal_from_distal.translation.vector - step.pivot_m - step.translation_m * s;
@@ -361,6 +371,10 @@ impl Plan {
             if time >= total {
                 break;
             }
+        }
+        for step in &mut steps {
+            step.start *= target;
+            step.end *= target;
         }
         Ok(Self {
             options: *options,

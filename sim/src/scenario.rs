@@ -99,22 +99,24 @@ impl RobotSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PinsSection {
-    /// Where each pin enters the bone: distance from the fracture end, mm (default 120, 160).
+    /// Where each pin enters the bone: distance from the fracture end, mm (default 35, 70: in the
+    /// field of view).
     pub distal_positions_mm: Vec<f64>,
     /// Each pin's lateral bending stiffness, N/mm (default 18: 5 mm steel, 100 mm free).
     pub stiffness_n_per_mm: f64,
     /// Simulate the pins' bending (default false: rigid pins).
     pub compliant: bool,
-    /// Show the pins in the X-rays (default false), both fragments' (the distal ones at
+    /// Show the pins in the X-rays (default true), both fragments' (the distal ones at
     /// `distal_positions_mm`, the proximal at `proximal_positions_mm`); only those inside the
     /// field of view are seen, so put them within about 70 mm of the fracture.
     pub in_view: bool,
-    /// Where the proximal pins enter: distance from the fracture end, mm (default 120, 160).
+    /// Where the proximal pins enter: distance from the fracture end, mm (default 30, 75: in the
+    /// field of view, above and below the coin's level, 50 mm proximal).
     pub proximal_positions_mm: Vec<f64>,
     /// Direction of every pin across its shaft, about the shaft from anterior towards lateral,
     /// deg, the same in each fragment's own frame (default 30).
     pub direction_deg: f64,
-    /// Length of the pins from the shaft axis to their free end, mm (default 50).
+    /// Length of the pins from the shaft axis to their free end, mm (default 45).
     pub visible_length_mm: f64,
     /// Pin diameter, mm (default 5).
     pub diameter_mm: f64,
@@ -123,13 +125,13 @@ pub struct PinsSection {
 impl Default for PinsSection {
     fn default() -> Self {
         Self {
-            distal_positions_mm: vec![120.0, 160.0],
+            distal_positions_mm: vec![35.0, 70.0],
             stiffness_n_per_mm: 18.0,
             compliant: false,
-            in_view: false,
-            proximal_positions_mm: vec![120.0, 160.0],
+            in_view: true,
+            proximal_positions_mm: vec![30.0, 75.0],
             direction_deg: 30.0,
-            visible_length_mm: 50.0,
+            visible_length_mm: 45.0,
             diameter_mm: 5.0,
         }
     }
@@ -141,6 +143,48 @@ impl PinsSection {
         let a = self.direction_deg.to_radians();
         Vector3::new(a.cos(), a.sin(), 0.0)
     }
+}
+
+/// How the shaft axes are triangulated.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TriangulationChoice {
+    /// Back-projected planes through each view's source, from the coin fit (default).
+    #[default]
+    Perspective,
+    /// The paper's parallel-projection equations.
+    Paper,
+}
+
+/// Where the axial rotation of the fragments comes from.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum RotationSource {
+    /// From the half-pins in both views (needs `pins.in_view`; default).
+    #[default]
+    Pins,
+    /// Measured outside the images (the clinical methods), as the true rotation plus
+    /// `rotation_error_deg`.
+    Clinical,
+    /// Not at all: the shaft axes alone do not show it.
+    None,
+}
+
+/// What the plan aligns the fragments to.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanTarget {
+    /// The intact relation of the two local shaft axes, from a template femur (default).
+    #[default]
+    Template,
+    /// The paper's assumption: the two local axes coaxial.
+    Coaxial,
 }
 
 /// `[plan]`.
@@ -155,18 +199,29 @@ pub struct PlanSection {
     pub distraction_margin_mm: f64,
     /// Compression at the end, mm (default 0).
     pub compression_mm: f64,
-    /// Setpoint sample rate, Hz (default 100).
+    /// Setpoint sample rate, Hz (default 100, 10 to 1000).
     pub sample_rate_hz: f64,
     /// `"perspective"` (default) or `"paper"`.
-    pub triangulation: String,
+    pub triangulation: TriangulationChoice,
     /// Refuse samples conditioned worse than this inverse condition number (default 0.05).
     pub min_inverse_condition: f64,
-    /// Where the axial rotation comes from: `"clinical"` (measured outside the images, as the
-    /// true rotation plus `rotation_error_deg`; default), `"pins"` (from the pins in both views;
-    /// needs `pins.in_view`) or `"none"` (the shaft axes alone, which do not show it).
-    pub rotation_from: String,
-    /// Error of the clinical rotation measurement, deg (default 0).
+    /// Where the axial rotation comes from: `"pins"` (default), `"clinical"` or `"none"`.
+    pub rotation_from: RotationSource,
+    /// Error of the clinical rotation measurement, deg (default 5: the clinical methods, the
+    /// cortical step and diameter difference signs and the lesser trochanter's shape, are
+    /// reported good to about 5 deg; Krettek et al., Injury 29 Suppl 3, 1998).
     pub rotation_error_deg: f64,
+    /// `"template"` (default) or `"coaxial"`.
+    pub target: PlanTarget,
+    /// The template femur for `target = "template"`: a mesh of the contralateral (left)
+    /// femur, in the OpenSim frame, which is mirrored (default: the scenario's own femur
+    /// mirrored twice, i.e. the patient's own intact shape).
+    pub template_mesh: Option<String>,
+    /// Scale of the template relative to the patient's femur length (default 1, 0.8 to 1.2).
+    pub template_scale: f64,
+    /// Anterior bow added to the template, deg: a parabolic bend whose axis turns by this
+    /// angle over the axis-fit length either side of the fracture (default 0, -10 to 10).
+    pub template_extra_bow_deg: f64,
 }
 
 impl Default for PlanSection {
@@ -177,10 +232,14 @@ impl Default for PlanSection {
             distraction_margin_mm: 10.0,
             compression_mm: 0.0,
             sample_rate_hz: 100.0,
-            triangulation: "perspective".into(),
+            triangulation: TriangulationChoice::default(),
             min_inverse_condition: 0.05,
-            rotation_from: "clinical".into(),
-            rotation_error_deg: 0.0,
+            rotation_from: RotationSource::default(),
+            rotation_error_deg: 5.0,
+            target: PlanTarget::default(),
+            template_mesh: None,
+            template_scale: 1.0,
+            template_extra_bow_deg: 0.0,
         }
     }
 }
@@ -284,35 +343,55 @@ impl Default for FractureSection {
     }
 }
 
+/// The femur's shape.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum FemurShapeChoice {
+    /// A closed surface mesh: `femur.mesh`, or the built-in gait2392 right femur (default).
+    #[default]
+    Mesh,
+    /// The parametric straight hollow cylinder (`shaft_diameter_mm`, `canal_diameter_mm`), for
+    /// tests and studies of the idealized shaft.
+    Cylinder,
+}
+
 /// `[femur]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FemurSection {
-    /// Hip to knee, mm (default 450).
+    /// `"mesh"` (default) or `"cylinder"`.
+    pub shape: FemurShapeChoice,
+    /// Proximal end (top of the femoral head) to the far end of the condyles, mm (default 450,
+    /// 300 to 600); a mesh is scaled to it.
     pub length_mm: f64,
-    /// Shaft outer diameter, mm (default 27).
+    /// The cylinder's outer diameter, mm (default 27, 10 to 60).
     pub shaft_diameter_mm: f64,
-    /// Medullary canal diameter, mm (default 11).
+    /// Medullary canal diameter, mm (default 11; smaller than the shaft at the fracture).
     pub canal_diameter_mm: f64,
     /// Thigh (soft tissue) diameter, mm (default 150).
     pub thigh_diameter_mm: f64,
-    /// A surface mesh of the whole femur (STL, metres, OpenSim `femur_r` frame: x anterior,
-    /// y up the shaft), relative to the scenario file, to render in the X-rays in place of the
-    /// cylinders (default none). Its shaft axis is fitted over 15 % of its length either side of
-    /// the fracture, which is at `fracture.level` of its length from the top. Set `length_mm` to
-    /// the mesh's length.
+    /// A closed surface mesh of the whole femur (STL, metres, OpenSim `femur_r` frame: x
+    /// anterior, y up the shaft, z lateral), relative to the scenario file (default: the
+    /// built-in gait2392 right femur).
     pub mesh: Option<String>,
+    /// Length of diaphysis each side of the fracture over which each fragment's local shaft
+    /// axis is fitted, mm (default 60, 20 to 150): the anatomical frames, and the images' fits.
+    pub axis_fit_length_mm: f64,
 }
 
 impl Default for FemurSection {
     fn default() -> Self {
         let f = FemurGeometry::default();
         Self {
+            shape: FemurShapeChoice::default(),
             length_mm: f.length_m * 1e3,
             shaft_diameter_mm: 2e3 * f.outer_radius_m,
             canal_diameter_mm: 2e3 * f.canal_radius_m,
             thigh_diameter_mm: 150.0,
             mesh: None,
+            axis_fit_length_mm: f.axis_fit_length_m * 1e3,
         }
     }
 }
@@ -410,8 +489,9 @@ impl Default for MarkerSection {
 }
 
 impl Scenario {
-    /// The anatomy the scenario describes.
-    pub fn anatomy_spec(&self) -> AnatomySpec {
+    /// The anatomy the scenario describes, with the femur's `shape` as loaded (the root crate
+    /// reads `femur.mesh`).
+    pub fn anatomy_spec(&self, shape: crate::femur::FemurShape) -> AnatomySpec {
         let f = &self.fracture;
         let m = &self.muscles;
         AnatomySpec {
@@ -419,7 +499,9 @@ impl Scenario {
                 length_m: self.femur.length_mm * 1e-3,
                 outer_radius_m: 0.5e-3 * self.femur.shaft_diameter_mm,
                 canal_radius_m: 0.5e-3 * self.femur.canal_diameter_mm,
+                axis_fit_length_m: 1e-3 * self.femur.axis_fit_length_mm,
             },
+            shape,
             fracture: Fracture {
                 overlap_m: f.overlap_mm * 1e-3,
                 translation_m: [f.translation_mm[0] * 1e-3, f.translation_mm[1] * 1e-3],

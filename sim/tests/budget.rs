@@ -22,6 +22,7 @@ fn plan_from_truth(robot: &RobotModel, anatomy: &Anatomy) -> Plan {
         marker_from_distal: anatomy.base_from_proximal * anatomy.proximal_from_distal_start,
         base_from_marker: Isometry3::identity(),
         base_from_ring_start: robot.base_from_ring_home,
+        proximal_from_distal_target: nalgebra::Isometry3::identity(),
     };
     Plan::new(robot, &input, &PlanOptions::default()).unwrap()
 }

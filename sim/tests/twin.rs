@@ -135,6 +135,7 @@ fn default_plan(robot: &RobotModel, anatomy: &Anatomy) -> Plan {
         marker_from_distal: anatomy.base_from_proximal * anatomy.proximal_from_distal_start,
         base_from_marker: Isometry3::identity(),
         base_from_ring_start: robot.base_from_ring_home,
+        proximal_from_distal_target: nalgebra::Isometry3::identity(),
     };
     let plan = Plan::new(robot, &input, &PlanOptions::default()).unwrap();
     assert!(

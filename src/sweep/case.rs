@@ -2,7 +2,6 @@
 //! plan and its checks, the quasi-static budget and the twin. A failure at any stage becomes the
 //! case's reason; it never stops the sweep.
 
-use nalgebra::Isometry3;
 use robot_model::ACTUATOR_COUNT;
 use sim::{AlignmentError, BudgetWorkspace, quasi_static_budget};
 
@@ -58,14 +57,11 @@ pub struct CaseResult {
 /// The planned end pose applied to the true fragments: the error the plan leaves with a
 /// perfect robot.
 fn planned_error(prep: &pipeline::Prepared, plan: &sim::Plan) -> Option<AlignmentError> {
-    let a = &prep.anatomy;
-    let base_from_distal = a.base_from_proximal * a.proximal_from_distal_start;
-    let ring_from_distal: Isometry3<f64> =
-        prep.robot.base_from_ring_home.inverse() * base_from_distal;
-    let end = plan.samples.last()?;
-    Some(AlignmentError::of(
-        &(a.base_from_proximal.inverse() * end.base_from_ring * ring_from_distal),
-    ))
+    plan.samples.last()?;
+    Some(
+        prep.anatomy
+            .alignment_error(&pipeline::planned_end(prep, plan)),
+    )
 }
 
 fn reason(e: &crate::cli::Failure) -> String {
@@ -138,7 +134,7 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
             efforts: peaks.efforts,
             muscle_n: peaks.muscle_n,
         });
-        r.final_error = Some((end, FinalFrom::Twin));
+        r.final_error = Some((end.error, FinalFrom::Twin));
     }
     if let Some((e, from)) = r.final_error
         && !pipeline::within_tolerance(&prep.scenario, &e)

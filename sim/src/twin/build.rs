@@ -2,7 +2,7 @@
 //! URDF's masses and inertias at their start poses, the arm joints and the three ball closures as
 //! impulse joints, the actuated joints as force-limited position servos.
 
-use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::{
     GenericJointBuilder, ImpulseJointHandle, JointAxesMask, JointAxis, MassProperties, MotorModel,
     PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
@@ -43,21 +43,13 @@ fn mass_properties(inertial: &Inertial, body_from_link: &Isometry3<f64>) -> Mass
     )
 }
 
-/// Inertial of a hollow cylindrical fragment about its centre of mass, fragment frame.
+/// Inertial of the distal fragment (its mesh's mass properties), fragment frame.
 pub(crate) fn fragment_inertial(model: &TwinModel) -> Inertial {
-    let anatomy = &model.anatomy;
-    let f = &anatomy.distal;
-    let (ro, ri) = (anatomy.femur.outer_radius_m, anatomy.femur.canal_radius_m);
-    let radial = ro * ro + ri * ri;
-    let across = f.mass_kg * (3.0 * radial + f.length_m * f.length_m) / 12.0;
+    let f = &model.anatomy.distal;
     Inertial {
         mass_kg: f.mass_kg,
         p_com_in_link: f.p_com_in_fragment,
-        inertia_kg_m2: Matrix3::from_diagonal(&Vector3::new(
-            across,
-            across,
-            f.mass_kg * radial / 2.0,
-        )),
+        inertia_kg_m2: f.inertia_about_com_kg_m2,
     }
 }
 

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::anatomy::Anatomy;
 use crate::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
 use crate::muscles::MuscleState;
-use crate::outcome::{AlignmentError, twist_about};
+use crate::outcome::twist_about;
 use crate::trajectory::ActuatorTrajectory;
 use build::Built;
 pub(crate) use build::fragment_inertial;
@@ -456,7 +456,7 @@ impl Twin {
         let anatomy = &self.model.anatomy;
         let proximal_from_distal = anatomy.base_from_proximal.inverse() * fragment_pose;
         state.base_from_distal = fragment_pose;
-        state.alignment = AlignmentError::of(&proximal_from_distal);
+        state.alignment = anatomy.alignment_error(&proximal_from_distal);
         // Muscles at the current pose and velocity.
         let (v, w) = self.built.world.bodies.get(self.built.fragment).map_or(
             (Vector3::zeros(), Vector3::zeros()),

@@ -1,0 +1,242 @@
+//! The acquisition stage (DESIGN §2): the scenario's femur shape and template read from their
+//! files, the phantom of the anatomy in the marker frame, the C-arm views' geometry, and the two
+//! synthetic radiographs. `run` and `xray render` share it.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::Context;
+use imaging::{
+    FragmentShape, MarkerSize, Phantom, Projection, ProximalSide, RenderOptions, ViewGeometry,
+    ViewPose,
+};
+use nalgebra::{Isometry3, Point3, Vector3};
+use sim::Anatomy;
+use sim::femur::FemurShape;
+use sim::scenario::{FemurShapeChoice, Scenario};
+
+use crate::cli::Failure;
+use crate::pipeline::Prepared;
+
+/// Read a closed STL mesh named by scenario field `field` (relative to `scenario_dir`).
+fn read_mesh(
+    field: &str,
+    file: &str,
+    scenario_dir: Option<&Path>,
+) -> Result<(imaging::TriangleMesh, String), Failure> {
+    let path = scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file));
+    let bad = |e: anyhow::Error| Failure::BadInput(e.context(format!("{field} = \"{file}\"")));
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("cannot read {}", path.display()))
+        .map_err(bad)?;
+    let origin = path.display().to_string();
+    let mesh = imaging::TriangleMesh::from_stl(&bytes, &origin).map_err(|e| bad(e.into()))?;
+    Ok((mesh, origin))
+}
+
+/// The femur shape of a scenario: the cylinder, the built-in gait2392 femur, or `femur.mesh`.
+pub fn load_femur_shape(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+) -> Result<FemurShape, Failure> {
+    match (scenario.femur.shape, &scenario.femur.mesh) {
+        (FemurShapeChoice::Cylinder, None) => Ok(FemurShape::Cylinder),
+        (FemurShapeChoice::Cylinder, Some(_)) => Err(Failure::BadInput(anyhow::anyhow!(
+            "femur.mesh is given but femur.shape = \"cylinder\": set femur.shape = \"mesh\" or leave femur.mesh out"
+        ))),
+        (FemurShapeChoice::Mesh, None) => {
+            FemurShape::gait2392().map_err(|e| Failure::BadInput(e.into()))
+        }
+        (FemurShapeChoice::Mesh, Some(file)) => {
+            let (mesh, origin) = read_mesh("femur.mesh", file, scenario_dir)?;
+            Ok(FemurShape::Mesh {
+                mesh: Arc::new(mesh),
+                origin,
+            })
+        }
+    }
+}
+
+/// The template femur of `plan.target = "template"`: `plan.template_mesh` (a contralateral
+/// femur, mirrored into the patient's side), or the patient's own femur (the contralateral side
+/// mirrored back).
+pub fn load_template_shape(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+    own: &FemurShape,
+) -> Result<FemurShape, Failure> {
+    match &scenario.plan.template_mesh {
+        None => Ok(own.clone()),
+        Some(file) => {
+            let (mesh, origin) = read_mesh("plan.template_mesh", file, scenario_dir)?;
+            Ok(FemurShape::Mesh {
+                mesh: Arc::new(mesh.mirrored_z()),
+                origin,
+            })
+        }
+    }
+}
+
+/// The phantom of the anatomy in the marker frame, and the isocentre (the fracture).
+pub fn phantom(
+    scenario: &Scenario,
+    anatomy: &Anatomy,
+) -> (Phantom, Point3<f64>, Isometry3<f64>, Isometry3<f64>) {
+    let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
+    let marker_from_proximal = base_from_marker.inverse() * anatomy.base_from_proximal;
+    let marker_from_distal = marker_from_proximal * anatomy.proximal_from_distal_start;
+    let normal = anatomy.fracture.plane_normal();
+    let z = |pose: &Isometry3<f64>| pose.rotation * Vector3::z();
+    let origin = |pose: &Isometry3<f64>| Point3::from(pose.translation.vector);
+    let phantom = Phantom {
+        fragments: [
+            FragmentShape {
+                end_in_marker: origin(&marker_from_proximal),
+                into_fragment: -z(&marker_from_proximal),
+                length_m: anatomy.proximal.length_m,
+                cut_normal: marker_from_proximal.rotation * normal,
+            },
+            FragmentShape {
+                end_in_marker: origin(&marker_from_distal),
+                into_fragment: z(&marker_from_distal),
+                length_m: anatomy.distal.length_m,
+                cut_normal: -(marker_from_distal.rotation * normal),
+            },
+        ],
+        outer_radius_m: anatomy.femur.outer_radius_m,
+        canal_radius_m: anatomy.femur.canal_radius_m,
+        thigh_axis: (origin(&marker_from_proximal), z(&marker_from_proximal)),
+        thigh_radius_m: 0.5e-3 * scenario.femur.thigh_diameter_mm,
+        thigh_length_m: 0.6,
+        marker: MarkerSize {
+            diameter_mm: scenario.marker.diameter_mm,
+            thickness_mm: scenario.marker.thickness_mm,
+        },
+        pins: if scenario.pins.in_view {
+            let p = &scenario.pins;
+            let across = p.direction_in_fragment() * (1e-3 * p.visible_length_mm);
+            let radius = 0.5e-3 * p.diameter_mm;
+            let place = |frame: &Isometry3<f64>, z: f64| {
+                let base = Point3::new(0.0, 0.0, z);
+                (frame * base, frame * (base + across), radius)
+            };
+            p.proximal_positions_mm
+                .iter()
+                .map(|d| place(&marker_from_proximal, -1e-3 * d))
+                .chain(
+                    p.distal_positions_mm
+                        .iter()
+                        .map(|d| place(&marker_from_distal, 1e-3 * d)),
+                )
+                .collect()
+        } else {
+            Vec::new()
+        },
+        // The same closed fragment meshes as every other stage (a mesh femur); the cylinder is
+        // rendered exactly.
+        mesh: anatomy.model.is_mesh.then(|| {
+            let m = &anatomy.model;
+            [
+                (&m.proximal, marker_from_proximal),
+                (&m.distal, marker_from_distal),
+            ]
+            .map(|(f, pose)| imaging::MeshFragment {
+                bone: f.mesh.clone(),
+                canal: f.canal.clone(),
+                marker_from_fragment: pose,
+            })
+        }),
+    };
+    (
+        phantom,
+        origin(&marker_from_proximal),
+        marker_from_proximal,
+        marker_from_distal,
+    )
+}
+
+/// The sidecar geometry of view `k` of a scenario.
+pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry, Failure> {
+    let c = &scenario.carm;
+    let projection = match c.projection.as_str() {
+        "perspective" => Projection::Perspective,
+        "parallel" => Projection::Parallel,
+        other => {
+            return Err(Failure::BadInput(anyhow::anyhow!(
+                "carm.projection = \"{other}\": allowed are \"perspective\" and \"parallel\""
+            )));
+        }
+    };
+    let g = ViewGeometry {
+        projection,
+        source_to_detector_mm: c.source_to_detector_mm,
+        source_to_isocenter_mm: c.source_to_isocenter_mm,
+        pixel_pitch_mm: c.pixel_pitch_mm,
+        width_px: c.size_px[0],
+        height_px: c.size_px[1],
+        principal_point_px: [0.5 * f64::from(c.size_px[0]), 0.5 * f64::from(c.size_px[1])],
+        field_of_view_diameter_mm: Some(c.field_of_view_diameter_mm),
+        angle_sign: if c.view_angles_deg[k] < 0.0 { -1 } else { 1 },
+        marker: MarkerSize {
+            diameter_mm: scenario.marker.diameter_mm,
+            thickness_mm: scenario.marker.thickness_mm,
+        },
+        proximal_side: ProximalSide::Top,
+        intensity: "transmission".into(),
+        pixel_center_convention: "i+0.5".into(),
+    };
+    g.validate().map_err(|(field, problem)| {
+        Failure::BadInput(anyhow::anyhow!("carm/marker: {field}: {problem}"))
+    })?;
+    if !(1.0..=89.0).contains(&c.view_angles_deg[k].abs()) {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "carm.view_angles_deg[{k}] = {}: each view must be 1 to 89 degrees from face-on (the marker's angle is undefined at 0)",
+            c.view_angles_deg[k]
+        )));
+    }
+    Ok(g)
+}
+
+/// Stage 2's output: the two radiographs and what is true about them.
+pub struct Acquired {
+    /// The images.
+    pub images: Vec<imaging::Image16>,
+    /// Their sidecar geometry.
+    pub geometries: Vec<ViewGeometry>,
+    /// The true view poses (marker frame).
+    pub true_poses: Vec<ViewPose>,
+    /// True fragment poses in the marker frame.
+    pub marker_from_proximal: Isometry3<f64>,
+    /// True fragment poses in the marker frame.
+    pub marker_from_distal: Isometry3<f64>,
+}
+
+/// Stage 2: render both views.
+pub fn acquire(prep: &Prepared) -> Result<Acquired, Failure> {
+    let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
+        phantom(&prep.scenario, &prep.anatomy);
+    let scene = phantom.scene();
+    let c = &prep.scenario.carm;
+    let mut out = Acquired {
+        images: Vec::new(),
+        geometries: Vec::new(),
+        true_poses: Vec::new(),
+        marker_from_proximal,
+        marker_from_distal,
+    };
+    for k in 0..2 {
+        let geometry = view_geometry(&prep.scenario, k)?;
+        let pose = ViewPose::from_angle(&geometry, &isocenter, c.view_angles_deg[k].to_radians());
+        let options = RenderOptions {
+            photons_per_pixel: c.photons_per_pixel,
+            blur_sigma_px: c.blur_px,
+            seed: c.seed.wrapping_add(k as u64),
+            ..RenderOptions::default()
+        };
+        out.images
+            .push(imaging::render(&scene, &geometry, &pose, &options));
+        out.geometries.push(geometry);
+        out.true_poses.push(pose);
+    }
+    Ok(out)
+}

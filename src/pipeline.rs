@@ -211,8 +211,20 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
     )
     .context("triangulation")
     .map_err(Failure::CheckFailed)?;
-    let mut marker_from_proximal = triangulation.proximal.marker_from_fragment();
-    let mut marker_from_distal = triangulation.distal.marker_from_fragment();
+    // Without the pins, each fragment's rotation about its axis is taken from the patient's
+    // position: the proximal fragment is held by the fixed ring with its anterior side towards
+    // the ring's open side (base +x), and so is the distal one before the clinical twist below.
+    let anterior_in_marker = prep.base_from_marker.inverse().rotation * Vector3::x();
+    let facing_anterior = |axis: &imaging::ShaftAxis| {
+        let mut frame = axis.marker_from_fragment();
+        let z = axis.direction.normalize();
+        let x = (anterior_in_marker - z * z.dot(&anterior_in_marker)).normalize();
+        frame.rotation =
+            UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, z.cross(&x), z]));
+        frame
+    };
+    let mut marker_from_proximal = facing_anterior(&triangulation.proximal);
+    let mut marker_from_distal = facing_anterior(&triangulation.distal);
     if prep.scenario.plan.rotation_from == RotationSource::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).

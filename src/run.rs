@@ -429,8 +429,11 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         Ok(s)
     } else {
         Err(Failure::CheckFailed(anyhow!(
-            "{s}\nthe final error is beyond the scenario's tolerance ({:?})",
-            prep.scenario.tolerance
+            "{s}\nthe final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
+            prep.scenario.tolerance.translation_mm,
+            prep.scenario.tolerance.angulation_deg,
+            prep.scenario.tolerance.rotation_deg,
+            prep.scenario.tolerance.length_mm
         )))
     }
 }

@@ -48,13 +48,13 @@ pub fn render_views(
         .enumerate()
     {
         let theta = scenario.carm.view_angles_deg[k];
-        let coin_centre = pose.project(&geometry, &Point3::origin());
+        let coin_centre = pose.project(geometry, &Point3::origin());
         // The coin's mid-plane circle as projected: the ellipse a perfect detector would fit.
         let r = 0.5e-3 * scenario.marker.diameter_mm;
         let rim: Vec<[f64; 2]> = (0..72)
             .filter_map(|k| {
                 let a = std::f64::consts::TAU * f64::from(k) / 72.0;
-                pose.project(&geometry, &Point3::new(r * a.cos(), r * a.sin(), 0.0))
+                pose.project(geometry, &Point3::new(r * a.cos(), r * a.sin(), 0.0))
             })
             .collect();
         let ellipse = imaging::ellipse::fit_ellipse(&rim);

@@ -36,7 +36,24 @@ fn mjcf_export_writes_the_model_and_its_sidecar() {
     let side: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("model.json")).unwrap()).unwrap();
     assert_eq!(side["actuators"].as_array().unwrap().len(), 6);
-    assert_eq!(side["muscles"].as_array().unwrap().len(), 10);
+    // The muscles spanning the default fracture at their sites on the gait2392 femur.
+    let spec =
+        sim::scenario::Scenario::default().anatomy_spec(sim::FemurShape::gait2392().unwrap());
+    let anatomy = sim::Anatomy::new(&spec).unwrap();
+    let names: Vec<&str> = side["muscles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["name"].as_str().unwrap())
+        .collect();
+    let expected: Vec<&str> = anatomy
+        .muscles
+        .muscles
+        .iter()
+        .map(|m| m.name.as_str())
+        .collect();
+    assert_eq!(names, expected);
+    assert!(names.contains(&"rect_fem_r") && names.contains(&"add_mag3_r"));
     assert_eq!(side["timestep_s"].as_f64(), Some(0.002 / 20.0));
 }
 
@@ -71,10 +88,14 @@ fn the_trajectory_and_the_twin_series_have_the_same_steps() {
         );
     };
     ok(robossis()
-        .args(["export", "trajectory", "--out"])
+        .args(["export", "trajectory"])
+        .arg(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/cylinder_shaft.toml"))
+        .arg("--out")
         .arg(&traj));
     ok(robossis()
-        .args(["run", "--quiet", "--csv"])
+        .args(["run"])
+        .arg(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/cylinder_shaft.toml"))
+        .args(["--quiet", "--csv"])
         .arg(&twin)
         .arg("--report")
         .arg(dir.path().join("r.json"))

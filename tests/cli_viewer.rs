@@ -12,7 +12,12 @@ fn robossis() -> Command {
 
 fn run_with(dir: &std::path::Path, extra: &[&str], rerun: Option<&str>) -> std::process::Output {
     let mut c = robossis();
-    c.args(["run", "--quiet", "--report"])
+    // A scenario inside its tolerance (exit 0), so that the viewer alone decides the code.
+    let scenario =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/cylinder_shaft.toml");
+    c.arg("run")
+        .arg(scenario)
+        .args(["--quiet", "--report"])
         .arg(dir.join("r.json"))
         .arg("--rrd")
         .arg(dir.join("r.rrd"))

@@ -408,20 +408,30 @@ fn centreline(
     let end_px = [c[0] + end * d[0], c[1] + end * d[1]];
     // The local axis: refit on the diaphysis within the stated length of the fracture end (a
     // bowed shaft's axis turns along it; the metaphysis flares), as the anatomical frames do.
-    // There the shaft's width changes slowly; where the other fragment overlaps in projection,
-    // or a pin crosses, the measured width grows by far more than a quarter: those samples are
-    // left out, then outliers beyond three median deviations.
-    let in_span: Vec<([f64; 2], f64)> = samples
-        .iter()
-        .filter(|m| (0.0..=fit_px).contains(&(facing * (end - along(m.0)))))
-        .copied()
-        .collect();
+    // There the shaft's width changes by a few per cent; where the other fragment overlaps in
+    // projection, or a pin crosses, the width found changes by more than a tenth (narrower
+    // where two bones add, wider where an edge is another's): those samples are left out, then
+    // outliers beyond three median deviations.
+    // The edges are sampled afresh along the whole length from the end (the skeleton may not
+    // reach the end where the fragments overlap in projection).
+    let mut in_span: Vec<([f64; 2], f64)> = Vec::new();
+    let mut t = 0.3 * half_width;
+    while t <= fit_px {
+        let s = end - facing * t;
+        let p = [c[0] + s * d[0], c[1] + s * d[1]];
+        if att.field.contains(p[0], p[1], 2.0 * half_width)
+            && let Some(m) = edge_midpoint(att, p, d, half_width)
+        {
+            in_span.push(m);
+        }
+        t += 3.0;
+    }
     let mut widths: Vec<f64> = in_span.iter().map(|m| m.1).collect();
     widths.sort_by(f64::total_cmp);
-    let narrow = widths.get(widths.len() / 5).copied().unwrap_or(0.0);
+    let typical = widths.get(widths.len() / 2).copied().unwrap_or(0.0);
     let near: Vec<[f64; 2]> = in_span
         .iter()
-        .filter(|m| m.1 >= 0.8 * narrow && m.1 <= 1.25 * narrow)
+        .filter(|m| (m.1 - typical).abs() <= 0.1 * typical)
         .map(|m| m.0)
         .collect();
     let near = trim_outliers(&near).unwrap_or(near);

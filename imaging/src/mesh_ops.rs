@@ -286,6 +286,7 @@ fn compact(vertices: &[Point3<f64>], triangles: &[[usize; 3]]) -> TriangleMesh {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -1,6 +1,7 @@
 //! The femur model: fragment meshes closed and adding up to the intact bone, mass properties
 //! against the closed form, the intact pose as the zero of the alignment error, the template
 //! target, and the refusals of bad meshes and fractures.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use std::sync::Arc;
 

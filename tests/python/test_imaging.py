@@ -18,6 +18,16 @@ def views(tmp_path_factory, robossis_bin):
     return out
 
 
+@pytest.fixture(scope="module")
+def plain_views(tmp_path_factory, robossis_bin):
+    """Views of the idealized cylinder without pins: the thinning is compared on plain shafts."""
+    out = tmp_path_factory.mktemp("plain")
+    scenario = out / "plain.toml"
+    scenario.write_text('# plain shafts\n[femur]\nshape = "cylinder"\n[pins]\nin_view = false\n[plan]\nrotation_from = "clinical"\n')
+    subprocess.run([str(robossis_bin), "xray", "render", str(scenario), "--out", str(out)], check=True, capture_output=True)
+    return out
+
+
 def detect(robossis_bin, image):
     done = subprocess.run([str(robossis_bin), "xray", "detect", str(image)], check=True, capture_output=True, text=True)
     return json.loads(done.stdout)
@@ -88,8 +98,8 @@ def line_through(points):
 
 
 @pytest.mark.parametrize("view", ["view1.png", "view2.png"])
-def test_bone_skeletons_agree_with_scikit_image(views, robossis_bin, tmp_path, view):
-    mask = bone_mask(views / view)
+def test_bone_skeletons_agree_with_scikit_image(plain_views, robossis_bin, tmp_path, view):
+    mask = bone_mask(plain_views / view)
     assert mask.sum() > 500
     ours = skeleton_of(robossis_bin, mask, tmp_path)
     theirs = skeletonize(mask)

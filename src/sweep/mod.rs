@@ -3,6 +3,7 @@
 //! results are a case table, a summary and plots (table, plots). `--shard K/N` runs one slice of
 //! the cases and `robossis sweep merge` joins slices.
 
+pub mod accuracy;
 pub mod case;
 pub mod plots;
 pub mod spec;

@@ -11,7 +11,7 @@ use plotters::prelude::*;
 
 use super::table::{ACTUATORS, FIDELITIES, STEPS, Table, is_swing, quantile};
 
-const SIZE: (u32, u32) = (1400, 560);
+pub(super) const SIZE: (u32, u32) = (1400, 560);
 const ARM_COLOURS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -29,30 +29,30 @@ fn register_font() -> anyhow::Result<()> {
         .ok_or_else(|| anyhow!("the embedded plot font could not be loaded"))
 }
 
-type Panel<'a, DB> = DrawingArea<DB, Shift>;
+pub(super) type Panel<'a, DB> = DrawingArea<DB, Shift>;
 
 /// One panel: a title, axis labels, ranges, and its series drawn by `series`.
-struct PanelSpec<'a> {
-    title: String,
-    x_label: &'a str,
-    y_label: &'a str,
-    x: (f64, f64),
-    y: (f64, f64),
-    x_names: Option<&'a [&'a str]>,
-    headroom: bool,
+pub(super) struct PanelSpec<'a> {
+    pub(super) title: String,
+    pub(super) x_label: &'a str,
+    pub(super) y_label: &'a str,
+    pub(super) x: (f64, f64),
+    pub(super) y: (f64, f64),
+    pub(super) x_names: Option<&'a [&'a str]>,
+    pub(super) headroom: bool,
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(super) fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e:?}")
 }
 
-type Chart<'a, DB> = ChartContext<
+pub(super) type Chart<'a, DB> = ChartContext<
     'a,
     DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
-fn panel<'a, DB: DrawingBackend + 'a>(
+pub(super) fn panel<'a, DB: DrawingBackend + 'a>(
     area: &'a Panel<'a, DB>,
     spec: &PanelSpec<'_>,
 ) -> anyhow::Result<Chart<'a, DB>> {
@@ -389,7 +389,7 @@ fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow:
 }
 
 /// Draw one figure to `stem.png` and `stem.svg`, each written atomically.
-fn both(
+pub(super) fn both(
     dir: &Path,
     stem: &str,
     draw_png: impl Fn(Panel<'_, BitMapBackend<'_>>) -> anyhow::Result<()>,
@@ -454,5 +454,14 @@ pub fn write_all(dir: &Path, table: &Table) -> anyhow::Result<Vec<String>> {
         |a| exceedance(a, table),
     )?;
     written.push("exceedance".into());
+    if super::accuracy::has_final_errors(table) {
+        both(
+            dir,
+            "final_error_histograms",
+            |a| super::accuracy::histograms(a, table),
+            |a| super::accuracy::histograms(a, table),
+        )?;
+        written.push("final_error_histograms".into());
+    }
     Ok(written)
 }

@@ -254,7 +254,7 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (at - lo as f64)
 }
 
-fn sorted(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
+pub(super) fn sorted(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
     let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
     v.sort_by(f64::total_cmp);
     v
@@ -384,6 +384,7 @@ pub fn summary(table: &Table) -> Value {
         "fidelities": fidelities,
         "headline": headline,
         "quasi_static_vs_dynamic": compare(table),
+        "final_error": super::accuracy::summary(table),
     })
 }
 

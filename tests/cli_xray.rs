@@ -296,3 +296,66 @@ fn locate_measures_the_axial_rotation_when_the_pins_are_in_view() {
     }
     assert!((twist + 12.0).abs() < 1.0, "twist {twist} deg");
 }
+
+#[test]
+fn bad_femur_meshes_and_templates_exit_2_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let stl =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("sim/data/femur_r.stl"))
+            .unwrap();
+    let lines: Vec<&str> = stl.lines().collect();
+    // One facet (7 lines) left out: an open surface.
+    let open: Vec<&str> = lines[..701].iter().chain(&lines[708..]).copied().collect();
+    std::fs::write(dir.path().join("open.stl"), open.join("\n")).unwrap();
+    // The same femur written in millimetres.
+    let mm: String = lines
+        .iter()
+        .map(|l| match l.trim().strip_prefix("vertex ") {
+            Some(v) => {
+                let scaled: Vec<String> = v
+                    .split_whitespace()
+                    .map(|x| format!("{}", x.parse::<f64>().unwrap() * 1e3))
+                    .collect();
+                format!("vertex {}\n", scaled.join(" "))
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(dir.path().join("mm.stl"), mm).unwrap();
+    for (name, text, needles) in [
+        (
+            "open.toml",
+            "[femur]\nmesh = \"open.stl\"\n",
+            &["femur.mesh", "open.stl", "not closed"][..],
+        ),
+        (
+            "mm.toml",
+            "[femur]\nmesh = \"mm.stl\"\n",
+            &["mm.stl", "452.6", "units"][..],
+        ),
+        (
+            "tpl.toml",
+            "[plan]\ntemplate_mesh = \"nothere.stl\"\n",
+            &["plan.template_mesh", "nothere.stl", "cannot read"][..],
+        ),
+        (
+            "cyl.toml",
+            "[femur]\nshape = \"cylinder\"\nmesh = \"open.stl\"\n",
+            &["femur.mesh", "cylinder"][..],
+        ),
+    ] {
+        let scenario = dir.path().join(name);
+        std::fs::write(&scenario, format!("# {name}\n{text}")).unwrap();
+        let report = dir.path().join("r.json");
+        fails_with(
+            &[
+                "run".as_ref(),
+                scenario.as_os_str(),
+                "--report".as_ref(),
+                report.as_os_str(),
+            ],
+            needles,
+        );
+        assert!(!report.exists(), "{name}: no report for bad input");
+    }
+}

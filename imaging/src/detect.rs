@@ -37,7 +37,8 @@ pub struct Centreline {
     pub samples: usize,
     /// Length of the axis fit, from the fracture end, px.
     pub fit_length_px: f64,
-    /// Half the shaft's width measured in this image, px.
+    /// Half the shaft's width measured in this image, px: the median of the edge profiles' half-
+    /// maximum widths over the fit (the bone mask's own estimate when there are none).
     pub half_width_px: f64,
 }
 
@@ -264,6 +265,7 @@ fn centreline(
     towards: [f64; 2],
     reach: f64,
     fit_px: f64,
+    other: Option<([f64; 2], [f64; 2])>,
 ) -> Option<Centreline> {
     let (c, d) = fit_line(own)?;
     let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
@@ -414,12 +416,25 @@ fn centreline(
     // outliers beyond three median deviations.
     // The edges are sampled afresh along the whole length from the end (the skeleton may not
     // reach the end where the fragments overlap in projection).
+    // Where the other fragment lies beside this one in projection (its centreline within
+    // three half-widths: its silhouette reaches into this one's edge profile), the edges are
+    // partly the other's: those samples are left out. `other` is its end and the unit
+    // direction into it.
+    let beside = |p: [f64; 2]| {
+        other.is_some_and(|(o, into)| {
+            let r = [p[0] - o[0], p[1] - o[1]];
+            let along_other = r[0] * into[0] + r[1] * into[1];
+            let across = (r[0] * -into[1] + r[1] * into[0]).abs();
+            along_other > -half_width && across < 3.0 * half_width
+        })
+    };
     let mut in_span: Vec<([f64; 2], f64)> = Vec::new();
     let mut t = 0.3 * half_width;
     while t <= fit_px {
         let s = end - facing * t;
         let p = [c[0] + s * d[0], c[1] + s * d[1]];
-        if att.field.contains(p[0], p[1], 2.0 * half_width)
+        if !beside(p)
+            && att.field.contains(p[0], p[1], 2.0 * half_width)
             && let Some(m) = edge_midpoint(att, p, d, half_width)
         {
             in_span.push(m);
@@ -467,7 +482,11 @@ fn centreline(
         rms_px: rms,
         samples: mids.len(),
         fit_length_px: span,
-        half_width_px: half_width,
+        half_width_px: if typical > 0.0 {
+            0.5 * typical
+        } else {
+            half_width
+        },
     })
 }
 
@@ -692,24 +711,37 @@ pub fn detect_with(
     };
     let reach = 2.0 * field.radius_px;
     let fit_px = options.axis_fit_length_mm / magnified_mm_per_px;
-    let proximal = centreline(
-        &att,
-        &prox_points,
-        half_width_px,
-        centroid(&dist_points),
-        reach,
-        fit_px,
-    )
-    .ok_or(ImagingError::Fragments { found: 1 })?;
-    let distal = centreline(
-        &att,
-        &dist_points,
-        half_width_px,
-        centroid(&prox_points),
-        reach,
-        fit_px,
-    )
-    .ok_or(ImagingError::Fragments { found: 1 })?;
+    // Two passes: the ends, then each local axis fitted clear of the other's end.
+    let into = |c: &Centreline| {
+        let v = [c.far_px[0] - c.end_px[0], c.far_px[1] - c.end_px[1]];
+        let n = v[0].hypot(v[1]).max(1e-9);
+        (c.end_px, [v[0] / n, v[1] / n])
+    };
+    let pass = |others: Option<(&Centreline, &Centreline)>| -> Result<(Centreline, Centreline), ImagingError> {
+        let proximal = centreline(
+            &att,
+            &prox_points,
+            half_width_px,
+            centroid(&dist_points),
+            reach,
+            fit_px,
+            others.map(|o| into(o.1)),
+        )
+        .ok_or(ImagingError::Fragments { found: 1 })?;
+        let distal = centreline(
+            &att,
+            &dist_points,
+            half_width_px,
+            centroid(&prox_points),
+            reach,
+            fit_px,
+            others.map(|o| into(o.0)),
+        )
+        .ok_or(ImagingError::Fragments { found: 1 })?;
+        Ok((proximal, distal))
+    };
+    let (first_proximal, first_distal) = pass(None)?;
+    let (proximal, distal) = pass(Some((&first_proximal, &first_distal)))?;
     let segments: Vec<([f64; 2], [f64; 2], f64)> = pin_parts
         .iter()
         .filter(|c| {

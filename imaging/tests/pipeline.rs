@@ -347,3 +347,53 @@ fn regression_sloping_background_does_not_shift_the_centreline() {
     let err = (t.distal.point_in_marker.coords - md.translation.vector).norm() * 1e3;
     assert!(err < 0.5, "distal fracture end {err} mm off");
 }
+
+/// The shafts' width comes from each image, not from a default: thin and average shafts (18
+/// and 27 mm, canal 40 % of the diameter) are each rendered and detected, their measured width
+/// matches the rendered one, and the axes are recovered. (A 36 mm shaft is detected but its
+/// width is misread, 25.6 px for 92.3 px: not yet held, see the README's imaging notes.)
+#[test]
+fn detection_holds_for_shaft_diameters_of_18_and_27_mm() {
+    let mp = common::marker_from_proximal();
+    for diameter_mm in [18.0f64, 27.0] {
+        // Side by side, clear of each other: the shift across grows with the shaft.
+        let fracture = common::displacement(0.02, [0.01, 1.6e-3 * diameter_mm], [0.08, -0.05], 0.2);
+        let md = mp * fracture;
+        let mut phantom = common::phantom(&fracture);
+        phantom.outer_radius_m = 0.5e-3 * diameter_mm;
+        phantom.canal_radius_m = 0.2e-3 * diameter_mm;
+        let scene = phantom.scene();
+        let views: Vec<_> = [-45.0f64, 45.0]
+            .iter()
+            .map(|theta| {
+                let g =
+                    common::geometry(Projection::Perspective, if *theta < 0.0 { -1 } else { 1 });
+                let pose = ViewPose::from_angle(&g, &common::isocenter(), theta.to_radians());
+                let img = render(&scene, &g, &pose, &RenderOptions::default());
+                let d = detect(&img, &g).unwrap_or_else(|e| panic!("{diameter_mm} mm: {e}"));
+                // The half-width in pixels at the isocentre's magnification.
+                let expected = 0.5 * diameter_mm * g.magnification() / g.pixel_pitch_mm;
+                let measured = d.proximal.half_width_px;
+                assert!(
+                    (measured / expected - 1.0).abs() < 0.15,
+                    "{diameter_mm} mm: half-width {measured:.1} px, rendered {expected:.1} px"
+                );
+                (g, d)
+            })
+            .collect();
+        let pairs = [(&views[0].0, &views[0].1), (&views[1].0, &views[1].1)];
+        let t = triangulate(pairs, Method::Perspective).unwrap();
+        for (axis, truth) in [(&t.proximal, &mp), (&t.distal, &md)] {
+            let deg = axis
+                .direction
+                .angle(&(truth.rotation * Vector3::z()))
+                .to_degrees();
+            let mm = (axis.point_in_marker.coords - truth.translation.vector).norm() * 1e3;
+            eprintln!("{diameter_mm} mm shaft: axis {deg:.3} deg, end {mm:.2} mm off");
+            assert!(
+                deg < 0.5 && mm < 2.0,
+                "{diameter_mm} mm shaft: {deg:.2} deg, {mm:.2} mm"
+            );
+        }
+    }
+}

@@ -104,6 +104,37 @@ fn link_poses(
     Some(out)
 }
 
+/// A radiograph in the clinical convention, bone bright: the log attenuation `-ln(I / I0)`
+/// windowed between its 1st and 99th percentiles over the exposed pixels, as 8 bits; mirrored
+/// left to right if asked. (The files keep the transmission values of the contract.)
+fn clinical_view(image: &imaging::Image16, mirrored: bool) -> Vec<u8> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let attenuation: Vec<Option<f64>> = image
+        .as_raw()
+        .iter()
+        .map(|&p| (p > 0).then(|| -(f64::from(p) / 65535.0).ln()))
+        .collect();
+    let mut exposed: Vec<f64> = attenuation.iter().flatten().copied().collect();
+    exposed.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        exposed
+            .get(((exposed.len().saturating_sub(1)) as f64 * q) as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let (lo, hi) = (at(0.01), at(0.99));
+    let span = (hi - lo).max(1e-9);
+    let mut out = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let source = if mirrored { w - 1 - x } else { x };
+            out[y * w + x] = attenuation[y * w + source]
+                .map_or(0, |a| (255.0 * ((a - lo) / span).clamp(0.0, 1.0)) as u8);
+        }
+    }
+    out
+}
+
 /// Tension (N, up to the muscle's maximum) as a colour: blue (slack) to red (at its maximum).
 fn tension_colour(t: f64, max: f64) -> [u8; 4] {
     let f = (t / max.max(1.0)).clamp(0.0, 1.0).sqrt();
@@ -298,32 +329,38 @@ impl Recording {
             let entity = format!("world/carm/view{}", k + 1);
             // The camera frame must be a rotation: when (u, v, w) is left-handed, its y axis is
             // -v and the pinhole's y focal length is negative, which flips the image back.
-            let handed = u.cross(&v).dot(&w).signum();
+            // The camera frame must be a rotation: (u, v, w) is left-handed, so the camera's x
+            // axis is -u and the image is drawn mirrored left to right (with its principal point),
+            // which puts every pixel back where its ray meets the detector.
+            let mirrored = u.cross(&v).dot(&w) < 0.0;
+            let x_axis = if mirrored { -u } else { u };
             r.log_static(
                 entity.as_str(),
                 &Transform3D::from_translation(p3(&origin)).with_mat3x3([
-                    v3(&u),
-                    v3(&(v * handed)),
+                    v3(&x_axis),
+                    v3(&v),
                     v3(&w),
                 ]),
             )?;
             let focal = (geometry.source_to_detector_mm / geometry.pixel_pitch_mm) as f32;
+            let cx = if mirrored {
+                f64::from(geometry.width_px) - geometry.principal_point_px[0]
+            } else {
+                geometry.principal_point_px[0]
+            };
             r.log_static(
                 entity.as_str(),
                 &Pinhole::from_focal_length_and_resolution(
-                    [focal, focal * handed as f32],
+                    [focal, focal],
                     [geometry.width_px as f32, geometry.height_px as f32],
                 )
-                .with_principal_point([
-                    geometry.principal_point_px[0] as f32,
-                    geometry.principal_point_px[1] as f32,
-                ])
+                .with_principal_point([cx as f32, geometry.principal_point_px[1] as f32])
                 .with_image_plane_distance(geometry.sid_m() as f32),
             )?;
             r.log_static(
                 format!("{entity}/xray").as_str(),
                 &Image::from_elements(
-                    image.as_raw(),
+                    &clinical_view(image, mirrored),
                     [image.width(), image.height()],
                     ColorModel::L,
                 ),

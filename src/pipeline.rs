@@ -142,11 +142,37 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         },
         ..TwinOptions::default()
     };
-    if !(s.hold_s.is_finite() && s.hold_s >= 0.0) {
-        return Err(bad(anyhow!(
-            "simulation.hold_s = {}: must be a number >= 0",
-            s.hold_s
-        )));
+    // Bounds that keep a run's memory and time finite (a 1e7 Hz plan would allocate some
+    // 100 GB; a 1e-5 ms step would never end).
+    for (field, value, lo, hi) in [
+        ("simulation.hold_s", s.hold_s, 0.0, 60.0),
+        ("simulation.step_ms", s.step_ms, 0.1, 10.0),
+        ("simulation.substeps", s.substeps as f64, 1.0, 200.0),
+        ("plan.sample_rate_hz", p.sample_rate_hz, 10.0, 1000.0),
+        ("plan.max_speed_mm_per_s", p.max_speed_mm_per_s, 0.1, 50.0),
+        ("plan.max_rate_deg_per_s", p.max_rate_deg_per_s, 0.1, 30.0),
+        (
+            "femur.axis_fit_length_mm",
+            scenario.femur.axis_fit_length_mm,
+            20.0,
+            150.0,
+        ),
+        (
+            "femur.canal_diameter_mm",
+            scenario.femur.canal_diameter_mm,
+            0.0,
+            40.0,
+        ),
+        (
+            "femur.shaft_diameter_mm",
+            scenario.femur.shaft_diameter_mm,
+            10.0,
+            60.0,
+        ),
+    ] {
+        if !(value.is_finite() && (lo..=hi).contains(&value)) {
+            return Err(bad(anyhow!("{field} = {value}: allowed is {lo} to {hi}")));
+        }
     }
     Ok(Prepared {
         proximal_from_distal_target,

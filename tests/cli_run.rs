@@ -106,6 +106,9 @@ fn run_writes_the_full_report() {
         "{template}"
     );
     assert_eq!(r["within_tolerance"], false);
+    // The 12 deg malrotation is read from the pins on the real bone: the rotation target holds.
+    let e = &r["final_error"];
+    assert!(e["rotation_deg"].as_f64().unwrap().abs() < 2.0, "{e}");
     // Every default was filled in.
     assert_eq!(r["scenario"]["simulation"]["substeps"], 20);
     // Beyond tolerance, the summary comes with the error on standard error.
@@ -173,4 +176,36 @@ fn schema_describes_every_section() {
         );
     }
     assert!(text.contains("overlap_mm") && text.contains("additionalProperties"));
+}
+
+#[test]
+fn regression_unbounded_rates_and_durations_are_refused_before_anything_runs() {
+    // `plan.sample_rate_hz = 1e7` once aborted the process allocating some 100 GB, and
+    // `simulation.step_ms = 1e-5` ran with no end: each is now bad input, exit 2, naming the
+    // field and the allowed range.
+    let dir = tempfile::tempdir().unwrap();
+    for (text, needle) in [
+        (
+            "[plan]\nsample_rate_hz = 1e7\n",
+            "plan.sample_rate_hz = 10000000: allowed is 10 to 1000",
+        ),
+        ("[simulation]\nstep_ms = 1e-5\n", "simulation.step_ms"),
+        ("[simulation]\nhold_s = 1e6\n", "simulation.hold_s"),
+    ] {
+        let scenario = dir.path().join("s.toml");
+        std::fs::write(&scenario, format!("# bounds\n{text}")).unwrap();
+        let start = std::time::Instant::now();
+        let out = robossis()
+            .arg("run")
+            .arg(&scenario)
+            .args(["--quiet", "--report"])
+            .arg(dir.path().join("r.json"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(needle), "{stderr}");
+        assert!(start.elapsed().as_secs() < 30);
+        assert!(!dir.path().join("r.json").exists());
+    }
 }

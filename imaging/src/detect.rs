@@ -187,8 +187,9 @@ fn edge_midpoint(
         })
         .collect();
     let peak = profile.iter().copied().fold(f64::MIN, f64::max);
-    // Bone adds up to about 1 (two 8 mm cortices); more is metal across the shaft.
-    if !(0.1..=1.5).contains(&peak) {
+    // Bone adds about 1 (two 8 mm cortices; up to 2 for a thick shaft seen along its cortex);
+    // steel across the shaft adds several times more (a pin's threshold).
+    if !(0.1..=f64::from(PIN_RESIDUAL)).contains(&peak) {
         return None;
     }
     let level = 0.5 * peak;

@@ -348,14 +348,13 @@ fn regression_sloping_background_does_not_shift_the_centreline() {
     assert!(err < 0.5, "distal fracture end {err} mm off");
 }
 
-/// The shafts' width comes from each image, not from a default: thin and average shafts (18
-/// and 27 mm, canal 40 % of the diameter) are each rendered and detected, their measured width
-/// matches the rendered one, and the axes are recovered. (A 36 mm shaft is detected but its
-/// width is misread, 25.6 px for 92.3 px: not yet held, see the README's imaging notes.)
+/// The shafts' width comes from each image, not from a default: thin, average and thick shafts
+/// (18, 27 and 36 mm, canal 40 % of the diameter) are each rendered and detected, their
+/// measured width matches the rendered one, and the axes are recovered.
 #[test]
-fn detection_holds_for_shaft_diameters_of_18_and_27_mm() {
+fn detection_holds_for_shaft_diameters_of_18_27_and_36_mm() {
     let mp = common::marker_from_proximal();
-    for diameter_mm in [18.0f64, 27.0] {
+    for diameter_mm in [18.0f64, 27.0, 36.0] {
         // Side by side, clear of each other: the shift across grows with the shaft.
         let fracture = common::displacement(0.02, [0.01, 1.6e-3 * diameter_mm], [0.08, -0.05], 0.2);
         let md = mp * fracture;

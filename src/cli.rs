@@ -1,5 +1,6 @@
 //! Command-line arguments, dispatch, and the mapping of failures to exit codes
-//! (0 success, 1 a check failed, 2 bad input).
+//! (0 success, 1 a check failed or the simulation stopped, 2 bad input, 3 an environment or
+//! I/O failure).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -14,7 +15,16 @@ use crate::robot_info::RobotReport;
 ///
 /// With no command, runs the default scenario (`robossis run`).
 #[derive(Debug, Parser)]
-#[command(name = "robossis", version, about, long_about = None)]
+#[command(
+    name = "robossis",
+    version,
+    about,
+    long_about = None,
+    after_help = "Exit codes: 0 success; 1 a check failed (plan refused, final error beyond the \
+                  scenario's tolerance) or the simulation stopped; 2 bad input (a scenario, \
+                  image, mesh or URDF that is malformed or out of range); 3 an environment or \
+                  I/O failure (a file that cannot be written, a viewer that is not there)."
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -212,15 +222,17 @@ enum RobotCommand {
 pub enum Failure {
     /// The input was malformed or out of range (exit code 2).
     BadInput(anyhow::Error),
-    /// The input was fine but a check failed (exit code 1).
+    /// The input was fine but a check failed, or the simulation stopped (exit code 1).
     CheckFailed(anyhow::Error),
+    /// The environment failed: a file could not be written, a viewer is missing (exit code 3).
+    Environment(anyhow::Error),
 }
 
 impl Failure {
     /// The error to print.
     pub fn error(&self) -> &anyhow::Error {
         match self {
-            Failure::BadInput(e) | Failure::CheckFailed(e) => e,
+            Failure::BadInput(e) | Failure::CheckFailed(e) | Failure::Environment(e) => e,
         }
     }
 
@@ -229,17 +241,21 @@ impl Failure {
         match self {
             Failure::BadInput(_) => 2,
             Failure::CheckFailed(_) => 1,
+            Failure::Environment(_) => 3,
         }
     }
 }
 
-/// Output that fails to write (a closed pipe, a full disk) is an I/O failure, reported once.
+/// Output that fails to write (a full disk) is an I/O failure, reported once; a closed pipe
+/// (`robossis ... | head`) is not a failure.
 fn print(text: &str) -> Result<(), Failure> {
     let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .context("cannot write to standard output")
-        .map_err(Failure::CheckFailed)
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other
+            .context("cannot write to standard output")
+            .map_err(Failure::Environment),
+    }
 }
 
 /// Run one parsed command line.
@@ -276,13 +292,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let schema = schemars::schema_for!(sim::scenario::Scenario);
             let text = serde_json::to_string_pretty(&schema)
                 .context("cannot serialize")
-                .map_err(Failure::CheckFailed)?
+                .map_err(Failure::Environment)?
                 + "\n";
             match out {
                 None => print(&text),
                 Some(path) => imaging::io::write_atomic(&path, text.as_bytes())
                     .context("cannot write the schema")
-                    .map_err(Failure::CheckFailed),
+                    .map_err(Failure::Environment),
             }
         }
         Some(Command::Robot {
@@ -353,7 +369,7 @@ fn run_command(
 fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(value)
         .context("cannot serialize")
-        .map_err(Failure::CheckFailed)?;
+        .map_err(Failure::Environment)?;
     print(&(text + "\n"))
 }
 
@@ -424,7 +440,7 @@ fn robot_info(urdf: Option<PathBuf>, json: bool) -> Result<(), Failure> {
     if json {
         let text = serde_json::to_string_pretty(&report)
             .context("cannot serialize the report")
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
         print(&(text + "\n"))
     } else {
         print(&report.table())

@@ -14,11 +14,11 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create {}", dir.display()))
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
     }
     imaging::io::write_atomic(path, bytes)
         .with_context(|| format!("cannot write {}", path.display()))
-        .map_err(Failure::CheckFailed)
+        .map_err(Failure::Environment)
 }
 
 /// `robossis export mjcf [SCENARIO] --out OUT.xml`: OUT.xml and OUT.json.
@@ -37,7 +37,7 @@ pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
         .map_err(Failure::BadInput)?;
     let json = serde_json::to_vec_pretty(&sidecar)
         .context("cannot serialize the sidecar")
-        .map_err(Failure::CheckFailed)?;
+        .map_err(Failure::Environment)?;
     let sidecar_path = out.with_extension("json");
     write(out, xml.as_bytes())?;
     write(&sidecar_path, &json)?;

@@ -444,7 +444,14 @@ pub fn simulate(
             ..prep.twin_options
         },
     )
-    .map_err(bad)?;
+    // An option out of range is bad input; a twin that diverges while it settles is a
+    // simulation that stopped, with its diagnosis.
+    .map_err(|e| match e {
+        sim::TwinError::InvalidOption { .. } => bad(e),
+        other => Failure::CheckFailed(
+            anyhow::Error::new(other).context("the twin stopped while settling"),
+        ),
+    })?;
     let trajectory =
         ActuatorTrajectory::from_plan(plan).map_err(|e| Failure::CheckFailed(e.into()))?;
     let bar = progress.then(|| {

@@ -96,7 +96,7 @@ fn write_recording(
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result.map_err(Failure::CheckFailed)
+    result.map_err(Failure::Environment)
 }
 
 /// `host:port` of a viewer URL (`rerun+http://HOST:PORT/proxy`).
@@ -126,7 +126,7 @@ fn hand_to_viewer(
                 .stderr(std::process::Stdio::null())
                 .spawn()
                 .map_err(|e| {
-                    Failure::CheckFailed(anyhow!(
+                    Failure::Environment(anyhow!(
                         "--spawn: cannot start the rerun viewer `{}` ({e}); install it with `pip install rerun-sdk=={RERUN_VERSION}` or `cargo install rerun-cli --version {RERUN_VERSION}`; the recording is at {}",
                         viewer.to_string_lossy(),
                         path.display()
@@ -149,7 +149,7 @@ fn hand_to_viewer(
                         .is_ok()
                 });
             if !listening {
-                return Err(Failure::CheckFailed(anyhow!(
+                return Err(Failure::Environment(anyhow!(
                     "--connect {url}: nothing listens at {address} (start a viewer with `rerun`, or a server with `rerun --serve-grpc`); the recording is at {}",
                     path.display()
                 )));
@@ -160,7 +160,7 @@ fn hand_to_viewer(
                 log_run(&rec, prep, acq, est, plan, states)?;
                 rec.finish_within(std::time::Duration::from_secs(30))
             })();
-            sent.map_err(Failure::CheckFailed)?;
+            sent.map_err(Failure::Environment)?;
             Ok(Some(format!("recording streamed to {url}")))
         }
     }
@@ -223,14 +223,14 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         if let Some(dir) = report_path.parent() {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {}", dir.display()))
-                .map_err(Failure::CheckFailed)?;
+                .map_err(Failure::Environment)?;
         }
         let text = serde_json::to_vec_pretty(report)
             .context("cannot serialize the report")
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
         imaging::io::write_atomic(&report_path, &text)
             .context("cannot write the report")
-            .map_err(Failure::CheckFailed)
+            .map_err(Failure::Environment)
     };
     if !checks.passed() {
         write(&report)?;
@@ -321,7 +321,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     if let (Some(path), Some(csv)) = (&args.csv, &peaks.csv) {
         imaging::io::write_atomic(path, csv.as_bytes())
             .with_context(|| format!("cannot write {}", path.display()))
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
     }
     let rrd_path = args
         .rrd
@@ -424,6 +424,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         Ok(None) => {}
         Err(Failure::BadInput(e)) => return Err(Failure::BadInput(anyhow!("{s}\n{e:#}"))),
         Err(Failure::CheckFailed(e)) => return Err(Failure::CheckFailed(anyhow!("{s}\n{e:#}"))),
+        Err(Failure::Environment(e)) => return Err(Failure::Environment(anyhow!("{s}\n{e:#}"))),
     }
     if ok {
         Ok(s)

@@ -78,7 +78,7 @@ pub fn render_views(
             },
         )
         .context("cannot write the view")
-        .map_err(Failure::CheckFailed)?;
+        .map_err(Failure::Environment)?;
         views.push(RenderedView { path });
     }
     Ok(views)
@@ -123,10 +123,10 @@ pub fn detect_file(path: &Path) -> Result<(imaging::Image16, Sidecar, Detection)
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure> {
     let text = serde_json::to_vec_pretty(value)
         .context("cannot serialize")
-        .map_err(Failure::CheckFailed)?;
+        .map_err(Failure::Environment)?;
     write_atomic(path, &text)
         .context("cannot write the JSON")
-        .map_err(Failure::CheckFailed)
+        .map_err(Failure::Environment)
 }
 
 /// `xray detect`.
@@ -143,10 +143,10 @@ pub fn detect_command(
         picture
             .write_to(&mut bytes, image::ImageFormat::Png)
             .context("cannot encode the overlay")
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
         write_atomic(path, bytes.get_ref())
             .context("cannot write the overlay")
-            .map_err(Failure::CheckFailed)?;
+            .map_err(Failure::Environment)?;
     }
     if let Some(path) = json_out {
         write_json(path, &value)?;
@@ -233,8 +233,8 @@ pub fn skeleton_command(mask: &Path, out: &Path) -> Result<(), Failure> {
     skeleton
         .write_to(&mut bytes, image::ImageFormat::Png)
         .context("cannot encode")
-        .map_err(Failure::CheckFailed)?;
+        .map_err(Failure::Environment)?;
     write_atomic(out, bytes.get_ref())
         .context("cannot write")
-        .map_err(Failure::CheckFailed)
+        .map_err(Failure::Environment)
 }

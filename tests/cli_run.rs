@@ -209,3 +209,37 @@ fn regression_unbounded_rates_and_durations_are_refused_before_anything_runs() {
         assert!(!dir.path().join("r.json").exists());
     }
 }
+
+#[test]
+fn an_unwritable_report_exits_3_and_a_closed_pipe_exits_0() {
+    // The report's folder cannot be made: an I/O failure, not a failed check.
+    let dir = tempfile::tempdir().unwrap();
+    let blocker = dir.path().join("file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let out = robossis()
+        .arg("run")
+        .arg(scenario("cylinder_shaft.toml"))
+        .args(["--quiet", "--report"])
+        .arg(blocker.join("r.json"))
+        .arg("--rrd")
+        .arg(dir.path().join("r.rrd"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("cannot create"), "{stderr}");
+    // Standard output closed by the reader (`robossis schema | head -c 1`): exit 0.
+    let mut child = robossis()
+        .arg("schema")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -41,7 +41,7 @@ fn connect_to_nothing_fails_fast_and_keeps_the_files() {
     let start = Instant::now();
     let out = run_with(dir.path(), &["--connect", &url], None);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("nothing listens") && stderr.contains("rerun --serve-grpc"));
     assert!(
         stderr.contains("final error"),
@@ -60,7 +60,7 @@ fn spawn_starts_the_viewer_on_the_recording_or_says_how_to_install_it() {
     let dir = tempfile::tempdir().unwrap();
     let missing = run_with(dir.path(), &["--spawn"], Some("/nonexistent/rerun"));
     let stderr = String::from_utf8_lossy(&missing.stderr);
-    assert_eq!(missing.status.code(), Some(1), "{stderr}");
+    assert_eq!(missing.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("pip install rerun-sdk==0.36.3"), "{stderr}");
     assert!(dir.path().join("r.rrd").exists());
     // A stand-in viewer that records what it was asked to open.

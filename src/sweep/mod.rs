@@ -244,7 +244,7 @@ pub fn run(args: &SweepArgs) -> Result<String, Failure> {
         "robossis_version": env!("CARGO_PKG_VERSION"),
     });
     let (summary, plots) =
-        write_outputs(&args.out, &manifest, &table, Some(timing)).map_err(Failure::CheckFailed)?;
+        write_outputs(&args.out, &manifest, &table, Some(timing)).map_err(Failure::Environment)?;
     let shard = args
         .shard
         .map(|(k, n)| format!(" (shard {k}/{n} of {total})"))
@@ -325,7 +325,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String, Failure> {
     }
     manifest["shard"] = Value::Null;
     let (summary, plots) =
-        write_outputs(out, &manifest, &merged, None).map_err(Failure::CheckFailed)?;
+        write_outputs(out, &manifest, &merged, None).map_err(Failure::Environment)?;
     Ok(format!(
         "merged {} shards\n{}",
         dirs.len(),

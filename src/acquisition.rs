@@ -13,7 +13,7 @@ use imaging::{
 use nalgebra::{Isometry3, Point3, Vector3};
 use sim::Anatomy;
 use sim::femur::FemurShape;
-use sim::scenario::{FemurShapeChoice, Scenario};
+use sim::scenario::{FemurShapeChoice, ProjectionChoice, Scenario};
 
 use crate::cli::Failure;
 use crate::pipeline::Prepared;
@@ -158,14 +158,9 @@ pub fn phantom(
 /// The sidecar geometry of view `k` of a scenario.
 pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry, Failure> {
     let c = &scenario.carm;
-    let projection = match c.projection.as_str() {
-        "perspective" => Projection::Perspective,
-        "parallel" => Projection::Parallel,
-        other => {
-            return Err(Failure::BadInput(anyhow::anyhow!(
-                "carm.projection = \"{other}\": allowed are \"perspective\" and \"parallel\""
-            )));
-        }
+    let projection = match c.projection {
+        ProjectionChoice::Perspective => Projection::Perspective,
+        ProjectionChoice::Parallel => Projection::Parallel,
     };
     let g = ViewGeometry {
         projection,

@@ -158,6 +158,19 @@ pub enum TriangulationChoice {
     Paper,
 }
 
+/// The C-arm's projection.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectionChoice {
+    /// Cone beam from a point source (default).
+    #[default]
+    Perspective,
+    /// Parallel rays (the paper's assumption).
+    Parallel,
+}
+
 /// Where the axial rotation of the fragments comes from.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -427,7 +440,7 @@ impl Default for MusclesSection {
 #[serde(deny_unknown_fields, default)]
 pub struct CarmSection {
     /// `"perspective"` (default) or `"parallel"`.
-    pub projection: String,
+    pub projection: ProjectionChoice,
     /// Source to detector, mm (default 1000).
     pub source_to_detector_mm: f64,
     /// Source to isocentre, mm (default 650).
@@ -451,7 +464,7 @@ pub struct CarmSection {
 impl Default for CarmSection {
     fn default() -> Self {
         Self {
-            projection: "perspective".into(),
+            projection: ProjectionChoice::default(),
             source_to_detector_mm: 1000.0,
             source_to_isocenter_mm: 650.0,
             pixel_pitch_mm: 0.3,

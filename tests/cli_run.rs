@@ -243,3 +243,49 @@ fn an_unwritable_report_exits_3_and_a_closed_pipe_exits_0() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn every_shipped_scenario_runs_to_the_exit_code_the_readme_gives() {
+    // The README's scenario table: | `name.toml` | what | exit | figures |.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let documented: Vec<(String, i32)> = readme
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            let name = cells.get(1)?.strip_prefix('`')?.strip_suffix(".toml`")?;
+            Some((format!("{name}.toml"), cells.get(3)?.parse().ok()?))
+        })
+        .collect();
+    let shipped: Vec<String> = std::fs::read_dir(root.join("scenarios"))
+        .unwrap()
+        .filter_map(|e| {
+            let name = e.unwrap().file_name().into_string().unwrap();
+            name.ends_with(".toml").then_some(name)
+        })
+        .collect();
+    for name in &shipped {
+        assert!(
+            documented.iter().any(|(d, _)| d == name),
+            "{name} is shipped but not in the README's scenario table"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (name, code) in &documented {
+        let out = robossis()
+            .arg("run")
+            .arg(scenario(name))
+            .args(["--quiet", "--report"])
+            .arg(dir.path().join("r.json"))
+            .arg("--rrd")
+            .arg(dir.path().join("r.rrd"))
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(*code),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}

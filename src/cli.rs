@@ -166,6 +166,10 @@ enum XrayCommand {
         /// Write the detection as JSON (else it is printed).
         #[arg(long, value_name = "OUT.json")]
         json: Option<PathBuf>,
+        /// Length of diaphysis from each fracture end over which the shaft axis is fitted, mm
+        /// at the isocentre (a scenario's `femur.axis_fit_length_mm`).
+        #[arg(long, value_name = "MM", default_value_t = 60.0)]
+        axis_fit_mm: f64,
     },
     /// Triangulate both shaft axes, in the marker frame, from two views.
     Locate {
@@ -179,6 +183,10 @@ enum XrayCommand {
         /// Write the result as JSON (else it is printed).
         #[arg(long, value_name = "OUT.json")]
         json: Option<PathBuf>,
+        /// Length of diaphysis from each fracture end over which the shaft axes are fitted, mm
+        /// at the isocentre (a scenario's `femur.axis_fit_length_mm`).
+        #[arg(long, value_name = "MM", default_value_t = 60.0)]
+        axis_fit_mm: f64,
     },
     /// Thin a binary mask to a skeleton (a debugging aid for the Python cross-checks).
     #[command(hide = true)]
@@ -366,6 +374,18 @@ fn run_command(
     print(&summary)
 }
 
+/// The detection options of `--axis-fit-mm`, checked.
+fn detect_options(axis_fit_mm: f64) -> Result<imaging::DetectOptions, Failure> {
+    if !(20.0..=150.0).contains(&axis_fit_mm) {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--axis-fit-mm {axis_fit_mm}: allowed is 20 to 150"
+        )));
+    }
+    Ok(imaging::DetectOptions {
+        axis_fit_length_mm: axis_fit_mm,
+    })
+}
+
 fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(value)
         .context("cannot serialize")
@@ -390,8 +410,11 @@ fn xray(command: XrayCommand) -> Result<(), Failure> {
             image,
             overlay,
             json,
+            axis_fit_mm,
         } => {
-            let value = crate::xray::detect_command(&image, overlay.as_deref(), json.as_deref())?;
+            let options = detect_options(axis_fit_mm)?;
+            let value =
+                crate::xray::detect_command(&image, overlay.as_deref(), json.as_deref(), &options)?;
             if json.is_none() {
                 print_json(&value)
             } else {
@@ -403,12 +426,15 @@ fn xray(command: XrayCommand) -> Result<(), Failure> {
             view2,
             method,
             json,
+            axis_fit_mm,
         } => {
+            let options = detect_options(axis_fit_mm)?;
             let method = match method {
                 MethodArg::Paper => imaging::Method::Paper,
                 MethodArg::Perspective => imaging::Method::Perspective,
             };
-            let value = crate::xray::locate_command([&view1, &view2], method, json.as_deref())?;
+            let value =
+                crate::xray::locate_command([&view1, &view2], method, json.as_deref(), &options)?;
             if json.is_none() {
                 print_json(&value)
             } else {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use imaging::io::{Sidecar, read_view, write_atomic, write_view};
-use imaging::{Detection, Method, Triangulation, detect, triangulate};
+use imaging::{Detection, Method, Triangulation, triangulate};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde_json::json;
 use sim::PoseRecord;
@@ -112,9 +112,12 @@ pub fn detection_json(path: &Path, d: &Detection) -> serde_json::Value {
 }
 
 /// Read and detect one view.
-pub fn detect_file(path: &Path) -> Result<(imaging::Image16, Sidecar, Detection), Failure> {
+pub fn detect_file(
+    path: &Path,
+    options: &imaging::DetectOptions,
+) -> Result<(imaging::Image16, Sidecar, Detection), Failure> {
     let (image, sidecar) = read_view(path).map_err(bad)?;
-    let detection = detect(&image, &sidecar.geometry).map_err(|e| {
+    let detection = imaging::detect_with(&image, &sidecar.geometry, options).map_err(|e| {
         Failure::BadInput(anyhow::Error::new(e).context(format!("{}", path.display())))
     })?;
     Ok((image, sidecar, detection))
@@ -134,8 +137,9 @@ pub fn detect_command(
     image: &Path,
     overlay: Option<&Path>,
     json_out: Option<&Path>,
+    options: &imaging::DetectOptions,
 ) -> Result<serde_json::Value, Failure> {
-    let (img, _, d) = detect_file(image)?;
+    let (img, _, d) = detect_file(image, options)?;
     let value = detection_json(image, &d);
     if let Some(path) = overlay {
         let picture = imaging::overlay::overlay(&img, &d);
@@ -190,9 +194,10 @@ pub fn locate_command(
     views: [&Path; 2],
     method: Method,
     json_out: Option<&Path>,
+    options: &imaging::DetectOptions,
 ) -> Result<serde_json::Value, Failure> {
-    let a = detect_file(views[0])?;
-    let b = detect_file(views[1])?;
+    let a = detect_file(views[0], options)?;
+    let b = detect_file(views[1], options)?;
     if a.1.geometry.marker != b.1.geometry.marker {
         return Err(Failure::BadInput(anyhow::anyhow!(
             "{} and {} disagree on the marker size: the two views must show the same coin",

@@ -104,37 +104,6 @@ fn link_poses(
     Some(out)
 }
 
-/// A radiograph in the clinical convention, bone bright: the log attenuation `-ln(I / I0)`
-/// windowed between its 1st and 99th percentiles over the exposed pixels, as 8 bits; mirrored
-/// left to right if asked. (The files keep the transmission values of the contract.)
-fn clinical_view(image: &imaging::Image16, mirrored: bool) -> Vec<u8> {
-    let (w, h) = (image.width() as usize, image.height() as usize);
-    let attenuation: Vec<Option<f64>> = image
-        .as_raw()
-        .iter()
-        .map(|&p| (p > 0).then(|| -(f64::from(p) / 65535.0).ln()))
-        .collect();
-    let mut exposed: Vec<f64> = attenuation.iter().flatten().copied().collect();
-    exposed.sort_by(f64::total_cmp);
-    let at = |q: f64| {
-        exposed
-            .get(((exposed.len().saturating_sub(1)) as f64 * q) as usize)
-            .copied()
-            .unwrap_or(0.0)
-    };
-    let (lo, hi) = (at(0.01), at(0.99));
-    let span = (hi - lo).max(1e-9);
-    let mut out = vec![0u8; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let source = if mirrored { w - 1 - x } else { x };
-            out[y * w + x] = attenuation[y * w + source]
-                .map_or(0, |a| (255.0 * ((a - lo) / span).clamp(0.0, 1.0)) as u8);
-        }
-    }
-    out
-}
-
 /// Tension (N, up to the muscle's maximum) as a colour: blue (slack) to red (at its maximum).
 fn tension_colour(t: f64, max: f64) -> [u8; 4] {
     let f = (t / max.max(1.0)).clamp(0.0, 1.0).sqrt();
@@ -360,7 +329,7 @@ impl Recording {
             r.log_static(
                 format!("{entity}/xray").as_str(),
                 &Image::from_elements(
-                    &clinical_view(image, mirrored),
+                    &imaging::overlay::clinical_view(image, mirrored),
                     [image.width(), image.height()],
                     ColorModel::L,
                 ),

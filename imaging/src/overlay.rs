@@ -1,4 +1,5 @@
-//! An overlay image for people: the radiograph with the field mask, the coin's outline and
+//! Images for people: the radiograph in the clinical convention (bone bright), and an overlay of
+//! it with the field mask, the coin's outline and
 //! fitted ellipse, both centrelines with their fracture ends, and the pins (in their fragment's
 //! colour, a circle at the free end) drawn on it.
 
@@ -8,11 +9,44 @@ use imageproc::drawing::{draw_cross_mut, draw_hollow_circle_mut, draw_line_segme
 use crate::detect::{Centreline, Detection};
 use crate::render::Image16;
 
-/// The radiograph (gamma-stretched to 8 bits) with the detection drawn on it.
+/// A radiograph in the clinical convention, bone bright: the log attenuation `-ln(I / I0)`
+/// windowed between its 1st and 99th percentiles over the exposed pixels, as 8 bits; mirrored
+/// left to right if asked. (The files keep the transmission values of the contract.)
+pub fn clinical_view(image: &Image16, mirrored: bool) -> Vec<u8> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let attenuation: Vec<Option<f64>> = image
+        .as_raw()
+        .iter()
+        .map(|&p| (p > 0).then(|| -(f64::from(p) / 65535.0).ln()))
+        .collect();
+    let mut exposed: Vec<f64> = attenuation.iter().flatten().copied().collect();
+    exposed.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        exposed
+            .get(((exposed.len().saturating_sub(1)) as f64 * q) as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let (lo, hi) = (at(0.01), at(0.99));
+    let span = (hi - lo).max(1e-9);
+    let mut out = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let source = if mirrored { w - 1 - x } else { x };
+            out[y * w + x] = attenuation[y * w + source]
+                .map_or(0, |a| (255.0 * ((a - lo) / span).clamp(0.0, 1.0)) as u8);
+        }
+    }
+    out
+}
+
+/// The radiograph in the clinical convention (bone bright, [`clinical_view`]) with the
+/// detection drawn on it.
 pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
+    let gray = clinical_view(image, false);
+    let width = image.width() as usize;
     let mut out = RgbImage::from_fn(image.width(), image.height(), |x, y| {
-        let v = (f64::from(image.get_pixel(x, y)[0]) / 65535.0).powf(0.3) * 255.0;
-        let g = v.round().clamp(0.0, 255.0) as u8;
+        let g = gray[y as usize * width + x as usize];
         Rgb([g, g, g])
     });
     let f = &detection.field;

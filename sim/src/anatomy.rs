@@ -225,17 +225,7 @@ impl Anatomy {
                 allowed: "finite".into(),
             });
         }
-        let range = |field: &str, value: f64, ok: bool, allowed: &str| {
-            if value.is_finite() && ok {
-                Ok(())
-            } else {
-                Err(AnatomyError::OutOfRange {
-                    field: field.to_string(),
-                    value,
-                    allowed: allowed.to_string(),
-                })
-            }
-        };
+        let range = AnatomyError::check;
         range(
             "femur length",
             femur.length_m,

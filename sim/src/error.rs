@@ -51,6 +51,22 @@ pub enum AnatomyError {
     },
 }
 
+impl AnatomyError {
+    /// `Ok` when `value` is finite and `ok`, else [`AnatomyError::OutOfRange`] naming the field
+    /// and what is allowed.
+    pub fn check(field: &str, value: f64, ok: bool, allowed: &str) -> Result<(), Self> {
+        if value.is_finite() && ok {
+            Ok(())
+        } else {
+            Err(Self::OutOfRange {
+                field: field.to_string(),
+                value,
+                allowed: allowed.to_string(),
+            })
+        }
+    }
+}
+
 /// Why a plan could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {

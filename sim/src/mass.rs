@@ -86,31 +86,11 @@ impl MassProperties {
 mod tests {
     use super::*;
 
-    /// A box meshed by hand: 12 triangles, outward.
+    /// A box of sides a, b, c centred at `offset`.
     fn cuboid(a: f64, b: f64, c: f64, offset: Vector3<f64>) -> TriangleMesh {
-        let mut vertices = Vec::new();
-        for k in 0..8 {
-            let x = if k & 1 == 0 { -0.5 * a } else { 0.5 * a };
-            let y = if k & 2 == 0 { -0.5 * b } else { 0.5 * b };
-            let z = if k & 4 == 0 { -0.5 * c } else { 0.5 * c };
-            vertices.push(Point3::new(x, y, z) + offset);
-        }
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let triangles = quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        TriangleMesh {
-            vertices,
-            triangles,
-        }
+        TriangleMesh::cuboid([a, b, c]).transformed(&nalgebra::Isometry3::translation(
+            offset.x, offset.y, offset.z,
+        ))
     }
 
     #[test]

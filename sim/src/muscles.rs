@@ -268,17 +268,7 @@ impl MuscleSet {
         femur_length_m: f64,
         spec: &MuscleSpec,
     ) -> Result<Self, AnatomyError> {
-        let range = |field: &str, value: f64, ok: bool, allowed: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(AnatomyError::OutOfRange {
-                    field: field.to_string(),
-                    value,
-                    allowed: allowed.to_string(),
-                })
-            }
-        };
+        let range = AnatomyError::check;
         range(
             "fracture level",
             level,
@@ -334,17 +324,7 @@ impl MuscleSet {
         distal_from_proximal: &Isometry3<f64>,
         spec: &MuscleSpec,
     ) -> Result<Self, AnatomyError> {
-        let range = |field: &str, value: f64, ok: bool, allowed: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(AnatomyError::OutOfRange {
-                    field: field.to_string(),
-                    value,
-                    allowed: allowed.to_string(),
-                })
-            }
-        };
+        let range = AnatomyError::check;
         for (field, value) in [
             ("total muscle stiffness", spec.total_stiffness_n_per_m),
             ("total muscle pretension", spec.total_pretension_n),

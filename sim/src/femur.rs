@@ -347,6 +347,8 @@ fn fragment(
         CANAL_SHARE_OF_FRAGMENT
     };
     let beyond = 2.0 * canal_radius_m * (1.0 + normal.z.abs().recip());
+    // The cylinder's canal stops a thousandth short of the far end cap, so that the two closed
+    // surfaces never share a face.
     let far = side * share * length_m * if full_canal { 0.999 } else { 1.0 };
     let (z0, z1) = if side < 0.0 {
         (far, beyond)

@@ -235,6 +235,33 @@ fn to_full(x: f64, y: f64) -> [f64; 2] {
 /// attenuation along the line, walking from its own part towards `towards` (where the bone ends,
 /// the attenuation drops by the bone's share whether or not the other fragment continues
 /// alongside in projection).
+/// Edge midpoints and widths (px) every 3 px along the line `(c, d)`: at the parameters
+/// `base + sign t` for `t` from `t0` to `t1` (px), at the points inside the field that `keep`
+/// accepts.
+fn edge_samples(
+    att: &Attenuation,
+    (c, d): ([f64; 2], [f64; 2]),
+    half_width: f64,
+    (base, sign): (f64, f64),
+    (t0, t1): (f64, f64),
+    keep: impl Fn([f64; 2]) -> bool,
+) -> Vec<([f64; 2], f64)> {
+    let mut out = Vec::new();
+    let mut t = t0;
+    while t <= t1 {
+        let s = base + sign * t;
+        let p = [c[0] + s * d[0], c[1] + s * d[1]];
+        if keep(p)
+            && att.field.contains(p[0], p[1], 2.0 * half_width)
+            && let Some(m) = edge_midpoint(att, p, d, half_width)
+        {
+            out.push(m);
+        }
+        t += 3.0;
+    }
+    out
+}
+
 /// The points within three median absolute deviations (and half a pixel) of their fitted line;
 /// `None` for fewer than five points.
 fn trim_outliers(points: &[[f64; 2]]) -> Option<Vec<[f64; 2]>> {
@@ -273,17 +300,14 @@ fn centreline(
     let (lo, hi) = own.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
         (lo.min(along(*p)), hi.max(along(*p)))
     });
-    let mut samples: Vec<([f64; 2], f64)> = Vec::new();
-    let mut s = lo + 0.3 * half_width;
-    while s <= hi - 0.3 * half_width {
-        let p = [c[0] + s * d[0], c[1] + s * d[1]];
-        if att.field.contains(p[0], p[1], 2.0 * half_width)
-            && let Some(m) = edge_midpoint(att, p, d, half_width)
-        {
-            samples.push(m);
-        }
-        s += 3.0;
-    }
+    let samples = edge_samples(
+        att,
+        (c, d),
+        half_width,
+        (0.0, 1.0),
+        (lo + 0.3 * half_width, hi - 0.3 * half_width),
+        |_| true,
+    );
     // Where the other fragment touches this one in projection, the outer edge found on that
     // side is the other's and the width grows; towards the knee and the hip a real femur
     // flares. Both only widen it: keep samples of the diaphysis' width, the narrow end of the
@@ -429,19 +453,14 @@ fn centreline(
             along_other > -half_width && across < 3.0 * half_width
         })
     };
-    let mut in_span: Vec<([f64; 2], f64)> = Vec::new();
-    let mut t = 0.3 * half_width;
-    while t <= fit_px {
-        let s = end - facing * t;
-        let p = [c[0] + s * d[0], c[1] + s * d[1]];
-        if !beside(p)
-            && att.field.contains(p[0], p[1], 2.0 * half_width)
-            && let Some(m) = edge_midpoint(att, p, d, half_width)
-        {
-            in_span.push(m);
-        }
-        t += 3.0;
-    }
+    let in_span = edge_samples(
+        att,
+        (c, d),
+        half_width,
+        (end, -facing),
+        (0.3 * half_width, fit_px),
+        |p| !beside(p),
+    );
     let mut widths: Vec<f64> = in_span.iter().map(|m| m.1).collect();
     widths.sort_by(f64::total_cmp);
     let typical = widths.get(widths.len() / 2).copied().unwrap_or(0.0);

@@ -5,10 +5,7 @@
 
 mod common;
 
-use imaging::{
-    Holder, Method, Projection, RenderOptions, ViewPose, detect, pin_directions, render,
-    triangulate,
-};
+use imaging::{Holder, Method, detect, pin_directions, triangulate};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Pins 30 deg from anterior towards lateral, 45 mm long, 5 mm thick, at 30 and 75 mm (proximal)
@@ -44,15 +41,9 @@ fn pins_measure_the_malrotation() {
         let views: Vec<_> = [-45.0f64, 45.0]
             .iter()
             .map(|theta| {
-                let g =
-                    common::geometry(Projection::Perspective, if *theta < 0.0 { -1 } else { 1 });
-                let pose = ViewPose::from_angle(&g, &common::isocenter(), theta.to_radians());
-                let options = RenderOptions {
-                    seed: 10 + k as u64,
-                    ..RenderOptions::default()
-                };
-                let img = render(&scene, &g, &pose, &options);
-                (g.clone(), detect(&img, &g).unwrap())
+                let (g, img) = common::perspective_view(&scene, *theta, 10 + k as u64);
+                let d = detect(&img, &g).unwrap();
+                (g, d)
             })
             .collect();
         for (_, d) in &views {

@@ -365,10 +365,8 @@ fn detection_holds_for_shaft_diameters_of_18_27_and_36_mm() {
         let views: Vec<_> = [-45.0f64, 45.0]
             .iter()
             .map(|theta| {
-                let g =
-                    common::geometry(Projection::Perspective, if *theta < 0.0 { -1 } else { 1 });
-                let pose = ViewPose::from_angle(&g, &common::isocenter(), theta.to_radians());
-                let img = render(&scene, &g, &pose, &RenderOptions::default());
+                let (g, img) =
+                    common::perspective_view(&scene, *theta, RenderOptions::default().seed);
                 let d = detect(&img, &g).unwrap_or_else(|e| panic!("{diameter_mm} mm: {e}"));
                 // The half-width in pixels at the isocentre's magnification.
                 let expected = 0.5 * diameter_mm * g.magnification() / g.pixel_pitch_mm;

@@ -123,7 +123,7 @@ impl Fragment {
 }
 
 /// The compiled anatomy.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Anatomy {
     /// The femur's dimensions.
     pub femur: FemurGeometry,

@@ -43,12 +43,7 @@ impl Fracture {
     /// `proximal_from_distal` of the displaced fragments:
     /// `Trans(tx, ty, -overlap) * Rx(angulation x) * Ry(angulation y) * Rz(rotation)`.
     pub fn proximal_from_distal(&self) -> Isometry3<f64> {
-        let [tx, ty] = self.translation_m;
-        let [ax, ay] = self.angulation_rad;
-        let rotation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), ax)
-            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), ay)
-            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.rotation_rad);
-        Isometry3::from_parts(Translation3::new(tx, ty, -self.overlap_m), rotation)
+        self.displaced(&Isometry3::identity())
     }
 
     /// `proximal_from_distal` of the displaced fragments when the intact bone has the distal

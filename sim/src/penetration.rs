@@ -33,13 +33,6 @@ pub struct MeshContact {
     sides: Option<[Side; 2]>,
 }
 
-impl PartialEq for MeshContact {
-    fn eq(&self, _: &Self) -> bool {
-        // Derived data of the femur model, which is compared instead.
-        true
-    }
-}
-
 fn side(fragment: &FragmentModel, reach_m: f64) -> Side {
     let mesh = &fragment.mesh;
     let mut samples = Vec::new();

@@ -86,3 +86,23 @@ pub fn phantom(proximal_from_distal: &Isometry3<f64>) -> Phantom {
         mesh: None,
     }
 }
+
+/// A perspective view of `scene` at `theta_deg` about the C-arm axis (the sign gives the
+/// sidecar's angle sign), rendered with noise seed `seed`: its geometry and image.
+pub fn perspective_view(
+    scene: &imaging::scene::Scene,
+    theta_deg: f64,
+    seed: u64,
+) -> (ViewGeometry, imaging::Image16) {
+    let g = geometry(
+        Projection::Perspective,
+        if theta_deg < 0.0 { -1 } else { 1 },
+    );
+    let pose = imaging::ViewPose::from_angle(&g, &isocenter(), theta_deg.to_radians());
+    let options = imaging::RenderOptions {
+        seed,
+        ..imaging::RenderOptions::default()
+    };
+    let image = imaging::render(scene, &g, &pose, &options);
+    (g, image)
+}

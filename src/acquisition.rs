@@ -5,7 +5,6 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use anyhow::Context;
 use imaging::{
     FragmentShape, MarkerSize, Phantom, Projection, ProximalSide, RenderOptions, ViewGeometry,
     ViewPose,
@@ -15,7 +14,7 @@ use sim::Anatomy;
 use sim::femur::FemurShape;
 use sim::scenario::{FemurShapeChoice, ProjectionChoice, Scenario};
 
-use crate::cli::Failure;
+use crate::error::{Error, Result, ResultExt};
 use crate::pipeline::Prepared;
 
 /// Read a closed STL mesh named by scenario field `field` (relative to `scenario_dir`).
@@ -23,29 +22,27 @@ fn read_mesh(
     field: &str,
     file: &str,
     scenario_dir: Option<&Path>,
-) -> Result<(imaging::TriangleMesh, String), Failure> {
+) -> Result<(imaging::TriangleMesh, String)> {
     let path = scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file));
-    let bad = |e: anyhow::Error| Failure::BadInput(e.context(format!("{field} = \"{file}\"")));
-    let bytes = std::fs::read(&path)
-        .with_context(|| format!("cannot read {}", path.display()))
-        .map_err(bad)?;
+    let bytes = std::fs::read(&path).bad_input(format!(
+        "{field} = \"{file}\": cannot read {}",
+        path.display()
+    ))?;
     let origin = path.display().to_string();
-    let mesh = imaging::TriangleMesh::from_stl(&bytes, &origin).map_err(|e| bad(e.into()))?;
+    let mesh = imaging::TriangleMesh::from_stl(&bytes, &origin)
+        .bad_input(format!("{field} = \"{file}\""))?;
     Ok((mesh, origin))
 }
 
 /// The femur shape of a scenario: the cylinder, the built-in gait2392 femur, or `femur.mesh`.
-pub fn load_femur_shape(
-    scenario: &Scenario,
-    scenario_dir: Option<&Path>,
-) -> Result<FemurShape, Failure> {
+pub fn load_femur_shape(scenario: &Scenario, scenario_dir: Option<&Path>) -> Result<FemurShape> {
     match (scenario.femur.shape, &scenario.femur.mesh) {
         (FemurShapeChoice::Cylinder, None) => Ok(FemurShape::Cylinder),
-        (FemurShapeChoice::Cylinder, Some(_)) => Err(Failure::BadInput(anyhow::anyhow!(
-            "femur.mesh is given but femur.shape = \"cylinder\": set femur.shape = \"mesh\" or leave femur.mesh out"
-        ))),
+        (FemurShapeChoice::Cylinder, Some(_)) => Err(Error::bad_input(
+            "femur.mesh is given but femur.shape = \"cylinder\": set femur.shape = \"mesh\" or leave femur.mesh out",
+        )),
         (FemurShapeChoice::Mesh, None) => {
-            FemurShape::gait2392().map_err(|e| Failure::BadInput(e.into()))
+            FemurShape::gait2392().bad_input("the built-in gait2392 femur")
         }
         (FemurShapeChoice::Mesh, Some(file)) => {
             let (mesh, origin) = read_mesh("femur.mesh", file, scenario_dir)?;
@@ -64,7 +61,7 @@ pub fn load_template_shape(
     scenario: &Scenario,
     scenario_dir: Option<&Path>,
     own: &FemurShape,
-) -> Result<FemurShape, Failure> {
+) -> Result<FemurShape> {
     match &scenario.plan.template_mesh {
         None => Ok(own.clone()),
         Some(file) => {
@@ -156,7 +153,7 @@ pub fn phantom(
 }
 
 /// The sidecar geometry of view `k` of a scenario.
-pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry, Failure> {
+pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
     let c = &scenario.carm;
     let projection = match c.projection {
         ProjectionChoice::Perspective => Projection::Perspective,
@@ -180,11 +177,10 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry, Fail
         intensity: "transmission".into(),
         pixel_center_convention: "i+0.5".into(),
     };
-    g.validate().map_err(|(field, problem)| {
-        Failure::BadInput(anyhow::anyhow!("carm/marker: {field}: {problem}"))
-    })?;
+    g.validate()
+        .map_err(|(field, problem)| Error::bad_input(format!("carm/marker: {field}: {problem}")))?;
     if !(1.0..=89.0).contains(&c.view_angles_deg[k].abs()) {
-        return Err(Failure::BadInput(anyhow::anyhow!(
+        return Err(Error::bad_input(format!(
             "carm.view_angles_deg[{k}] = {}: each view must be 1 to 89 degrees from face-on (the marker's angle is undefined at 0)",
             c.view_angles_deg[k]
         )));
@@ -207,7 +203,7 @@ pub struct Acquired {
 }
 
 /// Stage 2: render both views.
-pub fn acquire(prep: &Prepared) -> Result<Acquired, Failure> {
+pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
         phantom(&prep.scenario, &prep.anatomy);
     let scene = phantom.scene();

@@ -5,11 +5,11 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::{Parser, Subcommand};
 use robot_model::RobotModel;
 
-use crate::robot_info::RobotReport;
+use robossis::error::{Error, Result, ResultExt};
+use robossis::robot_info::RobotReport;
 
 /// Digital twin of the Robossis femur-fracture reduction robot.
 ///
@@ -56,6 +56,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Run even when the estimated run time is beyond the budget (30 min); the memory
+        /// budget (2 GiB) always holds.
+        #[arg(long)]
+        force: bool,
     },
     /// Export for other tools: the model as MuJoCo MJCF, the planned setpoints as CSV.
     Export {
@@ -103,6 +107,10 @@ enum Command {
         /// Load and check the sweep file, print its cases, run nothing.
         #[arg(long)]
         dry_run: bool,
+        /// Run even when the estimated time is beyond the budget (30 min); the memory budget
+        /// (2 GiB) always holds.
+        #[arg(long)]
+        force: bool,
     },
     /// C-arm images: render synthetic views, detect the coin and shafts, locate the axes.
     Xray {
@@ -225,51 +233,25 @@ enum RobotCommand {
     },
 }
 
-/// Why a command failed, and so which exit code it ends with.
-#[derive(Debug)]
-pub enum Failure {
-    /// The input was malformed or out of range (exit code 2).
-    BadInput(anyhow::Error),
-    /// The input was fine but a check failed, or the simulation stopped (exit code 1).
-    CheckFailed(anyhow::Error),
-    /// The environment failed: a file could not be written, a viewer is missing (exit code 3).
-    Environment(anyhow::Error),
-}
-
-impl Failure {
-    /// The error to print.
-    pub fn error(&self) -> &anyhow::Error {
-        match self {
-            Failure::BadInput(e) | Failure::CheckFailed(e) | Failure::Environment(e) => e,
-        }
-    }
-
-    /// The process exit code.
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            Failure::BadInput(_) => 2,
-            Failure::CheckFailed(_) => 1,
-            Failure::Environment(_) => 3,
-        }
-    }
-}
-
 /// Output that fails to write (a full disk) is an I/O failure, reported once; a closed pipe
 /// (`robossis ... | head`) is not a failure.
-fn print(text: &str) -> Result<(), Failure> {
+fn print(text: &str) -> Result<()> {
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => other
-            .context("cannot write to standard output")
-            .map_err(Failure::Environment),
+        other => other.environment("cannot write to standard output"),
     }
 }
 
 /// Run one parsed command line.
-pub fn run(cli: Cli) -> Result<(), Failure> {
+pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        None => run_command(None, None, None, None, false, crate::run::Viewer::None),
+        None => run_command(
+            RunPaths::default(),
+            false,
+            false,
+            robossis::run::Viewer::None,
+        ),
         Some(Command::Run {
             scenario,
             report,
@@ -278,35 +260,43 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             spawn,
             connect,
             quiet,
+            force,
         }) => {
             let viewer = match (spawn, connect) {
-                (true, _) => crate::run::Viewer::Spawn,
-                (false, Some(url)) => crate::run::Viewer::Connect(url),
-                (false, None) => crate::run::Viewer::None,
+                (true, _) => robossis::run::Viewer::Spawn,
+                (false, Some(url)) => robossis::run::Viewer::Connect(url),
+                (false, None) => robossis::run::Viewer::None,
             };
-            run_command(scenario, report, rrd, csv, quiet, viewer)
+            run_command(
+                RunPaths {
+                    scenario,
+                    report,
+                    rrd,
+                    csv,
+                },
+                quiet,
+                force,
+                viewer,
+            )
         }
         Some(Command::Export {
             command: ExportCommand::Mjcf { scenario, out },
-        }) => print(&(crate::export::mjcf(scenario.as_deref(), &out)? + "\n")),
+        }) => print(&(robossis::export::mjcf(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Export {
             command: ExportCommand::Trajectory { scenario, out },
-        }) => print(&(crate::export::trajectory(scenario.as_deref(), &out)? + "\n")),
+        }) => print(&(robossis::export::trajectory(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Check { scenario }) => {
-            let text = crate::run::check(scenario.as_deref())?;
+            let text = robossis::run::check(scenario.as_deref())?;
             print(&text)
         }
         Some(Command::Schema { out }) => {
-            let schema = schemars::schema_for!(sim::scenario::Scenario);
-            let text = serde_json::to_string_pretty(&schema)
-                .context("cannot serialize")
-                .map_err(Failure::Environment)?
-                + "\n";
+            let schema = robossis::scenario_file::schema();
+            let text =
+                serde_json::to_string_pretty(&schema).environment("cannot serialize")? + "\n";
             match out {
                 None => print(&text),
                 Some(path) => imaging::io::write_atomic(&path, text.as_bytes())
-                    .context("cannot write the schema")
-                    .map_err(Failure::Environment),
+                    .environment("cannot write the schema"),
             }
         }
         Some(Command::Robot {
@@ -316,7 +306,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         Some(Command::Sweep {
             command: Some(SweepCommand::Merge { shards, out }),
             ..
-        }) => print(&(crate::sweep::merge(&shards, &out)? + "\n")),
+        }) => print(&(robossis::sweep::merge(&shards, &out)? + "\n")),
         Some(Command::Sweep {
             command: None,
             sweep,
@@ -325,59 +315,67 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             threads,
             quiet,
             dry_run,
+            force,
         }) => {
             if dry_run {
                 let path = sweep.ok_or_else(|| {
-                    Failure::BadInput(anyhow::anyhow!(
-                        "robossis sweep --dry-run needs a sweep file"
-                    ))
+                    Error::bad_input("robossis sweep --dry-run needs a sweep file")
                 })?;
-                return print(&(crate::sweep::dry_run(&path)? + "\n"));
+                return print(&(robossis::sweep::dry_run(&path)? + "\n"));
             }
             let missing = |what: &str| {
-                Failure::BadInput(anyhow::anyhow!(
+                Error::bad_input(format!(
                     "robossis sweep needs {what}: robossis sweep SWEEP.toml --out DIR"
                 ))
             };
-            let args = crate::sweep::SweepArgs {
+            let args = robossis::sweep::SweepArgs {
                 sweep: sweep.ok_or_else(|| missing("a sweep file"))?,
                 out: out.ok_or_else(|| missing("--out DIR"))?,
                 shard: shard
-                    .map(|s| crate::sweep::spec::parse_shard(&s))
+                    .map(|s| robossis::sweep::spec::parse_shard(&s))
                     .transpose()
-                    .map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?,
+                    .map_err(Error::bad_input)?,
                 threads,
+                force,
                 progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
-            print(&(crate::sweep::run(&args)? + "\n"))
+            print(&(robossis::sweep::run(&args)? + "\n"))
         }
     }
 }
 
-fn run_command(
+/// The files of `robossis run`.
+#[derive(Default)]
+struct RunPaths {
     scenario: Option<PathBuf>,
     report: Option<PathBuf>,
     rrd: Option<PathBuf>,
     csv: Option<PathBuf>,
+}
+
+fn run_command(
+    paths: RunPaths,
     quiet: bool,
-    viewer: crate::run::Viewer,
-) -> Result<(), Failure> {
-    let args = crate::run::RunArgs {
-        scenario,
-        report,
-        rrd,
-        csv,
+    force: bool,
+    viewer: robossis::run::Viewer,
+) -> Result<()> {
+    let args = robossis::run::RunArgs {
+        scenario: paths.scenario,
+        report: paths.report,
+        rrd: paths.rrd,
+        csv: paths.csv,
         viewer,
+        force,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
-    let summary = crate::run::run(&args)?;
+    let summary = robossis::run::run(&args)?;
     print(&summary)
 }
 
 /// The detection options of `--axis-fit-mm`, checked.
-fn detect_options(axis_fit_mm: f64) -> Result<imaging::DetectOptions, Failure> {
+fn detect_options(axis_fit_mm: f64) -> Result<imaging::DetectOptions> {
     if !(20.0..=150.0).contains(&axis_fit_mm) {
-        return Err(Failure::BadInput(anyhow::anyhow!(
+        return Err(Error::bad_input(format!(
             "--axis-fit-mm {axis_fit_mm}: allowed is 20 to 150"
         )));
     }
@@ -386,20 +384,17 @@ fn detect_options(axis_fit_mm: f64) -> Result<imaging::DetectOptions, Failure> {
     })
 }
 
-fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
-    let text = serde_json::to_string_pretty(value)
-        .context("cannot serialize")
-        .map_err(Failure::Environment)?;
+fn print_json(value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).environment("cannot serialize")?;
     print(&(text + "\n"))
 }
 
-fn xray(command: XrayCommand) -> Result<(), Failure> {
+fn xray(command: XrayCommand) -> Result<()> {
     match command {
         XrayCommand::Render { scenario, out } => {
             let dir = scenario.as_deref().and_then(std::path::Path::parent);
-            let (loaded, _) =
-                crate::scenario_file::load(scenario.as_deref()).map_err(Failure::BadInput)?;
-            let views = crate::xray::render_views(&loaded, dir, &out)?;
+            let (loaded, _) = robossis::scenario_file::load(scenario.as_deref())?;
+            let views = robossis::xray::render_views(&loaded, dir, &out)?;
             let lines: Vec<String> = views
                 .iter()
                 .map(|v| format!("wrote {} (+ .json)", v.path.display()))
@@ -413,8 +408,12 @@ fn xray(command: XrayCommand) -> Result<(), Failure> {
             axis_fit_mm,
         } => {
             let options = detect_options(axis_fit_mm)?;
-            let value =
-                crate::xray::detect_command(&image, overlay.as_deref(), json.as_deref(), &options)?;
+            let value = robossis::xray::detect_command(
+                &image,
+                overlay.as_deref(),
+                json.as_deref(),
+                &options,
+            )?;
             if json.is_none() {
                 print_json(&value)
             } else {
@@ -433,40 +432,40 @@ fn xray(command: XrayCommand) -> Result<(), Failure> {
                 MethodArg::Paper => imaging::Method::Paper,
                 MethodArg::Perspective => imaging::Method::Perspective,
             };
-            let value =
-                crate::xray::locate_command([&view1, &view2], method, json.as_deref(), &options)?;
+            let value = robossis::xray::locate_command(
+                [&view1, &view2],
+                method,
+                json.as_deref(),
+                &options,
+            )?;
             if json.is_none() {
                 print_json(&value)
             } else {
                 Ok(())
             }
         }
-        XrayCommand::Skeleton(args) => crate::xray::skeleton_command(&args.mask, &args.out),
+        XrayCommand::Skeleton(args) => robossis::xray::skeleton_command(&args.mask, &args.out),
     }
 }
 
-fn load_robot(urdf: Option<&PathBuf>) -> Result<(RobotModel, String), Failure> {
+fn load_robot(urdf: Option<&PathBuf>) -> Result<(RobotModel, String)> {
     match urdf {
         Some(path) => RobotModel::from_urdf(path)
             .map(|m| (m, path.display().to_string()))
-            .context("cannot load the robot")
-            .map_err(Failure::BadInput),
+            .bad_input("cannot load the robot"),
         None => RobotModel::robossis()
             .map(|m| (m, "urdf/robossis.urdf (built in)".to_string()))
-            .context("the built-in URDF does not compile")
-            .map_err(Failure::BadInput),
+            .bad_input("the built-in URDF does not compile"),
     }
 }
 
-fn robot_info(urdf: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+fn robot_info(urdf: Option<PathBuf>, json: bool) -> Result<()> {
     let (model, source) = load_robot(urdf.as_ref())?;
     let report = RobotReport::new(&model, &source)
-        .context("cannot evaluate the robot at its home pose")
-        .map_err(Failure::BadInput)?;
+        .bad_input("cannot evaluate the robot at its home pose")?;
     if json {
-        let text = serde_json::to_string_pretty(&report)
-            .context("cannot serialize the report")
-            .map_err(Failure::Environment)?;
+        let text =
+            serde_json::to_string_pretty(&report).environment("cannot serialize the report")?;
         print(&(text + "\n"))
     } else {
         print(&report.table())

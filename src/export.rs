@@ -4,25 +4,20 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
 use sim::{ActuatorTrajectory, TwinModel};
 
-use crate::cli::Failure;
+use crate::error::{Result, ResultExt};
 use crate::pipeline;
 
-fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create {}", dir.display()))
-            .map_err(Failure::Environment)?;
+        std::fs::create_dir_all(dir).environment(format!("cannot create {}", dir.display()))?;
     }
-    imaging::io::write_atomic(path, bytes)
-        .with_context(|| format!("cannot write {}", path.display()))
-        .map_err(Failure::Environment)
+    imaging::io::write_atomic(path, bytes).environment(format!("cannot write {}", path.display()))
 }
 
 /// `robossis export mjcf [SCENARIO] --out OUT.xml`: OUT.xml and OUT.json.
-pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
+pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let (prep, name) = crate::run::load(scenario)?;
     let model = TwinModel::new(
         prep.robot.clone(),
@@ -30,14 +25,9 @@ pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
         &prep.robot.base_from_ring_home,
         prep.twin_options,
     )
-    .context("the twin's model")
-    .map_err(Failure::BadInput)?;
-    let (xml, sidecar) = sim::mjcf::to_mjcf(&model)
-        .context("export mjcf")
-        .map_err(Failure::BadInput)?;
-    let json = serde_json::to_vec_pretty(&sidecar)
-        .context("cannot serialize the sidecar")
-        .map_err(Failure::Environment)?;
+    .bad_input("the twin's model")?;
+    let (xml, sidecar) = sim::mjcf::to_mjcf(&model).bad_input("export mjcf")?;
+    let json = serde_json::to_vec_pretty(&sidecar).environment("cannot serialize the sidecar")?;
     let sidecar_path = out.with_extension("json");
     write(out, xml.as_bytes())?;
     write(&sidecar_path, &json)?;
@@ -51,14 +41,12 @@ pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
 /// `robossis export trajectory [SCENARIO] --out OUT.csv`: the setpoints and rates of every twin
 /// step of the plan `robossis run` makes (from the synthetic X-rays), held to the end of the
 /// hold. Row k is the target of the step that ends at its time.
-pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String, Failure> {
+pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let (prep, name) = crate::run::load(scenario)?;
     let acq = pipeline::acquire(&prep)?;
     let est = pipeline::estimate(&prep, &acq)?;
     let (plan, _) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
-    let trajectory = ActuatorTrajectory::from_plan(&plan)
-        .context("the plan's setpoints")
-        .map_err(Failure::CheckFailed)?;
+    let trajectory = ActuatorTrajectory::from_plan(&plan).check_failed("the plan's setpoints")?;
     let dt = prep.twin_options.dt_s;
     let steps = ((plan.duration_s() + prep.scenario.simulation.hold_s) / dt).round() as usize;
     let actuators = prep.robot.actuators();

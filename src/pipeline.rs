@@ -7,7 +7,6 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{Context, anyhow};
 use imaging::{Detection, Method, Triangulation};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use robot_model::RobotModel;
@@ -19,11 +18,7 @@ use sim::{
 };
 
 pub use crate::acquisition::{Acquired, acquire};
-use crate::cli::Failure;
-
-fn bad(e: impl Into<anyhow::Error>) -> Failure {
-    Failure::BadInput(e.into())
-}
+use crate::error::{Error, Result, ResultExt};
 
 /// The models a scenario describes.
 pub struct Prepared {
@@ -49,28 +44,25 @@ pub struct Prepared {
 }
 
 /// Stage 1: scenario -> models, every number checked.
-pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepared, Failure> {
+pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepared> {
+    // Every number in range first (a sweep's cases come here without the file loader).
+    if let Some(e) = scenario.out_of_range() {
+        return Err(Error::bad_input(e));
+    }
     let urdf_robot = match &scenario.robot.urdf {
-        None => RobotModel::robossis()
-            .context("the built-in URDF")
-            .map_err(bad)?,
+        None => RobotModel::robossis().bad_input("the built-in URDF")?,
         Some(path) => {
             let full = scenario_dir.map_or_else(|| Path::new(path).to_path_buf(), |d| d.join(path));
-            RobotModel::from_urdf(&full)
-                .context("robot.urdf")
-                .map_err(bad)?
+            RobotModel::from_urdf(&full).bad_input("robot.urdf")?
         }
     };
-    let overrides = scenario.robot.overrides().map_err(|e| bad(anyhow!(e)))?;
+    let overrides = scenario.robot.overrides().map_err(Error::bad_input)?;
     let robot = urdf_robot
         .with_overrides(&overrides)
-        .context("robot overrides")
-        .map_err(bad)?;
+        .bad_input("robot overrides")?;
     let shape = crate::acquisition::load_femur_shape(&scenario, scenario_dir)?;
     let spec = scenario.anatomy_spec(shape);
-    let anatomy = Anatomy::new(&spec)
-        .context("the scenario's anatomy")
-        .map_err(bad)?;
+    let anatomy = Anatomy::new(&spec).bad_input("the scenario's anatomy")?;
     let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
     let p = &scenario.plan;
     let plan_options = PlanOptions {
@@ -79,35 +71,20 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         max_speed_m_per_s: p.max_speed_mm_per_s * 1e-3,
         max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),
         sample_rate_hz: p.sample_rate_hz,
+        max_samples: (crate::budget::MEMORY_BUDGET_BYTES / crate::budget::SAMPLE_BYTES) as usize,
     };
     let method = match p.triangulation {
         TriangulationChoice::Perspective => Method::Perspective,
         TriangulationChoice::Paper => Method::Paper,
     };
     if p.rotation_from == RotationSource::Pins && !scenario.pins.in_view {
-        return Err(bad(anyhow!(
-            "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true"
-        )));
+        return Err(Error::bad_input(
+            "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true",
+        ));
     }
     let proximal_from_distal_target = match p.target {
         PlanTarget::Coaxial => Isometry3::identity(),
         PlanTarget::Template => {
-            for (field, value, range) in [
-                ("plan.template_scale", p.template_scale, 0.8..=1.2),
-                (
-                    "plan.template_extra_bow_deg",
-                    p.template_extra_bow_deg,
-                    -10.0..=10.0,
-                ),
-            ] {
-                if !range.contains(&value) {
-                    return Err(bad(anyhow!(
-                        "{field} = {value}: allowed is {} to {}",
-                        range.start(),
-                        range.end()
-                    )));
-                }
-            }
             let template =
                 crate::acquisition::load_template_shape(&scenario, scenario_dir, &spec.shape)?;
             let f = &spec.femur;
@@ -127,14 +104,14 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
                     extra_bow_rad: p.template_extra_bow_deg.to_radians(),
                 },
             )
-            .context("plan.template_mesh: the template femur")
-            .map_err(bad)?
+            .bad_input("plan.template_mesh: the template femur")?
         }
     };
     let s = &scenario.simulation;
     let twin_options = TwinOptions {
         dt_s: s.step_ms * 1e-3,
         substeps: s.substeps,
+        pgs_iterations: s.pgs_iterations,
         pin_compliance: if scenario.pins.compliant {
             PinCompliance::of_pins(&anatomy.distal_pins)
         } else {
@@ -142,38 +119,6 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         },
         ..TwinOptions::default()
     };
-    // Bounds that keep a run's memory and time finite (a 1e7 Hz plan would allocate some
-    // 100 GB; a 1e-5 ms step would never end).
-    for (field, value, lo, hi) in [
-        ("simulation.hold_s", s.hold_s, 0.0, 60.0),
-        ("simulation.step_ms", s.step_ms, 0.1, 10.0),
-        ("simulation.substeps", s.substeps as f64, 1.0, 200.0),
-        ("plan.sample_rate_hz", p.sample_rate_hz, 10.0, 1000.0),
-        ("plan.max_speed_mm_per_s", p.max_speed_mm_per_s, 0.1, 50.0),
-        ("plan.max_rate_deg_per_s", p.max_rate_deg_per_s, 0.1, 30.0),
-        (
-            "femur.axis_fit_length_mm",
-            scenario.femur.axis_fit_length_mm,
-            20.0,
-            150.0,
-        ),
-        (
-            "femur.canal_diameter_mm",
-            scenario.femur.canal_diameter_mm,
-            0.0,
-            40.0,
-        ),
-        (
-            "femur.shaft_diameter_mm",
-            scenario.femur.shaft_diameter_mm,
-            10.0,
-            60.0,
-        ),
-    ] {
-        if !(value.is_finite() && (lo..=hi).contains(&value)) {
-            return Err(bad(anyhow!("{field} = {value}: allowed is {lo} to {hi}")));
-        }
-    }
     Ok(Prepared {
         proximal_from_distal_target,
         check_options: CheckOptions {
@@ -213,7 +158,7 @@ pub struct Estimated {
 
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
 /// says.
-pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
+pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     let mut detections = Vec::new();
     for (k, (image, geometry)) in acq.images.iter().zip(&acq.geometries).enumerate() {
         detections.push(
@@ -224,8 +169,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
                     axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
                 },
             )
-            .with_context(|| format!("view {}", k + 1))
-            .map_err(Failure::CheckFailed)?,
+            .check_failed(format!("view {}", k + 1))?,
         );
     }
     let triangulation = imaging::triangulate(
@@ -235,8 +179,8 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
         ],
         prep.method,
     )
-    .context("triangulation")
-    .map_err(Failure::CheckFailed)?;
+    // Views that cannot be triangulated (too close in angle) are degenerate input.
+    .bad_input("triangulation")?;
     // Without the pins, each fragment's rotation about its axis is taken from the patient's
     // position: the proximal fragment is held by the fixed ring with its anterior side towards
     // the ring's open side (base +x), and so is the distal one before the clinical twist below.
@@ -280,7 +224,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated, Failure> {
                     imaging::Holder::Proximal => "proximal",
                     imaging::Holder::Distal => "distal",
                 };
-                Failure::CheckFailed(anyhow!(
+                Error::check_failed(format!(
                     "plan.rotation_from = \"pins\": the {name} fragment's pins are not seen alike in both views ({} and {} of them)",
                     seen(0),
                     seen(1)
@@ -314,7 +258,7 @@ pub fn plan(
     prep: &Prepared,
     marker_from_proximal: &Isometry3<f64>,
     marker_from_distal: &Isometry3<f64>,
-) -> Result<(Plan, CheckReport), Failure> {
+) -> Result<(Plan, CheckReport)> {
     let input = PlanInput {
         marker_from_proximal: *marker_from_proximal,
         marker_from_distal: *marker_from_distal,
@@ -322,7 +266,7 @@ pub fn plan(
         base_from_ring_start: prep.robot.base_from_ring_home,
         proximal_from_distal_target: prep.proximal_from_distal_target,
     };
-    let plan = Plan::new(&prep.robot, &input, &prep.plan_options).map_err(bad)?;
+    let plan = Plan::new(&prep.robot, &input, &prep.plan_options).bad_input("the plan")?;
     let report = sim::check_plan(
         &prep.robot,
         &prep.anatomy,
@@ -429,12 +373,7 @@ impl TwinObserver for Peaks {
 }
 
 /// Stage 5: drive the twin along the plan and hold.
-pub fn simulate(
-    prep: &Prepared,
-    plan: &Plan,
-    progress: bool,
-    csv: bool,
-) -> Result<(Ended, Peaks), Failure> {
+pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Result<(Ended, Peaks)> {
     let mut twin = sim::Twin::start(
         prep.robot.clone(),
         prep.anatomy.clone(),
@@ -447,13 +386,14 @@ pub fn simulate(
     // An option out of range is bad input; a twin that diverges while it settles is a
     // simulation that stopped, with its diagnosis.
     .map_err(|e| match e {
-        sim::TwinError::InvalidOption { .. } => bad(e),
-        other => Failure::CheckFailed(
-            anyhow::Error::new(other).context("the twin stopped while settling"),
+        sim::TwinError::InvalidOption { .. } => Error::bad_input(e),
+        other => Error::caused(
+            crate::error::ErrorKind::Stopped,
+            "the twin stopped while settling",
+            other,
         ),
     })?;
-    let trajectory =
-        ActuatorTrajectory::from_plan(plan).map_err(|e| Failure::CheckFailed(e.into()))?;
+    let trajectory = ActuatorTrajectory::from_plan(plan).check_failed("the plan's setpoints")?;
     let bar = progress.then(|| {
         let bar = indicatif::ProgressBar::new(1);
         bar.set_style(
@@ -471,8 +411,7 @@ pub fn simulate(
     let duration = plan.duration_s() + prep.scenario.simulation.hold_s;
     let summary = twin
         .run(&trajectory, duration, &mut peaks)
-        .context("the twin stopped")
-        .map_err(Failure::CheckFailed);
+        .stopped("the twin stopped");
     if let Some(bar) = &peaks.progress {
         bar.finish_and_clear();
     }
@@ -483,7 +422,7 @@ pub fn simulate(
             error: s.alignment,
             proximal_from_distal: prep.anatomy.base_from_proximal.inverse() * s.base_from_distal,
         })
-        .ok_or_else(|| Failure::CheckFailed(anyhow!("the twin ran no step")))?;
+        .ok_or_else(|| Error::stopped("the twin ran no step"))?;
     Ok((end, peaks))
 }
 

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use anyhow::Context;
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use imaging::TriangleMesh;
 use nalgebra::{Isometry3, Point3, Vector3};
 use rerun::{
@@ -137,6 +137,13 @@ fn pin_strips(
         .collect()
 }
 
+/// A failure to log is a failure of the recording's file or connection.
+impl From<rerun::RecordingStreamError> for Error {
+    fn from(e: rerun::RecordingStreamError) -> Self {
+        Error::caused(ErrorKind::Environment, "cannot log to the recording", e)
+    }
+}
+
 /// An open recording.
 pub struct Recording {
     rec: RecordingStream,
@@ -144,37 +151,35 @@ pub struct Recording {
 
 impl Recording {
     /// Start a recording saved to `path`; `name` (the scenario) names the recording.
-    pub fn save(path: &Path, name: &str) -> anyhow::Result<Self> {
+    pub fn save(path: &Path, name: &str) -> Result<Self> {
         let rec = RecordingStreamBuilder::new("robossis")
             .recording_name(name)
             .save(path)
-            .with_context(|| format!("cannot open the recording {}", path.display()))?;
+            .environment(format!("cannot open the recording {}", path.display()))?;
         Ok(Self { rec })
     }
 
     /// Start a recording streamed to a running viewer or server at `url`
     /// (`rerun+http://HOST:PORT/proxy`).
-    pub fn connect(url: &str, name: &str) -> anyhow::Result<Self> {
+    pub fn connect(url: &str, name: &str) -> Result<Self> {
         let rec = RecordingStreamBuilder::new("robossis")
             .recording_name(name)
             .connect_grpc_opts(url)
-            .with_context(|| {
-                format!(
-                    "--connect {url}: not a viewer URL (write it as rerun+http://HOST:PORT/proxy)"
-                )
-            })?;
+            .bad_input(format!(
+                "--connect {url}: not a viewer URL (write it as rerun+http://HOST:PORT/proxy)"
+            ))?;
         Ok(Self { rec })
     }
 
     /// Flush what was logged to a connection, waiting at most `timeout`.
-    pub fn finish_within(self, timeout: std::time::Duration) -> anyhow::Result<()> {
+    pub fn finish_within(self, timeout: std::time::Duration) -> Result<()> {
         self.rec
             .flush_with_timeout(timeout)
-            .map_err(|e| anyhow::anyhow!("the viewer did not take the recording: {e}"))
+            .environment("the viewer did not take the recording")
     }
 
     /// The default layout: the 3D scene beside the two X-rays, with the plots below.
-    pub fn send_layout(&self) -> anyhow::Result<()> {
+    pub fn send_layout(&self) -> Result<()> {
         use rerun::blueprint::{
             Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
             TextLogView, TimeSeriesView, Vertical,
@@ -224,7 +229,7 @@ impl Recording {
                     make_default: true,
                 },
             )
-            .context("cannot send the layout")?;
+            .environment("cannot send the layout")?;
         Ok(())
     }
 
@@ -235,7 +240,7 @@ impl Recording {
         acq: &Acquired,
         est: &Estimated,
         plan: &Plan,
-    ) -> anyhow::Result<()> {
+    ) -> Result<()> {
         let r = &self.rec;
         for arm in &prep.robot.arms {
             r.log_static(
@@ -356,7 +361,7 @@ impl Recording {
     }
 
     /// One recorded twin state.
-    pub fn log_state(&self, prep: &Prepared, s: &TwinState) -> anyhow::Result<()> {
+    pub fn log_state(&self, prep: &Prepared, s: &TwinState) -> Result<()> {
         let r = &self.rec;
         r.set_duration_secs(TIMELINE, s.time_s);
         let robot = &prep.robot;
@@ -463,10 +468,10 @@ impl Recording {
     }
 
     /// Flush everything to the file.
-    pub fn finish(self) -> anyhow::Result<()> {
+    pub fn finish(self) -> Result<()> {
         self.rec
             .flush_blocking()
-            .context("cannot flush the recording")?;
+            .environment("cannot flush the recording")?;
         Ok(())
     }
 }

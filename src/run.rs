@@ -5,10 +5,9 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow};
 use serde_json::json;
 
-use crate::cli::Failure;
+use crate::error::{Error, Result, ResultExt};
 use crate::pipeline::{self, Timings};
 
 /// Where the recording goes besides its file.
@@ -36,11 +35,43 @@ pub struct RunArgs {
     pub progress: bool,
     /// Open or stream the recording to a viewer.
     pub viewer: Viewer,
+    /// Run past the time budget (never past the memory one).
+    pub force: bool,
+}
+
+/// The budget estimate of simulating `plan` (twice: from the images and from the true poses).
+pub fn estimate_run(
+    prep: &pipeline::Prepared,
+    plan: &sim::Plan,
+    csv: bool,
+) -> crate::budget::RunEstimate {
+    estimate_simulations(prep, plan, csv, 2)
+}
+
+/// The budget estimate of `simulations` runs of the twin on `plan`.
+pub fn estimate_simulations(
+    prep: &pipeline::Prepared,
+    plan: &sim::Plan,
+    csv: bool,
+    simulations: usize,
+) -> crate::budget::RunEstimate {
+    let s = &prep.scenario;
+    crate::budget::RunEstimate::of(&crate::budget::RunCounts {
+        plan_duration_s: plan.duration_s(),
+        sample_rate_hz: s.plan.sample_rate_hz,
+        hold_s: s.simulation.hold_s,
+        step_s: prep.twin_options.dt_s,
+        substeps: prep.twin_options.substeps,
+        simulations,
+        muscles: prep.anatomy.muscles.muscles.len(),
+        pixels_per_view: u64::from(s.carm.size_px[0]) * u64::from(s.carm.size_px[1]),
+        csv,
+    })
 }
 
 /// Load a scenario (the built-in default for `None`) and prepare its models.
-pub fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String), Failure> {
-    let (scenario, name) = crate::scenario_file::load(path).map_err(Failure::BadInput)?;
+pub fn load(path: Option<&Path>) -> Result<(pipeline::Prepared, String)> {
+    let (scenario, name) = crate::scenario_file::load(path)?;
     let dir = path.and_then(Path::parent);
     Ok((pipeline::prepare(scenario, dir)?, name))
 }
@@ -60,7 +91,7 @@ fn log_run(
     est: &pipeline::Estimated,
     plan: &sim::Plan,
     states: &[sim::TwinState],
-) -> anyhow::Result<()> {
+) -> Result<()> {
     rec.send_layout()?;
     rec.log_static(prep, acq, est, plan)?;
     for state in states {
@@ -83,20 +114,20 @@ fn write_recording(
     name: &str,
     run: Logged<'_>,
     states: &[sim::TwinState],
-) -> Result<(), Failure> {
+) -> Result<()> {
     let (prep, acq, est, plan) = run;
     let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
-    let result = (|| -> anyhow::Result<()> {
+    let result = (|| -> Result<()> {
         let rec = crate::recording::Recording::save(&tmp, name)?;
         log_run(&rec, prep, acq, est, plan, states)?;
         rec.finish()?;
         std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot move the recording to {}", path.display()))
+            .environment(format!("cannot move the recording to {}", path.display()))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result.map_err(Failure::Environment)
+    result
 }
 
 /// `host:port` of a viewer URL (`rerun+http://HOST:PORT/proxy`).
@@ -114,7 +145,7 @@ fn hand_to_viewer(
     name: &str,
     run: Logged<'_>,
     states: &[sim::TwinState],
-) -> Result<Option<String>, Failure> {
+) -> Result<Option<String>> {
     match viewer {
         Viewer::None => Ok(None),
         Viewer::Spawn => {
@@ -126,7 +157,7 @@ fn hand_to_viewer(
                 .stderr(std::process::Stdio::null())
                 .spawn()
                 .map_err(|e| {
-                    Failure::Environment(anyhow!(
+                    Error::environment(format!(
                         "--spawn: cannot start the rerun viewer `{}` ({e}); install it with `pip install rerun-sdk=={RERUN_VERSION}` or `cargo install rerun-cli --version {RERUN_VERSION}`; the recording is at {}",
                         viewer.to_string_lossy(),
                         path.display()
@@ -136,7 +167,7 @@ fn hand_to_viewer(
         }
         Viewer::Connect(url) => {
             let address = viewer_address(url).ok_or_else(|| {
-                Failure::BadInput(anyhow!(
+                Error::bad_input(format!(
                     "--connect {url}: write the viewer URL as rerun+http://HOST:PORT/proxy"
                 ))
             })?;
@@ -149,25 +180,25 @@ fn hand_to_viewer(
                         .is_ok()
                 });
             if !listening {
-                return Err(Failure::Environment(anyhow!(
+                return Err(Error::environment(format!(
                     "--connect {url}: nothing listens at {address} (start a viewer with `rerun`, or a server with `rerun --serve-grpc`); the recording is at {}",
                     path.display()
                 )));
             }
             let (prep, acq, est, plan) = run;
-            let sent = (|| -> anyhow::Result<()> {
+            let sent = (|| -> Result<()> {
                 let rec = crate::recording::Recording::connect(url, name)?;
                 log_run(&rec, prep, acq, est, plan, states)?;
                 rec.finish_within(std::time::Duration::from_secs(30))
             })();
-            sent.map_err(Failure::Environment)?;
+            sent?;
             Ok(Some(format!("recording streamed to {url}")))
         }
     }
 }
 
 /// `robossis check SCENARIO`: every stage up to the checked plan.
-pub fn check(path: Option<&Path>) -> Result<String, Failure> {
+pub fn check(path: Option<&Path>) -> Result<String> {
     let (prep, name) = load(path)?;
     let acq = pipeline::acquire(&prep)?;
     let est = pipeline::estimate(&prep, &acq)?;
@@ -183,7 +214,7 @@ pub fn check(path: Option<&Path>) -> Result<String, Failure> {
         Ok(out)
     } else {
         let list: Vec<String> = report.violations.iter().map(ToString::to_string).collect();
-        Err(Failure::CheckFailed(anyhow!(
+        Err(Error::check_failed(format!(
             "{out}\nplan refused:\n  {}",
             list.join("\n  ")
         )))
@@ -191,11 +222,11 @@ pub fn check(path: Option<&Path>) -> Result<String, Failure> {
 }
 
 /// `robossis run`.
-pub fn run(args: &RunArgs) -> Result<String, Failure> {
+pub fn run(args: &RunArgs) -> Result<String> {
     if let Viewer::Connect(url) = &args.viewer
         && viewer_address(url).is_none()
     {
-        return Err(Failure::BadInput(anyhow!(
+        return Err(Error::bad_input(format!(
             "--connect {url}: write the viewer URL as rerun+http://HOST:PORT/proxy"
         )));
     }
@@ -208,6 +239,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     let (plan, checks) = t.time("planning and checks", || {
         pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)
     })?;
+    estimate_run(&prep, &plan, args.csv.is_some()).check("this run", args.force)?;
     let report_path = args
         .report
         .clone()
@@ -219,23 +251,17 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         "plan": plan.record().steps,
         "checks": checks_json(&checks),
     });
-    let write = |report: &serde_json::Value| -> Result<(), Failure> {
+    let write = |report: &serde_json::Value| -> Result<()> {
         if let Some(dir) = report_path.parent() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))
-                .map_err(Failure::Environment)?;
+            std::fs::create_dir_all(dir).environment(format!("cannot create {}", dir.display()))?;
         }
-        let text = serde_json::to_vec_pretty(report)
-            .context("cannot serialize the report")
-            .map_err(Failure::Environment)?;
-        imaging::io::write_atomic(&report_path, &text)
-            .context("cannot write the report")
-            .map_err(Failure::Environment)
+        let text = serde_json::to_vec_pretty(report).environment("cannot serialize the report")?;
+        imaging::io::write_atomic(&report_path, &text).environment("cannot write the report")
     };
     if !checks.passed() {
         write(&report)?;
         let list: Vec<String> = checks.violations.iter().map(ToString::to_string).collect();
-        return Err(Failure::CheckFailed(anyhow!(
+        return Err(Error::check_failed(format!(
             "plan refused (report: {}):\n  {}",
             report_path.display(),
             list.join("\n  ")
@@ -260,18 +286,29 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     let (end, peaks) = match simulated {
         Ok(v) => v,
         Err(e) => {
-            report["simulation_error"] = json!(format!("{:#}", e.error()));
+            report["simulation_error"] = json!(e.chain());
             write(&report)?;
             return Err(e);
         }
     };
-    let (truth, truth_s) = truth.map_err(|_| {
-        Failure::CheckFailed(anyhow!(
-            "the simulation from the true poses stopped unexpectedly"
-        ))
-    })?;
+    // The run from the true poses is a diagnostic: when it fails, the report and the recording
+    // are still written, with its failure in them, and the run then exits with that failure.
+    let (truth, truth_s) = truth.unwrap_or_else(|_| {
+        (
+            Err(Error::stopped(
+                "the simulation from the true poses stopped unexpectedly (its thread panicked)",
+            )),
+            0.0,
+        )
+    });
     t.0.push(("simulation from truth (alongside)", truth_s));
-    let (end_truth, _) = truth?;
+    let (end_truth, truth_failure) = match truth {
+        Ok((ended, _)) => (Some(ended.error), None),
+        Err(e) => {
+            report["simulation_from_truth_error"] = json!(e.chain());
+            (None, Some(e))
+        }
+    };
     let actuators = prep.robot.actuators();
     let mut names: Vec<String> = plan
         .steps
@@ -287,7 +324,10 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
                 .iter()
                 .enumerate()
                 .map(|(a, j)| {
-                    let key = if a % 2 == 0 { "peak_torque_nm" } else { "peak_force_n" };
+                    let key = match robot_model::ActuatorId::ALL[a].kind {
+                        robot_model::ActuatorKind::Swing => "peak_torque_nm",
+                        robot_model::ActuatorKind::Extend => "peak_force_n",
+                    };
                     json!({ "actuator": j.name, key: peaks.efforts[k][a], "rating": j.effort_rating })
                 })
                 .collect();
@@ -306,10 +346,11 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         "plan_end_against_intact": pipeline::error_json(&anatomy.alignment_error(&planned)),
         "template_target_against_intact": pipeline::error_json(&anatomy.alignment_error(&prep.proximal_from_distal_target)),
     });
-    report["final_error_from_truth"] = pipeline::error_json(&end_truth.error);
+    report["final_error_from_truth"] = end_truth
+        .as_ref()
+        .map_or(serde_json::Value::Null, pipeline::error_json);
     report["target"] = json!(prep.scenario.plan.target);
     let end = end.error;
-    let end_truth = end_truth.error;
     let ok = pipeline::within_tolerance(&prep.scenario, &end);
     report["within_tolerance"] = json!(ok);
     report["timings_s"] = json!(
@@ -320,8 +361,7 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
     write(&report)?;
     if let (Some(path), Some(csv)) = (&args.csv, &peaks.csv) {
         imaging::io::write_atomic(path, csv.as_bytes())
-            .with_context(|| format!("cannot write {}", path.display()))
-            .map_err(Failure::Environment)?;
+            .environment(format!("cannot write {}", path.display()))?;
     }
     let rrd_path = args
         .rrd
@@ -347,14 +387,20 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             ),
             |s| (s.start_s, s.end_s),
         );
-        let best = |parity: usize| {
-            (parity..6)
-                .step_by(2)
-                .map(|a| (peaks.efforts[k][a], actuators[a].name.as_str()))
+        let best = |kind: robot_model::ActuatorKind| {
+            robot_model::ActuatorId::ALL
+                .iter()
+                .filter(|id| id.kind == kind)
+                .map(|id| {
+                    (
+                        peaks.efforts[k][id.index()],
+                        actuators[id.index()].name.as_str(),
+                    )
+                })
                 .fold((0.0, ""), |b, x| if x.0 > b.0 { x } else { b })
         };
-        let (force, fa) = best(1);
-        let (torque, ta) = best(0);
+        let (force, fa) = best(robot_model::ActuatorKind::Extend);
+        let (torque, ta) = best(robot_model::ActuatorKind::Swing);
         let _ = writeln!(
             s,
             "  {step:<11} {:>7.1} s   {force:>7.1} N ({fa:<12})    {torque:>6.1} N m ({ta:<12})   {:>6.1} N",
@@ -363,7 +409,6 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         );
     }
     let e = pipeline::error_json(&end);
-    let et = pipeline::error_json(&end_truth);
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let _ = writeln!(
         s,
@@ -373,14 +418,25 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
         f(&e, "rotation_deg"),
         f(&e, "length_mm")
     );
-    let _ = writeln!(
-        s,
-        "  from the true poses:    translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
-        f(&et, "translation_mm"),
-        f(&et, "angulation_deg"),
-        f(&et, "rotation_deg"),
-        f(&et, "length_mm")
-    );
+    match &end_truth {
+        Some(end_truth) => {
+            let et = pipeline::error_json(end_truth);
+            let _ = writeln!(
+                s,
+                "  from the true poses:    translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
+                f(&et, "translation_mm"),
+                f(&et, "angulation_deg"),
+                f(&et, "rotation_deg"),
+                f(&et, "length_mm")
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "  from the true poses:    the simulation stopped (see the report)"
+            );
+        }
+    }
     for (k, d) in est.detections.iter().enumerate() {
         let _ = writeln!(
             s,
@@ -422,14 +478,15 @@ pub fn run(args: &RunArgs) -> Result<String, Failure> {
             let _ = writeln!(s, "  {line}");
         }
         Ok(None) => {}
-        Err(Failure::BadInput(e)) => return Err(Failure::BadInput(anyhow!("{s}\n{e:#}"))),
-        Err(Failure::CheckFailed(e)) => return Err(Failure::CheckFailed(anyhow!("{s}\n{e:#}"))),
-        Err(Failure::Environment(e)) => return Err(Failure::Environment(anyhow!("{s}\n{e:#}"))),
+        Err(e) => return Err(e.context(s)),
+    }
+    if let Some(e) = truth_failure {
+        return Err(e.context(s));
     }
     if ok {
         Ok(s)
     } else {
-        Err(Failure::CheckFailed(anyhow!(
+        Err(Error::check_failed(format!(
             "{s}\nthe final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
             prep.scenario.tolerance.translation_mm,
             prep.scenario.tolerance.angulation_deg,

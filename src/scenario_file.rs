@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, anyhow};
+use crate::error::{Error, Result, ResultExt};
 use sim::scenario::Scenario;
 
 /// The default scenario, shipped in `scenarios/default.toml` and compiled in.
@@ -35,14 +35,78 @@ fn suggestion(message: &str) -> Option<String> {
         .then(|| format!("did you mean `{best}`?"))
 }
 
-/// Parse scenario text; `origin` names it in errors.
-pub fn parse(text: &str, origin: &str) -> anyhow::Result<Scenario> {
-    parse_toml(text, origin)
+/// Parse scenario text and check every number's range; `origin` names it in errors, which give
+/// the line of the field (when the file sets it) and the allowed range.
+pub fn parse(text: &str, origin: &str) -> Result<Scenario> {
+    let scenario: Scenario = parse_toml(text, origin)?;
+    if let Some(e) = scenario.out_of_range() {
+        let at = line_of(text, &e.field).map_or_else(String::new, |line| format!(":{line}"));
+        return Err(Error::bad_input(format!("{origin}{at}: {e}")));
+    }
+    Ok(scenario)
+}
+
+/// The JSON schema of scenario files, with every number's range (`minimum`, `maximum`) from
+/// `sim::scenario_ranges`, for editors.
+pub fn schema() -> serde_json::Value {
+    let mut schema = serde_json::to_value(schemars::schema_for!(Scenario)).unwrap_or_default();
+    for r in sim::scenario_ranges::RANGES {
+        let Some((section, key)) = r.field.split_once('.') else {
+            continue;
+        };
+        let section_schema = &schema["properties"][section];
+        let reference = if section_schema["$ref"].is_string() {
+            &section_schema["$ref"]
+        } else {
+            &section_schema["allOf"][0]["$ref"]
+        };
+        let Some(def) = reference
+            .as_str()
+            .and_then(|d| d.rsplit('/').next())
+            .map(str::to_string)
+        else {
+            continue;
+        };
+        let property = &mut schema["$defs"][def.as_str()]["properties"][key];
+        let target = if property["items"].is_object() {
+            &mut property["items"]
+        } else {
+            property
+        };
+        if let Some(object) = target.as_object_mut() {
+            object.insert("minimum".into(), r.min.into());
+            object.insert("maximum".into(), r.max.into());
+        }
+    }
+    schema
+}
+
+/// The line (1-based) where `section.key` (or `section.key[k]`) is set in TOML `text`: the key
+/// under its `[section]` header, or as a dotted key at the top.
+pub fn line_of(text: &str, field: &str) -> Option<usize> {
+    let field = field.split('[').next()?;
+    let (section, key) = field.split_once('.')?;
+    let mut current = String::new();
+    for (k, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if let Some(header) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            current = header.trim().to_string();
+            continue;
+        }
+        let Some((lhs, _)) = line.split_once('=') else {
+            continue;
+        };
+        let lhs = lhs.trim();
+        if (current == section && lhs == key) || (current.is_empty() && lhs == field) {
+            return Some(k + 1);
+        }
+    }
+    None
 }
 
 /// Parse any TOML file of this tool (scenario or sweep); errors give `origin:line:column`, the
 /// problem and, for an unknown field, the closest known one.
-pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> anyhow::Result<T> {
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T> {
     toml::from_str::<T>(text).map_err(|e| {
         let (line, column) = e
             .span()
@@ -57,12 +121,12 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> a
         let hint = suggestion(&message)
             .map(|s| format!(" ({s})"))
             .unwrap_or_default();
-        anyhow!("{origin}:{line}:{column}: {message}{hint}")
+        Error::bad_input(format!("{origin}:{line}:{column}: {message}{hint}"))
     })
 }
 
 /// Load a scenario file, or the built-in default when `path` is `None`.
-pub fn load(path: Option<&Path>) -> anyhow::Result<(Scenario, String)> {
+pub fn load(path: Option<&Path>) -> Result<(Scenario, String)> {
     match path {
         None => Ok((
             parse(DEFAULT_SCENARIO, "scenarios/default.toml (built in)")?,
@@ -70,7 +134,7 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<(Scenario, String)> {
         )),
         Some(p) => {
             let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read scenario {}", p.display()))?;
+                .bad_input(format!("cannot read scenario {}", p.display()))?;
             let name = p
                 .file_stem()
                 .and_then(|s| s.to_str())
@@ -78,5 +142,33 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<(Scenario, String)> {
                 .to_string();
             Ok((parse(&text, &p.display().to_string())?, name))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_out_of_range_number_is_refused_with_its_line_and_range() {
+        let text = "description = \"x\"\n\n[plan]\nmax_speed_mm_per_s = 5\nsample_rate_hz = 1e7\n";
+        let Err(e) = parse(text, "s.toml") else {
+            panic!("a rate of 1e7 Hz was accepted");
+        };
+        assert_eq!(e.kind, crate::ErrorKind::BadInput);
+        assert!(
+            e.message
+                .starts_with("s.toml:5: plan.sample_rate_hz = 10000000: allowed is 10 to 1000"),
+            "{}",
+            e.message
+        );
+    }
+
+    #[test]
+    fn lines_are_found_under_headers_and_as_dotted_keys() {
+        let text = "simulation.hold_s = 2\n[carm]\nview_angles_deg = [-45, 45]\n";
+        assert_eq!(line_of(text, "simulation.hold_s"), Some(1));
+        assert_eq!(line_of(text, "carm.view_angles_deg[1]"), Some(3));
+        assert_eq!(line_of(text, "carm.blur_px"), None);
     }
 }

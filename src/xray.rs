@@ -3,7 +3,6 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use imaging::io::{Sidecar, read_view, write_atomic, write_view};
 use imaging::{Detection, Method, Triangulation, triangulate};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -11,7 +10,7 @@ use serde_json::json;
 use sim::PoseRecord;
 use sim::scenario::Scenario;
 
-use crate::cli::Failure;
+use crate::error::{Error, Result, ResultExt};
 
 /// One rendered view.
 pub struct RenderedView {
@@ -30,12 +29,10 @@ pub fn render_views(
     scenario: &Scenario,
     scenario_dir: Option<&Path>,
     out_dir: &Path,
-) -> Result<Vec<RenderedView>, Failure> {
+) -> Result<Vec<RenderedView>> {
     let prep = crate::pipeline::prepare(scenario.clone(), scenario_dir)?;
     let acq = crate::acquisition::acquire(&prep)?;
-    std::fs::create_dir_all(out_dir)
-        .with_context(|| format!("cannot create {}", out_dir.display()))
-        .map_err(Failure::BadInput)?;
+    std::fs::create_dir_all(out_dir).environment(format!("cannot create {}", out_dir.display()))?;
     let (marker_from_proximal, marker_from_distal) =
         (acq.marker_from_proximal, acq.marker_from_distal);
     let anatomy = &prep.anatomy;
@@ -77,15 +74,10 @@ pub fn render_views(
                 truth: Some(truth),
             },
         )
-        .context("cannot write the view")
-        .map_err(Failure::Environment)?;
+        .environment("cannot write the view")?;
         views.push(RenderedView { path });
     }
     Ok(views)
-}
-
-fn bad(e: imaging::ImagingError) -> Failure {
-    Failure::BadInput(anyhow::Error::new(e))
 }
 
 /// The detection of one view file as JSON.
@@ -115,21 +107,17 @@ pub fn detection_json(path: &Path, d: &Detection) -> serde_json::Value {
 pub fn detect_file(
     path: &Path,
     options: &imaging::DetectOptions,
-) -> Result<(imaging::Image16, Sidecar, Detection), Failure> {
-    let (image, sidecar) = read_view(path).map_err(bad)?;
-    let detection = imaging::detect_with(&image, &sidecar.geometry, options).map_err(|e| {
-        Failure::BadInput(anyhow::Error::new(e).context(format!("{}", path.display())))
-    })?;
+) -> Result<(imaging::Image16, Sidecar, Detection)> {
+    let (image, sidecar) = read_view(path).bad_input(format!("{}", path.display()))?;
+    // A view that reads but shows no coin or shafts is a failed check, as in `run`.
+    let detection = imaging::detect_with(&image, &sidecar.geometry, options)
+        .check_failed(format!("{}", path.display()))?;
     Ok((image, sidecar, detection))
 }
 
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure> {
-    let text = serde_json::to_vec_pretty(value)
-        .context("cannot serialize")
-        .map_err(Failure::Environment)?;
-    write_atomic(path, &text)
-        .context("cannot write the JSON")
-        .map_err(Failure::Environment)
+fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_vec_pretty(value).environment("cannot serialize")?;
+    write_atomic(path, &text).environment("cannot write the JSON")
 }
 
 /// `xray detect`.
@@ -138,7 +126,7 @@ pub fn detect_command(
     overlay: Option<&Path>,
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
-) -> Result<serde_json::Value, Failure> {
+) -> Result<serde_json::Value> {
     let (img, _, d) = detect_file(image, options)?;
     let value = detection_json(image, &d);
     if let Some(path) = overlay {
@@ -146,11 +134,8 @@ pub fn detect_command(
         let mut bytes = std::io::Cursor::new(Vec::new());
         picture
             .write_to(&mut bytes, image::ImageFormat::Png)
-            .context("cannot encode the overlay")
-            .map_err(Failure::Environment)?;
-        write_atomic(path, bytes.get_ref())
-            .context("cannot write the overlay")
-            .map_err(Failure::Environment)?;
+            .environment("cannot encode the overlay")?;
+        write_atomic(path, bytes.get_ref()).environment("cannot write the overlay")?;
     }
     if let Some(path) = json_out {
         write_json(path, &value)?;
@@ -195,18 +180,19 @@ pub fn locate_command(
     method: Method,
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
-) -> Result<serde_json::Value, Failure> {
+) -> Result<serde_json::Value> {
     let a = detect_file(views[0], options)?;
     let b = detect_file(views[1], options)?;
     if a.1.geometry.marker != b.1.geometry.marker {
-        return Err(Failure::BadInput(anyhow::anyhow!(
+        return Err(Error::bad_input(format!(
             "{} and {} disagree on the marker size: the two views must show the same coin",
             views[0].display(),
             views[1].display()
         )));
     }
     let pairs = [(&a.1.geometry, &a.2), (&b.1.geometry, &b.2)];
-    let t = triangulate(pairs, method).map_err(bad)?;
+    // Views that cannot be triangulated (too close in angle) are degenerate input, as in `run`.
+    let t = triangulate(pairs, method).bad_input("triangulation")?;
     let pins = imaging::pin_directions(pairs, &t);
     let value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
     if let Some(path) = json_out {
@@ -216,10 +202,9 @@ pub fn locate_command(
 }
 
 /// `xray skeleton`: our Zhang-Suen thinning of an 8-bit mask.
-pub fn skeleton_command(mask: &Path, out: &Path) -> Result<(), Failure> {
+pub fn skeleton_command(mask: &Path, out: &Path) -> Result<()> {
     let decoded = image::open(mask)
-        .with_context(|| format!("{}: not a readable image", mask.display()))
-        .map_err(Failure::BadInput)?
+        .bad_input(format!("{}: not a readable image", mask.display()))?
         .to_luma8();
     let (w, h) = (decoded.width() as usize, decoded.height() as usize);
     let mut binary = imaging::thinning::Binary::new(w, h);
@@ -237,9 +222,6 @@ pub fn skeleton_command(mask: &Path, out: &Path) -> Result<(), Failure> {
     let mut bytes = std::io::Cursor::new(Vec::new());
     skeleton
         .write_to(&mut bytes, image::ImageFormat::Png)
-        .context("cannot encode")
-        .map_err(Failure::Environment)?;
-    write_atomic(out, bytes.get_ref())
-        .context("cannot write")
-        .map_err(Failure::Environment)
+        .environment("cannot encode")?;
+    write_atomic(out, bytes.get_ref()).environment("cannot write")
 }

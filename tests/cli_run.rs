@@ -13,6 +13,19 @@ fn scenario(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+/// `robossis run SCENARIO --quiet` with its report and recording in `dir` (r.json, r.rrd).
+fn run_in(scenario: &std::path::Path, dir: &std::path::Path) -> std::process::Output {
+    robossis()
+        .arg("run")
+        .arg(scenario)
+        .args(["--quiet", "--report"])
+        .arg(dir.join("r.json"))
+        .arg("--rrd")
+        .arg(dir.join("r.rrd"))
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn the_idealized_cylinder_meets_the_targets_end_to_end() {
     let dir = tempfile::tempdir().unwrap();
@@ -176,6 +189,16 @@ fn schema_describes_every_section() {
         );
     }
     assert!(text.contains("overlap_mm") && text.contains("additionalProperties"));
+    // Every number carries its range (for editors), arrays on their items.
+    let defs = &schema["$defs"];
+    assert_eq!(
+        defs["PlanSection"]["properties"]["sample_rate_hz"]["maximum"],
+        1000.0
+    );
+    assert_eq!(
+        defs["CarmSection"]["properties"]["view_angles_deg"]["items"]["minimum"],
+        -89.0
+    );
 }
 
 #[test]
@@ -249,12 +272,19 @@ fn every_shipped_scenario_runs_to_the_exit_code_the_readme_gives() {
     // The README's scenario table: | `name.toml` | what | exit | figures |.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
-    let documented: Vec<(String, i32)> = readme
+    // The figures column: "x mm, y deg, z deg, w mm" (final_error's translation, angulation,
+    // rotation, length), or words when the run stops before the twin.
+    let documented: Vec<(String, i32, Option<Vec<f64>>)> = readme
         .lines()
         .filter_map(|l| {
             let cells: Vec<&str> = l.split('|').map(str::trim).collect();
             let name = cells.get(1)?.strip_prefix('`')?.strip_suffix(".toml`")?;
-            Some((format!("{name}.toml"), cells.get(3)?.parse().ok()?))
+            let figures: Option<Vec<f64>> = cells
+                .get(4)?
+                .split(',')
+                .map(|f| f.split_whitespace().next()?.parse().ok())
+                .collect();
+            Some((format!("{name}.toml"), cells.get(3)?.parse().ok()?, figures))
         })
         .collect();
     let shipped: Vec<String> = std::fs::read_dir(root.join("scenarios"))
@@ -266,26 +296,142 @@ fn every_shipped_scenario_runs_to_the_exit_code_the_readme_gives() {
         .collect();
     for name in &shipped {
         assert!(
-            documented.iter().any(|(d, _)| d == name),
+            documented.iter().any(|(d, _, _)| d == name),
             "{name} is shipped but not in the README's scenario table"
         );
     }
     let dir = tempfile::tempdir().unwrap();
-    for (name, code) in &documented {
-        let out = robossis()
-            .arg("run")
-            .arg(scenario(name))
-            .args(["--quiet", "--report"])
-            .arg(dir.path().join("r.json"))
-            .arg("--rrd")
-            .arg(dir.path().join("r.rrd"))
-            .output()
-            .unwrap();
+    for (name, code, figures) in &documented {
+        let out = run_in(&scenario(name), dir.path());
         assert_eq!(
             out.status.code(),
             Some(*code),
             "{name}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
+        // The README's figures are the report's, to their two decimals (0.01 allows for the
+        // last digit's rounding and for floating-point differences between machines).
+        if let Some(figures) = figures {
+            let report: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+            let e = &report["final_error"];
+            let got = [
+                e["translation_mm"].as_f64().unwrap(),
+                e["angulation_deg"].as_f64().unwrap(),
+                e["rotation_deg"].as_f64().unwrap(),
+                e["length_mm"].as_f64().unwrap(),
+            ];
+            for (g, f) in got.iter().zip(figures) {
+                assert!(
+                    (g - f).abs() <= 0.01,
+                    "{name}: the README says {figures:?}, the run gives {got:?}"
+                );
+            }
+        }
     }
+}
+
+#[test]
+fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
+    // Each field of the range table, set just outside its range (and to NaN for the real
+    // ones) in a file: exit 2, the file and line, the field and the allowed range; no output.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mutated.toml");
+    let integers = [
+        "carm.size_px",
+        "simulation.substeps",
+        "simulation.pgs_iterations",
+        "carm.seed",
+    ];
+    let lengths = [
+        ("fracture.translation_mm", 2),
+        ("fracture.angulation_deg", 2),
+        ("carm.size_px", 2),
+        ("carm.view_angles_deg", 2),
+        ("marker.offset_from_fracture_mm", 3),
+        ("robot.extend_range_mm", 2),
+        ("simulation.gravity_m_per_s2", 3),
+    ];
+    let mut tried = 0;
+    for r in sim::scenario_ranges::RANGES {
+        if r.field == "carm.seed" {
+            continue; // every u64 is a seed
+        }
+        let (section, key) = r.field.split_once('.').unwrap();
+        let integer = integers.contains(&r.field);
+        // Integers one past each end (a negative one is a type error, not a range one).
+        let bad = if integer {
+            let mut v = vec![r.max + 1.0];
+            if r.min >= 1.0 {
+                v.push(r.min - 1.0);
+            }
+            v
+        } else {
+            vec![
+                r.max + 1.0 + (r.max - r.min),
+                r.min - 1.0 - (r.max - r.min),
+                f64::NAN,
+            ]
+        };
+        for value in bad {
+            let text_of = |v: f64| {
+                if v.is_nan() {
+                    "nan".to_string()
+                } else if integer {
+                    format!("{}", v.round() as i64)
+                } else {
+                    format!("{v:?}")
+                }
+            };
+            let valid = |k: usize| {
+                // The other elements at an allowed value.
+                let v = if r.min <= 0.0 && r.max >= 0.0 && r.field != "robot.extend_range_mm" {
+                    0.0
+                } else {
+                    r.min
+                };
+                let v = if r.field == "robot.extend_range_mm" {
+                    [-1.0, 1.0][k]
+                } else {
+                    v
+                };
+                text_of(v)
+            };
+            let value_text = match lengths.iter().find(|(f, _)| *f == r.field) {
+                Some((_, n)) => {
+                    let mut items: Vec<String> = (0..*n).map(valid).collect();
+                    items[n - 1] = text_of(value);
+                    format!("[{}]", items.join(", "))
+                }
+                None if r.field.ends_with("positions_mm") => format!("[{}]", text_of(value)),
+                None => text_of(value),
+            };
+            std::fs::write(
+                &path,
+                format!("# mutated\n\n[{section}]\n{key} = {value_text}\n"),
+            )
+            .unwrap();
+            let out = run_in(&path, dir.path());
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{} = {value_text}: {stderr}",
+                r.field
+            );
+            assert!(
+                stderr.contains("mutated.toml:4") && stderr.contains(r.field),
+                "{} = {value_text}: {stderr}",
+                r.field
+            );
+            assert!(
+                stderr.contains("allowed is"),
+                "{} = {value_text}: {stderr}",
+                r.field
+            );
+            assert!(!dir.path().join("r.json").exists() && !dir.path().join("r.rrd").exists());
+            tried += 1;
+        }
+    }
+    assert!(tried > 100, "{tried} mutations");
 }

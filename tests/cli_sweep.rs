@@ -68,6 +68,14 @@ fn sweep(file: &Path, out: &Path, extra: &[&str]) -> String {
     run_ok(&args)
 }
 
+/// `robossis sweep merge SHARDS... --out OUT`, which must succeed.
+fn merge_ok(shards: &[&Path], out: &Path) {
+    let mut args: Vec<&std::ffi::OsStr> = vec!["sweep".as_ref(), "merge".as_ref()];
+    args.extend(shards.iter().map(|s| s.as_os_str()));
+    args.extend(["--out".as_ref(), out.as_os_str()]);
+    run_ok(&args);
+}
+
 fn csv_rows(dir: &Path) -> Vec<Vec<String>> {
     let mut r = csv::ReaderBuilder::new()
         .has_headers(false)
@@ -144,14 +152,7 @@ fn a_sweep_is_the_same_on_one_thread_and_two_and_when_sharded_and_merged() {
     sweep(&file, &s2, &["--shard", "2/2"]);
     assert_eq!(csv_rows(&s1).len(), 4);
     let merged = dir.path().join("merged");
-    run_ok(&[
-        "sweep".as_ref(),
-        "merge".as_ref(),
-        s1.as_os_str(),
-        s2.as_os_str(),
-        "--out".as_ref(),
-        merged.as_os_str(),
-    ]);
+    merge_ok(&[&s1, &s2], &merged);
     assert_eq!(full, std::fs::read(merged.join("cases.csv")).unwrap());
     // A shard missing, or given twice, is refused.
     let lonely = dir.path().join("lonely");
@@ -179,6 +180,99 @@ fn a_sweep_is_the_same_on_one_thread_and_two_and_when_sharded_and_merged() {
         &["case 0 appears in two shards"],
     );
     assert!(!lonely.exists(), "a refused merge writes nothing");
+}
+
+/// Merge `shards` into `dir/merged`, expecting a refusal that names `what`.
+fn merge_refused(dir: &Path, shards: &[&Path], what: &str) {
+    let merged = dir.join("merged");
+    let mut args: Vec<&std::ffi::OsStr> = vec!["sweep".as_ref(), "merge".as_ref()];
+    args.extend(shards.iter().map(|s| s.as_os_str()));
+    args.extend(["--out".as_ref(), merged.as_os_str()]);
+    fails_with(&args, 2, &["cannot be merged", what]);
+    assert!(!merged.exists(), "a refused merge writes nothing");
+}
+
+#[test]
+fn regression_merge_joined_shards_run_on_different_bases_or_urdfs() {
+    // The fingerprint was the sweep file's text alone: shards run on a base scenario with
+    // another muscle tone, or on an edited URDF, were joined without a word.
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = dir.path().join("robot.urdf");
+    let shipped = std::fs::read_to_string(root().join("urdf/robossis.urdf")).unwrap();
+    std::fs::write(&urdf, &shipped).unwrap();
+    let base = dir.path().join("base.toml");
+    let write_base = |tone: f64| {
+        std::fs::write(
+            &base,
+            format!("[robot]\nurdf = \"robot.urdf\"\n[muscles]\ntone_scale = {tone}\n"),
+        )
+        .unwrap();
+    };
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        "base = \"base.toml\"\nfidelity = \"quasi_static\"\n[[axis]]\nfield = \"fracture.rotation_deg\"\nvalues = [0, 10]\n",
+    )
+    .unwrap();
+    let shard = |name: &str, k: &str| {
+        let out = dir.path().join(name);
+        sweep(&file, &out, &["--shard", k]);
+        out
+    };
+    write_base(1.0);
+    let a1 = shard("a1", "1/2");
+    write_base(1.2);
+    let b2 = shard("b2", "2/2");
+    merge_refused(dir.path(), &[&a1, &b2], "the base scenario");
+    write_base(1.0);
+    // The same URDF path, a different moving-ring mass in it.
+    std::fs::write(
+        &urdf,
+        shipped.replacen("<mass value=\"2.5\"/>", "<mass value=\"2.6\"/>", 1),
+    )
+    .unwrap();
+    let c2 = shard("c2", "2/2");
+    merge_refused(dir.path(), &[&a1, &c2], "the URDF or mesh files");
+}
+
+#[test]
+fn dynamic_and_imaging_sweeps_are_the_same_on_any_thread_count_and_sharding() {
+    // Both fidelities and the poses from the rendered X-rays: the twin and the detection must
+    // be as deterministic as the quasi-static model. A small displacement keeps the plans short.
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("base.toml");
+    std::fs::write(
+        &base,
+        "[fracture]\noverlap_mm = 4\ntranslation_mm = [2, 3]\nangulation_deg = [1, -1]\n[simulation]\nhold_s = 0.2\n",
+    )
+    .unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        "base = \"base.toml\"\nfidelity = \"both\"\nestimate_from = \"imaging\"\n[[axis]]\nfield = \"fracture.rotation_deg\"\nvalues = [2, -3]\n",
+    )
+    .unwrap();
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    sweep(&file, &one, &["--threads", "1"]);
+    sweep(&file, &two, &["--threads", "2"]);
+    let full = std::fs::read(one.join("cases.csv")).unwrap();
+    let rows = csv_rows(&one);
+    let col = |name: &str| rows[0].iter().position(|h| h == name).unwrap();
+    assert!(
+        rows[1..]
+            .iter()
+            .all(|r| !r[col("dyn_peak_a1_extend_n")].is_empty()),
+        "the twin ran in every case"
+    );
+    assert_eq!(full, std::fs::read(two.join("cases.csv")).unwrap());
+    let s1 = dir.path().join("s1");
+    let s2 = dir.path().join("s2");
+    sweep(&file, &s1, &["--shard", "1/2", "--threads", "1"]);
+    sweep(&file, &s2, &["--shard", "2/2", "--threads", "2"]);
+    let merged = dir.path().join("merged");
+    merge_ok(&[&s1, &s2], &merged);
+    assert_eq!(full, std::fs::read(merged.join("cases.csv")).unwrap());
 }
 
 #[test]

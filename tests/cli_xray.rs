@@ -139,7 +139,7 @@ fn fails_with(args: &[&std::ffi::OsStr], needles: &[&str]) {
 }
 
 #[test]
-fn bad_inputs_exit_2_with_the_file_and_the_problem() {
+fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
     let dir = tempfile::tempdir().unwrap();
     render(dir.path());
     let os = |s: &str| std::ffi::OsString::from(s);
@@ -172,9 +172,18 @@ fn bad_inputs_exit_2_with_the_file_and_the_problem() {
         .save(&blank)
         .unwrap();
     std::fs::copy(dir.path().join("view1.json"), dir.path().join("blank.json")).unwrap();
-    fails_with(
-        &[&os("xray"), &os("detect"), blank.as_os_str()],
-        &["blank.png", "no coin"],
+    // A readable image in which the coin is not found is a failed check (exit 1), as in
+    // `robossis run`, not bad input.
+    let out = robossis()
+        .args(["xray", "detect"])
+        .arg(&blank)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("blank.png") && stderr.contains("no coin"),
+        "{stderr}"
     );
     // Two views of the same angle cannot be triangulated.
     let v1 = dir.path().join("view1.png");

@@ -67,9 +67,10 @@ impl RobotModel {
         let residual_of = |ik: &IkSolution| {
             let q = ik.joints.actuated();
             let mut r = nalgebra::Vector6::zeros();
-            for k in 0..ACTUATOR_COUNT {
+            for id in crate::ActuatorId::ALL {
+                let k = id.index();
                 r[k] = actuated[k] - q[k];
-                if k % 2 == 0 {
+                if id.kind == crate::ActuatorKind::Swing {
                     // Swing residuals wrap to (-pi, pi].
                     r[k] = (r[k] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
                         - std::f64::consts::PI;

@@ -39,8 +39,12 @@ impl RobotModel {
     pub fn homogeneous_jacobian(&self, ik: &IkSolution) -> Matrix6<f64> {
         let length = self.characteristic_length_m;
         let mut jac = self.jacobian(ik);
-        for row in 0..6 {
-            let row_scale = if row % 2 == 0 { length } else { 1.0 };
+        for id in crate::ActuatorId::ALL {
+            let row = id.index();
+            let row_scale = match id.kind {
+                crate::ActuatorKind::Swing => length,
+                crate::ActuatorKind::Extend => 1.0,
+            };
             for col in 0..6 {
                 let col_scale = if col >= 3 { 1.0 / length } else { 1.0 };
                 jac[(row, col)] *= row_scale * col_scale;

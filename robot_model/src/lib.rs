@@ -6,6 +6,7 @@
 //! ring's: origin at its centre, z along the femur pointing distally, x towards the rings'
 //! open side. Poses are `base_from_ring` (the moving ring's frame in the base frame).
 
+mod actuator;
 mod arm_weight;
 mod error;
 mod fk;
@@ -18,6 +19,7 @@ mod overrides;
 mod statics;
 mod workspace;
 
+pub use actuator::{ActuatorId, ActuatorKind};
 pub use error::{KinematicsError, ModelError};
 pub use fk::{FkOptions, apply_twist};
 pub use ik::{ArmGeometry, ArmJoints, IkSolution, JointState};

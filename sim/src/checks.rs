@@ -263,7 +263,7 @@ pub fn check_plan(
                             let peak = &mut report.peak_efforts[sample.step][k];
                             *peak = peak.max(effort.abs());
                             if effort.abs() > joint.effort_rating {
-                                let unit = if k % 2 == 0 { "N m" } else { "N" };
+                                let unit = robot_model::ActuatorId::ALL[k].kind.effort_unit();
                                 found.push((CheckKind::ActuatorEffort, joint.name.clone(), effort, joint.effort_rating, unit, format!(
                                     "actuator \"{}\": quasi-static effort {effort:.1} {unit} exceeds its rating {:.1} {unit}",
                                     joint.name, joint.effort_rating
@@ -275,12 +275,12 @@ pub fn check_plan(
                 let rates = model.jacobian(&ik) * ring_twist(&plan.base_from_proximal, sample);
                 for (k, joint) in actuators.iter().enumerate() {
                     if rates[k].abs() > joint.velocity_rating * (1.0 + 1e-9) {
-                        let (scale, unit) = if k % 2 == 0 {
-                            (1f64.to_degrees(), "deg/s")
-                        } else {
-                            (1e3, "mm/s")
+                        let kind = robot_model::ActuatorId::ALL[k].kind;
+                        let (scale, unit) = match kind {
+                            robot_model::ActuatorKind::Swing => (1f64.to_degrees(), "deg/s"),
+                            robot_model::ActuatorKind::Extend => (1e3, "mm/s"),
                         };
-                        found.push((CheckKind::ActuatorSpeed, joint.name.clone(), rates[k], joint.velocity_rating, if k % 2 == 0 { "rad/s" } else { "m/s" }, format!(
+                        found.push((CheckKind::ActuatorSpeed, joint.name.clone(), rates[k], joint.velocity_rating, kind.speed_unit(), format!(
                             "actuator \"{}\": planned speed {:.2} {unit} exceeds its rating {:.2} {unit}",
                             joint.name,
                             rates[k].abs() * scale,

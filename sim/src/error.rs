@@ -78,6 +78,18 @@ pub enum PlanError {
         /// What is wrong.
         problem: String,
     },
+    /// The plan would need more samples than its budget allows.
+    #[error(
+        "the plan lasts {duration_s:.1} s and needs {samples} samples; at most {limit} fit the memory budget (lower plan.sample_rate_hz or raise the speeds)"
+    )]
+    TooLong {
+        /// The plan's duration, s.
+        duration_s: f64,
+        /// Samples it would need.
+        samples: f64,
+        /// The most allowed.
+        limit: usize,
+    },
     /// The start pose of the moving ring cannot be evaluated.
     #[error("the moving ring's start pose: {source}")]
     Start {

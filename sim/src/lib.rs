@@ -20,6 +20,7 @@ pub mod penetration;
 pub mod plan;
 pub mod pose;
 pub mod scenario;
+pub mod scenario_ranges;
 pub mod trajectory;
 pub mod twin;
 

@@ -67,6 +67,9 @@ pub struct PlanOptions {
     pub max_rate_rad_per_s: f64,
     /// Setpoint sample rate, Hz.
     pub sample_rate_hz: f64,
+    /// Most samples a plan may hold: a plan that needs more is refused before its samples are
+    /// allocated (the caller's memory budget over the size of a [`Sample`]).
+    pub max_samples: usize,
 }
 
 impl Default for PlanOptions {
@@ -77,6 +80,7 @@ impl Default for PlanOptions {
             max_speed_m_per_s: 0.005,
             max_rate_rad_per_s: 2f64.to_radians(),
             sample_rate_hz: 100.0,
+            max_samples: 10_000_000,
         }
     }
 }
@@ -333,7 +337,15 @@ impl Plan {
         let mut steps = steps(&start, options);
         let total = steps.last().map_or(0.0, |s| s.end_s);
         let dt = 1.0 / options.sample_rate_hz;
-        let count = (total / dt).ceil() as usize;
+        let count = (total / dt).ceil();
+        if !count.is_finite() || count >= options.max_samples as f64 {
+            return Err(PlanError::TooLong {
+                duration_s: total,
+                samples: count,
+                limit: options.max_samples,
+            });
+        }
+        let count = count as usize;
         let mut samples = Vec::with_capacity(count + 1);
         for k in 0..=count {
             let time = (k as f64 * dt).min(total);

@@ -265,6 +265,9 @@ pub struct SimulationSection {
     pub step_ms: f64,
     /// Solver substeps per step (default 20).
     pub substeps: usize,
+    /// Projected Gauss-Seidel passes per substep (default 2, 1 to 50): one leaves the ball
+    /// closures unconverged under a high muscle load (the MuJoCo cross-check shows it).
+    pub pgs_iterations: usize,
     /// Hold after the plan ends, s (default 1).
     pub hold_s: f64,
     /// Gravity in the base frame, m/s^2 (default -9.81 along x: supine).
@@ -276,6 +279,7 @@ impl Default for SimulationSection {
         Self {
             step_ms: 2.0,
             substeps: 20,
+            pgs_iterations: crate::twin::TwinOptions::default().pgs_iterations,
             hold_s: 1.0,
             gravity_m_per_s2: [-9.81, 0.0, 0.0],
         }

@@ -63,23 +63,33 @@ fn the_ten_gait2392_muscles_span_a_mid_shaft_fracture() {
 }
 
 #[test]
-fn total_pull_at_the_default_fracture_is_in_the_stated_range() {
-    let a = Anatomy::new(&AnatomySpec::default()).unwrap();
+fn total_pull_at_the_default_fracture_is_the_independently_computed_one() {
+    // The default scenario's anatomy: the gait2392 femur mesh, as `robossis export mjcf` has it.
+    let spec =
+        sim::scenario::Scenario::default().anatomy_spec(sim::FemurShape::gait2392().unwrap());
+    let a = Anatomy::new(&spec).unwrap();
     let mut state = MuscleState::default();
     a.muscles
         .evaluate(&a.proximal_from_distal_start, None, &mut state);
     let start = state.total_tension_n();
-    assert!((150.0..=400.0).contains(&start), "start: {start} N");
+    // 267.24 N: the law evaluated in Python over MuJoCo's kinematics of the exported model,
+    // with each muscle's share taken from the OpenSim figures (tests/python/test_muscles.py).
+    assert!((start - 267.24).abs() < 0.01, "start: {start} N");
     // Full distraction: aligned and pulled 10 mm apart.
-    a.muscles
-        .evaluate(&Isometry3::translation(0.0, 0.0, 0.010), None, &mut state);
+    let intact = a.proximal_from_distal_intact;
+    a.muscles.evaluate(
+        &(Isometry3::translation(0.0, 0.0, 0.010) * intact),
+        None,
+        &mut state,
+    );
     let full = state.total_tension_n();
     assert!(
         (450.0..=550.0).contains(&full),
         "full distraction: {full} N"
     );
-    // In alignment every muscle is at its rest length and pulls its pretension.
-    a.muscles.evaluate(&Isometry3::identity(), None, &mut state);
+    // In alignment (the intact pose) every muscle is at its rest length and pulls its
+    // pretension.
+    a.muscles.evaluate(&intact, None, &mut state);
     for (m, t) in a.muscles.muscles.iter().zip(&state.tensions_n) {
         assert!((t - m.pretension_n).abs() < 1e-9, "{}", m.name);
     }

@@ -5,6 +5,8 @@
 use plotters::prelude::*;
 use serde_json::{Value, json};
 
+use crate::error::Result;
+
 use super::plots::{Panel, PanelSpec, err, panel};
 use super::table::{Table, quantile, sorted};
 
@@ -86,7 +88,7 @@ pub fn summary(table: &Table) -> Value {
 }
 
 /// One histogram per component, with the median and 95th percentile marked.
-pub fn histograms<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::Result<()> {
+pub fn histograms<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     for (area, (column, _, label, magnitude)) in root.split_evenly((1, 4)).iter().zip(COMPONENTS) {
         let v = component(table, column, magnitude);

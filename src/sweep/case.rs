@@ -64,8 +64,8 @@ fn planned_error(prep: &pipeline::Prepared, plan: &sim::Plan) -> Option<Alignmen
     )
 }
 
-fn reason(e: &crate::cli::Failure) -> String {
-    format!("{:#}", e.error()).replace('\n', " ")
+fn reason(e: &crate::error::Error) -> String {
+    e.chain().replace('\n', " ")
 }
 
 /// Run one case; never panics on the case's values, never fails: a failure is the reason.
@@ -127,6 +127,10 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
         return Ok(());
     }
     if sweep.file.fidelity.dynamic() {
+        // A case beyond the memory budget is refused (the sweep's time was checked as a whole).
+        crate::run::estimate_simulations(&prep, &plan, false, 1)
+            .check("this case", true)
+            .map_err(|e| reason(&e))?;
         r.simulated_s = plan.duration_s() + prep.scenario.simulation.hold_s;
         let (end, peaks) =
             pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;

@@ -5,6 +5,7 @@
 
 pub mod accuracy;
 pub mod case;
+pub mod fingerprint;
 pub mod plots;
 pub mod spec;
 pub mod table;
@@ -14,11 +15,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, anyhow};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
-use crate::cli::Failure;
+use crate::error::{Context, Error, Result, ResultExt};
 use spec::Sweep;
 use table::{ACTUATORS, FIDELITIES, Table};
 
@@ -34,16 +34,41 @@ pub struct SweepArgs {
     pub threads: Option<usize>,
     /// Show a progress bar.
     pub progress: bool,
+    /// Run past the time budget (never past the memory one).
+    pub force: bool,
+}
+
+/// The budget of a whole sweep, estimated from its base scenario planned from the true poses:
+/// each case's twin time (when the twin runs) over the threads, and each thread's memory.
+fn check_budget(sweep: &Sweep, cases: usize, threads: usize, force: bool) -> Result<()> {
+    let prep = crate::pipeline::prepare(sweep.base.clone(), sweep.base_dir.as_deref())
+        .context("the sweep's base scenario")?;
+    let (proximal, distal) = crate::pipeline::true_poses(&prep);
+    let (plan, _) = crate::pipeline::plan(&prep, &proximal, &distal)?;
+    let simulations = usize::from(sweep.file.fidelity.dynamic());
+    let case = crate::run::estimate_simulations(&prep, &plan, false, simulations);
+    let per_thread = cases.div_ceil(threads.max(1)) as f64;
+    crate::budget::RunEstimate {
+        plan_samples: case.plan_samples,
+        twin_steps: case.twin_steps,
+        solver_substeps: case.solver_substeps.saturating_mul(cases as u64),
+        image_pixels: case.image_pixels,
+        memory_bytes: case.memory_bytes.saturating_mul(threads as u64),
+        seconds: case.seconds * per_thread,
+    }
+    .check(
+        &format!("this sweep ({cases} cases on {threads} threads)"),
+        force,
+    )
 }
 
 const MANIFEST: &str = "sweep.json";
 const CASES: &str = "cases.csv";
 const SUMMARY: &str = "summary.json";
 
-fn write_json(path: &Path, value: &Value) -> anyhow::Result<()> {
-    let bytes = serde_json::to_vec_pretty(value).context("cannot serialize")?;
-    imaging::io::write_atomic(path, &bytes)
-        .with_context(|| format!("cannot write {}", path.display()))
+fn write_json(path: &Path, value: &Value) -> Result<()> {
+    let bytes = serde_json::to_vec_pretty(value).environment("cannot serialize")?;
+    imaging::io::write_atomic(path, &bytes).environment(format!("cannot write {}", path.display()))
 }
 
 /// Write the table, the summary (with `timing` if given) and the plots into `out`.
@@ -52,10 +77,10 @@ fn write_outputs(
     manifest: &Value,
     table: &Table,
     timing: Option<Value>,
-) -> anyhow::Result<(Value, Vec<String>)> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+) -> Result<(Value, Vec<String>)> {
+    std::fs::create_dir_all(out).environment(format!("cannot create {}", out.display()))?;
     imaging::io::write_atomic(&out.join(CASES), &table.to_csv()?)
-        .with_context(|| format!("cannot write {}", out.join(CASES).display()))?;
+        .environment(format!("cannot write {}", out.join(CASES).display()))?;
     write_json(&out.join(MANIFEST), manifest)?;
     let mut summary = table::summary(table);
     summary["sweep"] = manifest.clone();
@@ -141,8 +166,8 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
 }
 
 /// `robossis sweep SWEEP.toml --dry-run`: the cases a sweep expands to.
-pub fn dry_run(path: &Path) -> Result<String, Failure> {
-    let sweep = Sweep::load(path).map_err(Failure::BadInput)?;
+pub fn dry_run(path: &Path) -> Result<String> {
+    let sweep = Sweep::load(path)?;
     let cases = sweep.cases();
     let mut s = format!(
         "sweep {}: {}
@@ -171,8 +196,8 @@ pub fn dry_run(path: &Path) -> Result<String, Failure> {
 }
 
 /// `robossis sweep SWEEP.toml --out DIR`.
-pub fn run(args: &SweepArgs) -> Result<String, Failure> {
-    let sweep = Sweep::load(&args.sweep).map_err(Failure::BadInput)?;
+pub fn run(args: &SweepArgs) -> Result<String> {
+    let sweep = Sweep::load(&args.sweep)?;
     let total = sweep.case_count();
     let cases: Vec<spec::Case> = sweep
         .cases()
@@ -182,8 +207,9 @@ pub fn run(args: &SweepArgs) -> Result<String, Failure> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
-        .map_err(|e| Failure::BadInput(anyhow!("cannot start the worker threads: {e}")))?;
+        .environment("cannot start the worker threads")?;
     let threads = pool.current_num_threads();
+    check_budget(&sweep, cases.len(), threads, args.force)?;
     let bar = indicatif::ProgressBar::new(cases.len() as u64);
     if args.progress {
         bar.set_style(
@@ -243,8 +269,7 @@ pub fn run(args: &SweepArgs) -> Result<String, Failure> {
         "fields": fields,
         "robossis_version": env!("CARGO_PKG_VERSION"),
     });
-    let (summary, plots) =
-        write_outputs(&args.out, &manifest, &table, Some(timing)).map_err(Failure::Environment)?;
+    let (summary, plots) = write_outputs(&args.out, &manifest, &table, Some(timing))?;
     let shard = args
         .shard
         .map(|(k, n)| format!(" (shard {k}/{n} of {total})"))
@@ -258,39 +283,47 @@ pub fn run(args: &SweepArgs) -> Result<String, Failure> {
 }
 
 /// `robossis sweep merge DIR... --out DIR`: join the shards of one sweep.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String, Failure> {
-    let bad = Failure::BadInput;
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String> {
     let mut manifest: Option<Value> = None;
     let mut merged = Table::default();
     for dir in dirs {
         let path = dir.join(MANIFEST);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| {
-                format!(
-                    "cannot read {} (is {} a sweep's output?)",
-                    path.display(),
-                    dir.display()
-                )
-            })
-            .map_err(bad)?;
-        let m: Value = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not JSON", path.display()))
-            .map_err(bad)?;
-        let table = Table::read(&dir.join(CASES)).map_err(bad)?;
+        let text = std::fs::read_to_string(&path).bad_input(format!(
+            "cannot read {} (is {} a sweep's output?)",
+            path.display(),
+            dir.display()
+        ))?;
+        let m: Value =
+            serde_json::from_str(&text).bad_input(format!("{}: not JSON", path.display()))?;
+        let print = serde_json::from_value::<fingerprint::Fingerprint>(m["fingerprint"].clone())
+            .bad_input(format!(
+                "{}: no fingerprint this version of robossis reads",
+                path.display()
+            ))?;
+        let table = Table::read(&dir.join(CASES))?;
         if let Some(first) = &manifest {
-            if first["fingerprint"] != m["fingerprint"] || first["cases_total"] != m["cases_total"]
-            {
-                return Err(bad(anyhow!(
-                    "{} is from another sweep (fingerprint {} of {} cases, not {} of {})",
+            let first_print: fingerprint::Fingerprint =
+                serde_json::from_value(first["fingerprint"].clone())
+                    .bad_input("the first shard's fingerprint")?;
+            let differences = first_print.differences(&print);
+            if !differences.is_empty() {
+                return Err(Error::bad_input(format!(
+                    "{} cannot be merged with {}: they differ in {}",
                     dir.display(),
-                    m["fingerprint"],
+                    dirs[0].display(),
+                    differences.join(", ")
+                )));
+            }
+            if first["cases_total"] != m["cases_total"] {
+                return Err(Error::bad_input(format!(
+                    "{} is from another sweep ({} cases, not {})",
+                    dir.display(),
                     m["cases_total"],
-                    first["fingerprint"],
                     first["cases_total"]
                 )));
             }
             if table.header != merged.header {
-                return Err(bad(anyhow!(
+                return Err(Error::bad_input(format!(
                     "{}: the columns differ from the first shard's",
                     dir.display()
                 )));
@@ -301,31 +334,37 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String, Failure> {
         }
         merged.rows.extend(table.rows);
     }
-    let mut manifest = manifest.ok_or_else(|| bad(anyhow!("give at least one shard folder")))?;
+    let mut manifest =
+        manifest.ok_or_else(|| Error::bad_input("give at least one shard folder"))?;
     let index = |row: &Vec<String>| row.first().and_then(|c| c.parse::<usize>().ok());
     if let Some(row) = merged.rows.iter().find(|r| index(r).is_none()) {
-        return Err(bad(anyhow!("a row has no case number: {}", row.join(","))));
+        return Err(Error::bad_input(format!(
+            "a row has no case number: {}",
+            row.join(",")
+        )));
     }
     merged.rows.sort_by_key(|r| index(r));
     let total = manifest["cases_total"].as_u64().unwrap_or(0) as usize;
     let have: Vec<usize> = merged.rows.iter().filter_map(index).collect();
     if let Some(w) = have.windows(2).find(|w| w[0] == w[1]) {
-        return Err(bad(anyhow!("case {} appears in two shards", w[0])));
+        return Err(Error::bad_input(format!(
+            "case {} appears in two shards",
+            w[0]
+        )));
     }
     let missing: Vec<usize> = (0..total)
         .filter(|k| have.binary_search(k).is_err())
         .collect();
     if !missing.is_empty() {
         let first: Vec<String> = missing.iter().take(10).map(ToString::to_string).collect();
-        return Err(bad(anyhow!(
+        return Err(Error::bad_input(format!(
             "{} of {total} cases are missing (first: {}); merge every shard",
             missing.len(),
             first.join(", ")
         )));
     }
     manifest["shard"] = Value::Null;
-    let (summary, plots) =
-        write_outputs(out, &manifest, &merged, None).map_err(Failure::Environment)?;
+    let (summary, plots) = write_outputs(out, &manifest, &merged, None)?;
     Ok(format!(
         "merged {} shards\n{}",
         dirs.len(),

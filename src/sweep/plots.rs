@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, anyhow};
+use crate::error::{Error, Result, ResultExt};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -20,13 +20,13 @@ const ARM_COLOURS: [RGBColor; 3] = [
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 /// Register the embedded font once (plotters' ab_glyph backend has no system fonts).
-fn register_font() -> anyhow::Result<()> {
+fn register_font() -> Result<()> {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
     });
     ok.then_some(())
-        .ok_or_else(|| anyhow!("the embedded plot font could not be loaded"))
+        .ok_or_else(|| Error::environment("the embedded plot font could not be loaded"))
 }
 
 pub(super) type Panel<'a, DB> = DrawingArea<DB, Shift>;
@@ -42,8 +42,8 @@ pub(super) struct PanelSpec<'a> {
     pub(super) headroom: bool,
 }
 
-pub(super) fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing failed: {e:?}")
+pub(super) fn err<E: std::fmt::Debug>(e: E) -> Error {
+    Error::environment(format!("drawing failed: {e:?}"))
 }
 
 pub(super) type Chart<'a, DB> = ChartContext<
@@ -55,7 +55,7 @@ pub(super) type Chart<'a, DB> = ChartContext<
 pub(super) fn panel<'a, DB: DrawingBackend + 'a>(
     area: &'a Panel<'a, DB>,
     spec: &PanelSpec<'_>,
-) -> anyhow::Result<Chart<'a, DB>> {
+) -> Result<Chart<'a, DB>> {
     let pad = |(a, b): (f64, f64)| {
         let span = if b > a { b - a } else { a.abs().max(1.0) };
         (a - 0.04 * span, b + 0.04 * span)
@@ -110,7 +110,7 @@ pub(super) fn panel<'a, DB: DrawingBackend + 'a>(
 fn legend<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     position: SeriesLabelPosition,
-) -> anyhow::Result<()> {
+) -> Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -143,11 +143,7 @@ fn arm_of(k: usize) -> usize {
 }
 
 /// Peak effort per actuator against one swept parameter.
-fn peak_vs<DB: DrawingBackend>(
-    root: Panel<'_, DB>,
-    table: &Table,
-    field: &str,
-) -> anyhow::Result<()> {
+fn peak_vs<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table, field: &str) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     let x = table.numbers(field);
     for (area, swing) in root.split_evenly((1, 2)).iter().zip([true, false]) {
@@ -229,7 +225,7 @@ fn draw_rating<'a, DB: DrawingBackend + 'a>(
     actuators: &[usize],
     (x0, x1): (f64, f64),
     vertical: bool,
-) -> anyhow::Result<()> {
+) -> Result<()> {
     let rating = median_rating(table, actuators);
     if rating.is_finite() {
         let (line, label) = if vertical {
@@ -247,7 +243,7 @@ fn draw_rating<'a, DB: DrawingBackend + 'a>(
 }
 
 /// Per step, the largest and the median peak over the cases.
-fn envelope<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::Result<()> {
+fn envelope<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     for (area, swing) in root.split_evenly((1, 2)).iter().zip([true, false]) {
         let (what, y_label) = unit_of(swing);
@@ -323,7 +319,7 @@ fn envelope<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::R
 }
 
 /// Share of cases whose peak exceeds a candidate rating, against that rating.
-fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow::Result<()> {
+fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> Result<()> {
     root.fill(&WHITE).map_err(err)?;
     for (area, swing) in root.split_evenly((1, 2)).iter().zip([true, false]) {
         let (what, _) = unit_of(swing);
@@ -392,23 +388,23 @@ fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> anyhow:
 pub(super) fn both(
     dir: &Path,
     stem: &str,
-    draw_png: impl Fn(Panel<'_, BitMapBackend<'_>>) -> anyhow::Result<()>,
-    draw_svg: impl Fn(Panel<'_, SVGBackend<'_>>) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
+    draw_png: impl Fn(Panel<'_, BitMapBackend<'_>>) -> Result<()>,
+    draw_svg: impl Fn(Panel<'_, SVGBackend<'_>>) -> Result<()>,
+) -> Result<()> {
     let mut svg = String::new();
     draw_svg(SVGBackend::with_string(&mut svg, SIZE).into_drawing_area())?;
     let mut rgb = vec![255u8; (SIZE.0 * SIZE.1 * 3) as usize];
     draw_png(BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area())?;
     let image = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb)
-        .ok_or_else(|| anyhow!("plot buffer has the wrong size"))?;
+        .ok_or_else(|| Error::environment("plot buffer has the wrong size"))?;
     let mut png = Vec::new();
     image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .context("cannot encode the PNG")?;
+        .environment("cannot encode the PNG")?;
     for (ext, bytes) in [("png", png.as_slice()), ("svg", svg.as_bytes())] {
         let path = dir.join(format!("{stem}.{ext}"));
         imaging::io::write_atomic(&path, bytes)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+            .environment(format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
@@ -424,7 +420,7 @@ fn stem_of(field: &str) -> String {
 }
 
 /// Every plot of a table into `dir`; returns the file stems written.
-pub fn write_all(dir: &Path, table: &Table) -> anyhow::Result<Vec<String>> {
+pub fn write_all(dir: &Path, table: &Table) -> Result<Vec<String>> {
     register_font()?;
     let mut written = Vec::new();
     for field in table.fields() {

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow, bail};
+use crate::error::{Context, Error, Result, ResultExt};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
@@ -225,8 +225,9 @@ pub struct Sweep {
     /// The swept fields, in file order.
     pub fields: Vec<FieldPath>,
     values: Vec<Values>,
-    /// A fingerprint of the sweep file's text, to join only shards of one sweep.
-    pub fingerprint: String,
+    /// What must agree for shards to be joined: the sweep file, the resolved base, the files it
+    /// reads, the binary.
+    pub fingerprint: super::fingerprint::Fingerprint,
 }
 
 /// One case: its number and one value per axis.
@@ -241,22 +242,12 @@ pub struct Case {
 /// Largest number of cases a sweep may expand to.
 pub const MAX_CASES: usize = 1_000_000;
 
-/// FNV-1a of the text: a stable fingerprint (not a security measure).
-fn fingerprint(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
 impl Sweep {
     /// Read and validate a sweep file: its base scenario loads and every axis names a field of
     /// it with values of the right kind.
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
+    pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read sweep file {}", path.display()))?;
+            .bad_input(format!("cannot read sweep file {}", path.display()))?;
         let origin = path.display().to_string();
         let file: SweepFile = crate::scenario_file::parse_toml(&text, &origin)?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -269,12 +260,18 @@ impl Sweep {
                 (s, p.parent().map(Path::to_path_buf))
             }
         };
-        let mut base_json = serde_json::to_value(&base).context("cannot serialize the base")?;
+        let mut base_json = serde_json::to_value(&base).environment("cannot serialize the base")?;
+        let base_text = base_json.to_string();
         let mut fields = Vec::new();
         let mut values = Vec::new();
         for (k, axis) in file.axes.iter().enumerate() {
-            let at =
-                |problem: String| anyhow!("{origin}: axis {} ({}): {problem}", k + 1, axis.field);
+            let at = |problem: String| {
+                Error::bad_input(format!(
+                    "{origin}: axis {} ({}): {problem}",
+                    k + 1,
+                    axis.field
+                ))
+            };
             let field = FieldPath::parse(&axis.field).map_err(at)?;
             if fields.iter().any(|f: &FieldPath| f.text == field.text) {
                 return Err(at("the field is swept twice".into()));
@@ -332,14 +329,37 @@ impl Sweep {
             fields.push(field);
             values.push(v);
         }
+        // The files the cases read: the base's, and any swept file name.
+        let mut files = super::fingerprint::scenario_files(&base, base_dir.as_deref());
+        for (field, v) in fields.iter().zip(&values) {
+            if let Values::Grid(list) = v
+                && ["robot.urdf", "femur.mesh", "plan.template_mesh"].contains(&field.text.as_str())
+            {
+                for name in list.iter().filter_map(Value::as_str) {
+                    files.push(
+                        base_dir
+                            .as_deref()
+                            .map_or_else(|| Path::new(name).to_path_buf(), |d| d.join(name)),
+                    );
+                }
+            }
+        }
         let random_axes = values.iter().any(|v| matches!(v, Values::Random(_)));
         match (&file.random, random_axes) {
-            (None, true) => bail!(
-                "{origin}: an axis has a distribution but there is no [random] section with samples"
-            ),
-            (Some(_), false) => bail!("{origin}: [random] is given but no axis has a distribution"),
+            (None, true) => {
+                return Err(Error::bad_input(format!(
+                    "{origin}: an axis has a distribution but there is no [random] section with samples"
+                )));
+            }
+            (Some(_), false) => {
+                return Err(Error::bad_input(format!(
+                    "{origin}: [random] is given but no axis has a distribution"
+                )));
+            }
             (Some(r), true) if r.samples == 0 => {
-                bail!("{origin}: random.samples = 0: must be at least 1")
+                return Err(Error::bad_input(format!(
+                    "{origin}: random.samples = 0: must be at least 1"
+                )));
             }
             _ => {}
         }
@@ -350,11 +370,13 @@ impl Sweep {
             base_dir,
             fields,
             values,
-            fingerprint: fingerprint(&text),
+            fingerprint: super::fingerprint::Fingerprint::new(&text, &base_text, &files),
         };
         let n = sweep.case_count();
         if n > MAX_CASES {
-            bail!("{origin}: the sweep expands to {n} cases; at most {MAX_CASES} are allowed");
+            return Err(Error::bad_input(format!(
+                "{origin}: the sweep expands to {n} cases; at most {MAX_CASES} are allowed"
+            )));
         }
         Ok(sweep)
     }

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, anyhow, bail};
+use crate::error::{Error, Result, ResultExt};
 use robot_model::ACTUATOR_COUNT;
 use serde_json::{Value, json};
 
@@ -35,7 +35,8 @@ pub const FIDELITIES: [(&str, &str); 2] = [("qs", "quasi_static"), ("dyn", "dyna
 
 /// Whether an actuator column is a swing (torque) one.
 pub fn is_swing(actuator: usize) -> bool {
-    actuator.is_multiple_of(2)
+    robot_model::ActuatorId::at(actuator)
+        .is_some_and(|id| id.kind == robot_model::ActuatorKind::Swing)
 }
 
 /// A table of strings with named columns.
@@ -209,35 +210,37 @@ impl Table {
     }
 
     /// CSV bytes.
-    pub fn to_csv(&self) -> anyhow::Result<Vec<u8>> {
+    pub fn to_csv(&self) -> Result<Vec<u8>> {
         let mut w = csv::Writer::from_writer(Vec::new());
-        w.write_record(&self.header)?;
+        w.write_record(&self.header)
+            .environment("cannot write CSV")?;
         for row in &self.rows {
-            w.write_record(row)?;
+            w.write_record(row).environment("cannot write CSV")?;
         }
-        w.into_inner().map_err(|e| anyhow!("cannot write CSV: {e}"))
+        w.into_inner()
+            .map_err(|e| Error::environment(format!("cannot write CSV: {e}")))
     }
 
     /// Read `cases.csv`.
-    pub fn read(path: &Path) -> anyhow::Result<Self> {
-        let mut r = csv::Reader::from_path(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
+    pub fn read(path: &Path) -> Result<Self> {
+        let mut r =
+            csv::Reader::from_path(path).bad_input(format!("cannot read {}", path.display()))?;
         let header: Vec<String> = r
             .headers()
-            .with_context(|| format!("{}: no header", path.display()))?
+            .bad_input(format!("{}: no header", path.display()))?
             .iter()
             .map(String::from)
             .collect();
         if header.first().map(String::as_str) != Some("case") || !header.contains(&"passed".into())
         {
-            bail!(
+            return Err(Error::bad_input(format!(
                 "{}: not a sweep's cases.csv (the header must start with `case` and have `passed`)",
                 path.display()
-            );
+            )));
         }
         let mut rows = Vec::new();
         for (k, record) in r.records().enumerate() {
-            let record = record.with_context(|| format!("{}: row {}", path.display(), k + 2))?;
+            let record = record.bad_input(format!("{}: row {}", path.display(), k + 2))?;
             rows.push(record.iter().map(String::from).collect());
         }
         Ok(Self { header, rows })

@@ -4,7 +4,12 @@
 setpoints; `robossis run --csv` gives the twin's time series. driver.py runs MuJoCo the way the
 twin runs rapier. Compared at every 2 ms control step: the moving ring's pose (RMS and max, mm
 and degrees), each actuator's effort (RMS error as a share of its peak), the muscle total.
-Targets (the cross-check issue): pose within 0.1 mm and 0.05 deg, efforts within 2 % of peak.
+Limits, RMS and max alike, at about twice the worst agreement measured on the two shipped
+scenarios (MuJoCo 4.0.1): ring position 0.1 mm (measured 0.052), orientation 0.015 deg (0.0081),
+each actuator's effort 0.25 % of its peak (0.127), the muscle total 0.05 % (0.027). That is tight
+enough that the one-pass solver fault (one Gauss-Seidel pass per substep) fails them in
+position (0.110 mm), orientation (0.0173 deg) and the arm 2 extend effort (0.29 %):
+`test_the_one_pass_solver_fault_fails_the_check` shows it on every run.
 """
 import json
 import subprocess
@@ -17,8 +22,9 @@ sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
 import driver  # noqa: E402
 
 POSITION_MM = 0.1
-ANGLE_DEG = 0.05
-EFFORT_SHARE = 0.02
+ANGLE_DEG = 0.015
+EFFORT_SHARE = 0.0025
+MUSCLE_SHARE = 0.0005
 
 
 def quaternion_angle_deg(a, b):
@@ -36,11 +42,11 @@ def compare(twin_csv, mujoco):
     assert np.allclose(time, mujoco["time_s"], atol=1e-9)
     rows, failures = [], []
 
-    def check(name, error, limit, unit, rms_only=False):
+    def check(name, error, limit, unit):
         rms = float(np.sqrt(np.mean(error**2)))
         worst = int(np.argmax(np.abs(error)))
         rows.append(f"{name:<28} rms {rms:10.5f} {unit:<8} max {abs(error[worst]):10.5f} at t = {time[worst]:6.2f} s")
-        if rms > limit or (not rms_only and abs(error[worst]) > limit):
+        if rms > limit or abs(error[worst]) > limit:
             failures.append(f"{name}: rms {rms:.5f}, max {abs(error[worst]):.5f} {unit} at t = {time[worst]:.3f} s (limit {limit} {unit})")
 
     position = np.linalg.norm(mujoco["position_m"] - twin[:, col["ring_x_m"] : col["ring_z_m"] + 1], axis=1)
@@ -52,30 +58,46 @@ def compare(twin_csv, mujoco):
         series = twin[:, col[name]]
         peak = np.max(np.abs(series))
         share = (mujoco["efforts"][:, k] - series) / peak
-        check(f"{name} / peak", share * 100.0, EFFORT_SHARE * 100.0, "% peak", rms_only=True)
+        check(f"{name} / peak", share * 100.0, EFFORT_SHARE * 100.0, "% peak")
     muscles = twin[:, col["muscle_total_n"]]
-    check("muscle total / peak", (mujoco["muscle_total_n"] - muscles) / muscles.max() * 100.0, EFFORT_SHARE * 100.0, "% peak", rms_only=True)
+    check("muscle total / peak", (mujoco["muscle_total_n"] - muscles) / muscles.max() * 100.0, MUSCLE_SHARE * 100.0, "% peak")
     return rows, failures
+
+
+def twin_run(robossis_bin, path, out):
+    """The twin's CSV and report for a scenario. A run beyond its alignment tolerance exits 1
+    with every file written (the default, on the gait2392 femur, does today); the physics is
+    compared either way."""
+    done = subprocess.run([str(robossis_bin), "run", str(path), "--quiet", "--csv", str(out / "twin.csv"), "--report", str(out / "report.json"), "--rrd", str(out / "run.rrd")], capture_output=True, text=True)
+    assert done.returncode in (0, 1), done.stderr
+    return out / "twin.csv"
+
+
+_MUJOCO = {}
+
+
+def mujoco_run(robossis_bin, path, out):
+    """MuJoCo on the exported model and trajectory of a scenario (once per scenario)."""
+    if path not in _MUJOCO:
+        run = lambda *args: subprocess.run([str(robossis_bin), *map(str, args)], check=True, capture_output=True, text=True)  # noqa: E731
+        run("export", "mjcf", path, "--out", out / "model.xml")
+        run("export", "trajectory", path, "--out", out / "trajectory.csv")
+        _MUJOCO[path] = (driver.simulate(out / "model.xml", out / "model.json", out / "trajectory.csv"), out / "model.json")
+    return _MUJOCO[path]
 
 
 @pytest.mark.parametrize("scenario", ["default", "high_tone"])
 def test_the_twin_agrees_with_mujoco(scenario, robossis_bin, root, tmp_path):
     path = root / "scenarios" / f"{scenario}.toml"
-    run = lambda *args: subprocess.run([str(robossis_bin), *map(str, args)], check=True, capture_output=True, text=True)  # noqa: E731
-    run("export", "mjcf", path, "--out", tmp_path / "model.xml")
-    run("export", "trajectory", path, "--out", tmp_path / "trajectory.csv")
-    # A run beyond its alignment tolerance exits 1 with every file written (the default, on the
-    # gait2392 femur, does today); the physics is compared either way.
-    done = subprocess.run([str(robossis_bin), "run", str(path), "--quiet", "--csv", str(tmp_path / "twin.csv"), "--report", str(tmp_path / "report.json"), "--rrd", str(tmp_path / "run.rrd")], capture_output=True, text=True)
-    assert done.returncode in (0, 1), done.stderr
-    mujoco = driver.simulate(tmp_path / "model.xml", tmp_path / "model.json", tmp_path / "trajectory.csv")
+    twin_run(robossis_bin, path, tmp_path)
+    mujoco, sidecar = mujoco_run(robossis_bin, path, tmp_path)
     rows, failures = compare(tmp_path / "twin.csv", mujoco)
     # Speed on the same trajectory, in control steps per second of wall time: the twin's
     # simulation stage (its settling hold included) against the MuJoCo run (settling excluded;
     # the Python driver's own per-step work included).
     with open(tmp_path / "report.json") as f:
         report = json.load(f)
-    side = json.load(open(tmp_path / "model.json"))
+    side = json.load(open(sidecar))
     steps = len(mujoco["time_s"]) - 1
     settle = round(side["settle_s"] / side["control_dt_s"])
     twin_rate = (steps + settle) / report["timings_s"]["simulation"]
@@ -84,6 +106,23 @@ def test_the_twin_agrees_with_mujoco(scenario, robossis_bin, root, tmp_path):
     print("\n".join(rows))
     print(f"speed: twin {twin_rate:.0f} steps/s, MuJoCo (Python-driven) {mujoco_rate:.0f} steps/s, ratio twin/MuJoCo {twin_rate / mujoco_rate:.2f}")
     assert not failures, "the engines disagree:\n" + "\n".join(failures)
+
+
+def test_the_one_pass_solver_fault_fails_the_check(robossis_bin, root, tmp_path):
+    """The fault the cross-check once found, put back: one Gauss-Seidel pass per substep
+    (`simulation.pgs_iterations = 1`) under high tone. The same MuJoCo run must then disagree,
+    so the limits above would have caught it."""
+    path = root / "scenarios" / "high_tone.toml"
+    faulty = tmp_path / "one_pass.toml"
+    faulty.write_text(path.read_text() + "\n[simulation]\npgs_iterations = 1\n")
+    twin_run(robossis_bin, faulty, tmp_path)
+    mujoco, _ = mujoco_run(robossis_bin, path, tmp_path)
+    rows, failures = compare(tmp_path / "twin.csv", mujoco)
+    print("\nhigh tone with one Gauss-Seidel pass:\n" + "\n".join(rows))
+    caught = {f.split(":")[0] for f in failures}
+    print("caught by: " + ", ".join(sorted(caught)))
+    assert {"ring position", "ring orientation"} <= caught, "the one-pass fault passes the pose check: its limits are too loose"
+    assert any("effort" in c for c in caught), "the one-pass fault passes the effort check: its limits are too loose"
 
 
 def test_the_export_carries_the_twin_model(robossis_bin, root, tmp_path):

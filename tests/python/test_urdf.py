@@ -92,3 +92,40 @@ def test_robossis_reads_the_same_geometry(urdf_path, robossis_bin):
         if joint.name in ratings:
             assert ratings[joint.name] == pytest.approx(joint.limit.effort)
     assert report["inverse_condition_at_home"] > 0.1
+
+
+def world_inertias(model):
+    """Each body's mass, centre of mass (world, m) and inertia about it (world axes, kg m^2) at
+    qpos0, as MuJoCo's compiler made them."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    out = {}
+    for i in range(model.nbody):
+        rot = data.ximat[i].reshape(3, 3)
+        out[model.body(i).name] = (
+            float(model.body_mass[i]),
+            data.xipos[i].copy(),
+            rot @ np.diag(model.body_inertia[i]) @ rot.T,
+        )
+    return out
+
+
+def test_the_exported_inertias_match_mujocos_own_urdf_import(urdf_path, robossis_bin, tmp_path):
+    """The twin's MJCF export against MuJoCo's own reading of the URDF: every robot link's mass,
+    centre of mass and inertia tensor, in the world at home (the frames of the two files differ;
+    the world quantities must not)."""
+    import subprocess
+
+    subprocess.run([str(robossis_bin), "export", "mjcf", "--out", str(tmp_path / "m.xml")], check=True, capture_output=True)
+    exported = world_inertias(mujoco.MjModel.from_xml_path(str(tmp_path / "m.xml")))
+    imported = world_inertias(mujoco.MjModel.from_xml_path(str(urdf_path)))
+    links = [n for n in imported if n.startswith("arm") or n == "moving_ring"]
+    assert len(links) == 10, links
+    for name in links:
+        assert name in exported, f"{name} is not in the export"
+        (m_a, c_a, i_a), (m_b, c_b, i_b) = exported[name], imported[name]
+        assert m_a == pytest.approx(m_b, rel=1e-12), name
+        assert np.allclose(c_a, c_b, atol=1e-9), (name, c_a, c_b)
+        # The swing motor's reflected inertia is MuJoCo's joint armature in the export, not body
+        # inertia, so the tensors agree to rounding.
+        assert np.allclose(i_a, i_b, atol=1e-9 * max(1.0, np.abs(i_b).max())), (name, i_a, i_b)

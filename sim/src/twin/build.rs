@@ -15,10 +15,40 @@ use crate::twin::TwinModel;
 /// Rapier handles of one arm.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct ArmHandles {
-    /// Cardan cross, cylinder, rod.
-    pub bodies: [RigidBodyHandle; 3],
-    /// Swing, tilt, extend, ball.
-    pub joints: [ImpulseJointHandle; 4],
+    /// The cardan cross (the swing joint's child).
+    pub cross: RigidBodyHandle,
+    /// The cylinder (the tilt joint's child).
+    pub cylinder: RigidBodyHandle,
+    /// The rod (the extend joint's child, carrying the ball).
+    pub rod: RigidBodyHandle,
+    /// The actuated swing joint (fixed ring to cross).
+    pub swing: ImpulseJointHandle,
+    /// The actuated extend joint (cylinder to rod).
+    pub extend: ImpulseJointHandle,
+    /// The ball closure (rod to moving ring).
+    pub ball: ImpulseJointHandle,
+}
+
+impl ArmHandles {
+    /// The arm's bodies from the fixed ring out: cross, cylinder, rod (the URDF's link order).
+    pub fn bodies(&self) -> [RigidBodyHandle; 3] {
+        [self.cross, self.cylinder, self.rod]
+    }
+
+    /// The joint an actuator of this arm drives, with the motor axis it drives.
+    pub fn actuated(
+        &self,
+        kind: robot_model::ActuatorKind,
+    ) -> (ImpulseJointHandle, rapier3d_f64::prelude::JointAxis) {
+        match kind {
+            robot_model::ActuatorKind::Swing => {
+                (self.swing, rapier3d_f64::prelude::JointAxis::AngX)
+            }
+            robot_model::ActuatorKind::Extend => {
+                (self.extend, rapier3d_f64::prelude::JointAxis::LinX)
+            }
+        }
+    }
 }
 
 /// The rapier world and where everything is in it.
@@ -172,27 +202,32 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             }
             world.bodies.insert(dynamic(&link_poses[i][k], props))
         });
+        let [cross, cylinder, rod] = bodies;
         let swing =
             world
                 .impulse_joints
-                .insert(fixed_ring, bodies[0], arm_joint(&arm.swing, model), true);
-        let tilt =
-            world
-                .impulse_joints
-                .insert(bodies[0], bodies[1], arm_joint(&arm.tilt, model), true);
+                .insert(fixed_ring, cross, arm_joint(&arm.swing, model), true);
+        // The passive tilt joint (cross to cylinder) is never addressed after it is made.
+        world
+            .impulse_joints
+            .insert(cross, cylinder, arm_joint(&arm.tilt, model), true);
         let extend =
             world
                 .impulse_joints
-                .insert(bodies[1], bodies[2], arm_joint(&arm.extend, model), true);
+                .insert(cylinder, rod, arm_joint(&arm.extend, model), true);
         let ball = GenericJointBuilder::new(JointAxesMask::LOCKED_SPHERICAL_AXES)
             .local_frame1(pose_to_glam(&arm.ball.rod_from_ball))
             .local_frame2(pose_to_glam(&arm.ball.ring_from_ball))
             .contacts_enabled(false)
             .build();
-        let ball = world.impulse_joints.insert(bodies[2], ring, ball, true);
+        let ball = world.impulse_joints.insert(rod, ring, ball, true);
         ArmHandles {
-            bodies,
-            joints: [swing, tilt, extend, ball],
+            cross,
+            cylinder,
+            rod,
+            swing,
+            extend,
+            ball,
         }
     });
     Built {

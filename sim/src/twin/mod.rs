@@ -220,17 +220,12 @@ impl TwinModel {
             self.robot
                 .statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base)
         {
-            for (k, (i, effort)) in integral
+            for ((i, effort), joint) in integral
                 .iter_mut()
                 .zip(statics.actuator_efforts)
-                .enumerate()
+                .zip(self.robot.actuators())
             {
-                let kind = if k % 2 == 0 {
-                    JointKind::Revolute
-                } else {
-                    JointKind::Prismatic
-                };
-                *i = effort / self.servo_gains(kind).0;
+                *i = effort / self.servo_gains(joint.kind).0;
             }
         }
         integral
@@ -384,25 +379,27 @@ impl Twin {
         let joints = &self.built.world.impulse_joints;
         for (i, arm) in self.model.robot.arms.iter().enumerate() {
             let handles = self.built.arms[i];
-            let rod = self.body_pose(handles.bodies[2]);
-            for (slot, (handle, axis)) in [(handles.joints[0], 3usize), (handles.joints[2], 0usize)]
-                .into_iter()
-                .enumerate()
-            {
+            let rod = self.body_pose(handles.rod);
+            for kind in [
+                robot_model::ActuatorKind::Swing,
+                robot_model::ActuatorKind::Extend,
+            ] {
+                let (handle, axis) = handles.actuated(kind);
                 if let Some(j) = joints.get(handle) {
                     // The motor impulse acts on body 1 (the parent); the actuator effort on the
                     // child is its opposite.
-                    out.efforts[2 * i + slot] = -j.data.motors[axis].impulse / dt_sub;
+                    let id = robot_model::ActuatorId { arm: i, kind };
+                    out.efforts[id.index()] = -j.data.motors[axis as usize].impulse / dt_sub;
                 }
             }
-            if let Some(j) = joints.get(handles.joints[3]) {
+            if let Some(j) = joints.get(handles.ball) {
                 // Ball impulses are along frame 1 (the rod's ball frame); the constraint pushes
                 // body 2 (the ring) with minus this.
                 let frame = rod.rotation * arm.ball.rod_from_ball.rotation;
                 let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
                 out.balls[i] = -(frame * impulse) / dt_sub;
             }
-            if let Some(j) = joints.get(handles.joints[0]) {
+            if let Some(j) = joints.get(handles.swing) {
                 let frame =
                     arm.swing.parent_from_joint.rotation * build::axis_frame(&arm.swing.axis);
                 let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
@@ -433,7 +430,7 @@ impl Twin {
                 self.built
                     .world
                     .bodies
-                    .get(handles.bodies[k])
+                    .get(handles.bodies()[k])
                     .map_or_else(Isometry3::identity, |b| pose_from_glam(b.position()))
             });
             let parent = [Isometry3::identity(), poses[0], poses[1]];
@@ -551,20 +548,12 @@ impl Twin {
         for j in 1..=substeps {
             let s = j as f64 / substeps as f64;
             for i in 0..ARM_COUNT {
-                for (slot, (joint, axis)) in [
-                    (
-                        self.built.arms[i].joints[0],
-                        rapier3d_f64::prelude::JointAxis::AngX,
-                    ),
-                    (
-                        self.built.arms[i].joints[2],
-                        rapier3d_f64::prelude::JointAxis::LinX,
-                    ),
-                ]
-                .into_iter()
-                .enumerate()
-                {
-                    let k = 2 * i + slot;
+                for kind in [
+                    robot_model::ActuatorKind::Swing,
+                    robot_model::ActuatorKind::Extend,
+                ] {
+                    let (joint, axis) = self.built.arms[i].actuated(kind);
+                    let k = robot_model::ActuatorId { arm: i, kind }.index();
                     let (integral, stiffness, damping) = targets[k];
                     let target = previous[k] + (setpoints[k] - previous[k]) * s;
                     if let Some(joint) = self.built.world.impulse_joints.get_mut(joint, false) {

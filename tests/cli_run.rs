@@ -435,3 +435,62 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
     }
     assert!(tried > 100, "{tried} mutations");
 }
+
+#[test]
+fn every_number_of_every_shipped_scenario_mutated_out_of_range_is_refused_at_its_line() {
+    // Each number in each shipped file replaced in turn by a huge, a hugely negative and a NaN
+    // value: exit 2 at once, with that file's name and the number's line; nothing written.
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_dir(scenario("")).unwrap();
+    let mut tried = 0;
+    for entry in shipped {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (k, line) in text.lines().enumerate() {
+            let Some((key, value)) = line.split_once('=') else {
+                continue;
+            };
+            if line.trim_start().starts_with('#') || value.trim().starts_with('"') {
+                continue;
+            }
+            // The first number of the value (the first element of an array).
+            let value = value.trim();
+            let start = value
+                .find(|c: char| c.is_ascii_digit() || c == '-')
+                .unwrap();
+            let end = start
+                + value[start..]
+                    .find(|c: char| !(c.is_ascii_digit() || "-+.eE".contains(c)))
+                    .unwrap_or(value.len() - start);
+            for bad in ["1e300", "-1e300", "nan"] {
+                let mutated: Vec<String> = text
+                    .lines()
+                    .enumerate()
+                    .map(|(j, l)| {
+                        if j == k {
+                            format!("{key}= {}{bad}{}", &value[..start], &value[end..])
+                        } else {
+                            l.to_string()
+                        }
+                    })
+                    .collect();
+                let file = dir.path().join(path.file_name().unwrap());
+                std::fs::write(&file, mutated.join("\n")).unwrap();
+                let out = run_in(&file, dir.path());
+                let stderr = String::from_utf8_lossy(&out.stderr);
+                let at = format!("{}:{}", file.display(), k + 1);
+                assert_eq!(out.status.code(), Some(2), "{at} = {bad}: {stderr}");
+                assert!(
+                    stderr.contains(&at) && stderr.contains("allowed is"),
+                    "{at}: {stderr}"
+                );
+                assert!(!dir.path().join("r.json").exists() && !dir.path().join("r.rrd").exists());
+                tried += 1;
+            }
+        }
+    }
+    assert!(tried >= 45, "{tried} mutations");
+}

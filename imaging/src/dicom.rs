@@ -1,6 +1,25 @@
-//! DICOM input: uncompressed 16-bit grayscale radiographs with their geometry tags (imager pixel
-//! spacing, source-detector and source-patient distances, positioner angle), the JSON sidecar
-//! filling in what DICOM does not say (the marker, which side is proximal, the field).
+//! DICOM input: uncompressed grayscale radiographs (16 bits allocated, any bits stored) read into
+//! the transmission image of the contract, with their geometry tags; the JSON sidecar fills in
+//! what DICOM does not say (the marker, which side is proximal, the field).
+//!
+//! Each tag and what it fills:
+//! - BitsStored (0028,0101): the stored range, 0 to 2^BitsStored - 1 (the bits above are
+//!   masked off); left out, BitsAllocated.
+//! - RescaleSlope, RescaleIntercept (0028,1053 / 0028,1052): the modality LUT, out = slope *
+//!   stored + intercept, taken as linear in the detected intensity (a "for processing" image);
+//!   slope must be > 0.
+//! - PhotometricInterpretation (0028,0004): MONOCHROME2, intensity rises with the value: the
+//!   transmission is out / out_max; MONOCHROME1, it falls: (out_max - out) / (out_max - out_min),
+//!   where out_min and out_max are the rescaled ends of the stored range. The image holds
+//!   round(65535 x transmission).
+//! - ImagerPixelSpacing (0018,1164): `pixel_pitch_mm` (at the detector).
+//! - DistanceSourceToDetector (0018,1110): `source_to_detector_mm`.
+//! - DistanceSourceToIsocenter (0018,9402): `source_to_isocenter_mm`. DistanceSourceToPatient
+//!   (0018,1111) is the distance to the patient's surface, not the isocentre, and is not used.
+//! - PositionerPrimaryAngle (0018,1510): the sign of the view angle, `angle_sign`.
+//! - Rows, Columns: `height_px`, `width_px`.
+//!
+//! Compressed transfer syntaxes are refused with the command that converts them.
 
 use std::path::Path;
 
@@ -54,20 +73,37 @@ pub fn read_dicom_view(path: &Path) -> Result<(Image16, Sidecar), ImagingError> 
     let columns =
         integer(&obj, tags::COLUMNS).ok_or_else(|| decode("no Columns (0028,0011)".into()))?;
     let bits = integer(&obj, tags::BITS_ALLOCATED).unwrap_or(0);
+    let stored = integer(&obj, tags::BITS_STORED).unwrap_or(bits);
     let signed = integer(&obj, tags::PIXEL_REPRESENTATION).unwrap_or(0);
     let photometric = obj
         .element(tags::PHOTOMETRIC_INTERPRETATION)
         .ok()
         .and_then(|e| e.value().to_str().ok().map(|s| s.trim().to_string()))
         .unwrap_or_default();
-    if bits != 16 || signed != 0 || !(photometric == "MONOCHROME2" || photometric == "MONOCHROME1")
+    if bits != 16
+        || !(1..=16).contains(&stored)
+        || signed != 0
+        || !(photometric == "MONOCHROME2" || photometric == "MONOCHROME1")
     {
         return Err(ImagingError::Format {
             path: path.to_path_buf(),
             found: format!(
-                "DICOM with {bits} bits allocated, pixel representation {signed}, {photometric}"
+                "DICOM with {bits} bits allocated, {stored} stored, pixel representation {signed}, {photometric} (16 allocated, 1 to 16 stored, unsigned, MONOCHROME1 or MONOCHROME2 are read)"
             ),
         });
+    }
+    let slope = number(&obj, tags::RESCALE_SLOPE).unwrap_or(1.0);
+    let intercept = number(&obj, tags::RESCALE_INTERCEPT).unwrap_or(0.0);
+    let max_stored = f64::from((1u32 << stored) - 1);
+    let (out_min, out_max) = (intercept, slope * max_stored + intercept);
+    let monochrome1 = photometric == "MONOCHROME1";
+    // MONOCHROME2 is out / out_max: its top must be a positive intensity.
+    if !(slope.is_finite() && slope > 0.0 && intercept.is_finite())
+        || (!monochrome1 && out_max <= 0.0)
+    {
+        return Err(decode(format!(
+            "RescaleSlope {slope} and RescaleIntercept {intercept}: the slope must be > 0, and for MONOCHROME2 the rescaled top of the stored range must be > 0"
+        )));
     }
     let bytes = obj
         .element(tags::PIXEL_DATA)
@@ -82,12 +118,17 @@ pub fn read_dicom_view(path: &Path) -> Result<(Image16, Sidecar), ImagingError> 
             bytes.len()
         )));
     }
-    let invert = photometric == "MONOCHROME1";
+    let mask = ((1u32 << stored) - 1) as u16;
     let pixels: Vec<u16> = bytes[..2 * count]
         .chunks_exact(2)
         .map(|b| {
-            let v = u16::from_le_bytes([b[0], b[1]]);
-            if invert { u16::MAX - v } else { v }
+            let out = slope * f64::from(u16::from_le_bytes([b[0], b[1]]) & mask) + intercept;
+            let transmission = if monochrome1 {
+                (out_max - out) / (out_max - out_min)
+            } else {
+                out / out_max
+            };
+            (65535.0 * transmission.clamp(0.0, 1.0)).round() as u16
         })
         .collect();
     let image = Image16::from_raw(columns, rows, pixels)
@@ -114,7 +155,7 @@ pub fn read_dicom_view(path: &Path) -> Result<(Image16, Sidecar), ImagingError> 
     let sid = number(&obj, tags::DISTANCE_SOURCE_TO_DETECTOR)
         .or(base.as_ref().map(|g| g.source_to_detector_mm))
         .ok_or_else(|| need("source-to-detector distance"))?;
-    let sod = number(&obj, tags::DISTANCE_SOURCE_TO_PATIENT)
+    let sod = number(&obj, tags::DISTANCE_SOURCE_TO_ISOCENTER)
         .or(base.as_ref().map(|g| g.source_to_isocenter_mm))
         .ok_or_else(|| need("source-to-isocentre distance"))?;
     let angle_sign = match number(&obj, tags::POSITIONER_PRIMARY_ANGLE) {

@@ -33,7 +33,13 @@ fn write_dicom(path: &std::path::Path, pixels: &[u16], size: [u32; 2], bits: u16
         DataElement::new(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, "MONOCHROME2"),
         DataElement::new(tags::IMAGER_PIXEL_SPACING, VR::DS, "0.3\\0.3"),
         DataElement::new(tags::DISTANCE_SOURCE_TO_DETECTOR, VR::DS, "1000"),
-        DataElement::new(tags::DISTANCE_SOURCE_TO_PATIENT, VR::DS, "650"),
+        // The skin, nearer than the isocentre: not the distance the geometry needs.
+        DataElement::new(tags::DISTANCE_SOURCE_TO_PATIENT, VR::DS, "575"),
+        DataElement::new(
+            tags::DISTANCE_SOURCE_TO_ISOCENTER,
+            VR::FL,
+            PrimitiveValue::from(650.0f32),
+        ),
         DataElement::new(tags::POSITIONER_PRIMARY_ANGLE, VR::DS, format!("{angle}")),
         DataElement::new(
             tags::PIXEL_DATA,
@@ -66,6 +72,7 @@ fn a_dicom_view_reads_like_its_png_and_detects() {
     // pitch is deliberately wrong: the DICOM tag must win.
     let mut side = g.clone();
     side.pixel_pitch_mm = 0.5;
+    side.source_to_isocenter_mm = 700.0;
     side.angle_sign = 1;
     std::fs::write(
         dir.join("view.json"),
@@ -79,6 +86,10 @@ fn a_dicom_view_reads_like_its_png_and_detects() {
     let (back, sidecar) = read_view(&path).unwrap();
     assert!(back.as_raw() == img.as_raw());
     assert_eq!(sidecar.geometry.pixel_pitch_mm, 0.3);
+    assert_eq!(
+        sidecar.geometry.source_to_isocenter_mm, 650.0,
+        "from DistanceSourceToIsocenter, not DistanceSourceToPatient or the sidecar"
+    );
     assert_eq!(
         sidecar.geometry.angle_sign, -1,
         "from PositionerPrimaryAngle"

@@ -171,13 +171,13 @@ pub fn dry_run(path: &Path) -> Result<String> {
     let cases = sweep.cases();
     let mut s = format!(
         "sweep {}: {}
-{} cases, fidelity {:?}, poses from {:?}; fields: {}
+{} cases, fidelity {}, poses from {}; fields: {}
 ",
         path.display(),
         sweep.file.description,
         cases.len(),
-        sweep.file.fidelity,
-        sweep.file.estimate_from,
+        json!(sweep.file.fidelity),
+        json!(sweep.file.estimate_from),
         sweep
             .fields
             .iter()

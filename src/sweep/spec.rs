@@ -13,7 +13,7 @@ use serde_json::Value;
 use sim::scenario::Scenario;
 
 /// Which model computes a case's forces.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Fidelity {
     /// The plan's poses through IK, muscles and statics (fast).
@@ -37,7 +37,7 @@ impl Fidelity {
 }
 
 /// Where the planner's fragment poses come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum EstimateFrom {
     /// The true poses (no imaging; the fastest).

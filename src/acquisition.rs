@@ -23,7 +23,7 @@ fn read_mesh(
     file: &str,
     scenario_dir: Option<&Path>,
 ) -> Result<(imaging::TriangleMesh, String)> {
-    let path = scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file));
+    let path = crate::scenario_file::resolve(scenario_dir, file);
     let bytes = std::fs::read(&path).bad_input(format!(
         "{field} = \"{file}\": cannot read {}",
         path.display()

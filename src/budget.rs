@@ -13,11 +13,11 @@ pub const MEMORY_BUDGET_BYTES: u64 = 2 << 30;
 /// Wall time a run may take before `--force` is needed, s (30 minutes).
 pub const TIME_BUDGET_S: f64 = 1800.0;
 
-/// Wall time of one solver substep of the twin, s: 10 us, measured on the 2-core CI machine
-/// (the default scenario, 449 000 substeps in 4.4 s; `cargo bench -p sim --bench twin_speed`
-/// measures it again). An estimate, so the time budget is a guard against runs that would not
-/// end, not a prediction to the second.
-pub const SUBSTEP_COST_S: f64 = 10e-6;
+/// Wall time of one solver substep of the twin on one core, s: 38 us, measured on the 2-core CI
+/// machine (the default scenario on the gait2392 femur: 456 880 substeps, settling included,
+/// in 17.3 s, each of its two simulations on its own core). An estimate, so the time budget is
+/// a guard against runs that would not end, not a prediction to the second.
+pub const SUBSTEP_COST_S: f64 = 38e-6;
 
 /// Bytes the planner keeps per setpoint sample.
 pub const SAMPLE_BYTES: u64 = std::mem::size_of::<sim::Sample>() as u64;
@@ -51,7 +51,8 @@ pub struct RunCounts {
     pub step_s: f64,
     /// Solver substeps per step.
     pub substeps: usize,
-    /// Simulations run (the plan from the images and the one from the true poses).
+    /// Simulations run, each with its own plan (`run`: the plan from the images and the one
+    /// from the true poses, side by side on two cores; a sweep case: one).
     pub simulations: usize,
     /// Muscles in the model.
     pub muscles: usize,
@@ -81,9 +82,10 @@ impl RunEstimate {
         };
         // The renderer keeps a few f64 planes per view; the images are 16-bit.
         let image_bytes = image_pixels * (4 * 8 + 2);
+        // One plan per simulation (at least the one that was checked).
         let memory_bytes = plan_samples
             .saturating_mul(SAMPLE_BYTES)
-            .saturating_mul(2)
+            .saturating_mul(simulations.max(1))
             .saturating_add(
                 twin_steps
                     .saturating_mul(state_bytes)
@@ -97,6 +99,7 @@ impl RunEstimate {
             solver_substeps,
             image_pixels,
             memory_bytes,
+            // Up to two simulations run side by side, one per core.
             seconds: solver_substeps as f64 * SUBSTEP_COST_S / simulations.clamp(1, 2) as f64,
         }
     }

@@ -56,8 +56,8 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Run even when the estimated run time is beyond the budget (30 min); the memory
-        /// budget (2 GiB) always holds.
+        /// Run even when the estimated run time is beyond its budget (the refusal gives both);
+        /// the memory budget always holds.
         #[arg(long)]
         force: bool,
     },
@@ -107,8 +107,8 @@ enum Command {
         /// Load and check the sweep file, print its cases, run nothing.
         #[arg(long)]
         dry_run: bool,
-        /// Run even when the estimated time is beyond the budget (30 min); the memory budget
-        /// (2 GiB) always holds.
+        /// Run even when the estimated time is beyond its budget (the refusal gives both); the
+        /// memory budget always holds.
         #[arg(long)]
         force: bool,
     },

@@ -52,7 +52,7 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
     let urdf_robot = match &scenario.robot.urdf {
         None => RobotModel::robossis().bad_input("the built-in URDF")?,
         Some(path) => {
-            let full = scenario_dir.map_or_else(|| Path::new(path).to_path_buf(), |d| d.join(path));
+            let full = crate::scenario_file::resolve(scenario_dir, path);
             RobotModel::from_urdf(&full).bad_input("robot.urdf")?
         }
     };

@@ -39,15 +39,6 @@ pub struct RunArgs {
     pub force: bool,
 }
 
-/// The budget estimate of simulating `plan` (twice: from the images and from the true poses).
-pub fn estimate_run(
-    prep: &pipeline::Prepared,
-    plan: &sim::Plan,
-    csv: bool,
-) -> crate::budget::RunEstimate {
-    estimate_simulations(prep, plan, csv, 2)
-}
-
 /// The budget estimate of `simulations` runs of the twin on `plan`.
 pub fn estimate_simulations(
     prep: &pipeline::Prepared,
@@ -239,7 +230,8 @@ pub fn run(args: &RunArgs) -> Result<String> {
     let (plan, checks) = t.time("planning and checks", || {
         pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)
     })?;
-    estimate_run(&prep, &plan, args.csv.is_some()).check("this run", args.force)?;
+    // Two simulations: from the images and from the true poses.
+    estimate_simulations(&prep, &plan, args.csv.is_some(), 2).check("this run", args.force)?;
     let report_path = args
         .report
         .clone()
@@ -408,35 +400,22 @@ pub fn run(args: &RunArgs) -> Result<String> {
             peaks.muscle_n[k]
         );
     }
-    let e = pipeline::error_json(&end);
-    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-    let _ = writeln!(
-        s,
-        "\n  final error:            translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
-        f(&e, "translation_mm"),
-        f(&e, "angulation_deg"),
-        f(&e, "rotation_deg"),
-        f(&e, "length_mm")
+    let error_line = |e: &sim::AlignmentError| {
+        format!(
+            "translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
+            e.translation_m * 1e3,
+            e.angulation_rad.to_degrees(),
+            e.rotation_rad.to_degrees(),
+            e.length_m * 1e3
+        )
+    };
+    let _ = writeln!(s, "\n  final error:            {}", error_line(&end));
+    let from_truth = end_truth.as_ref().map_or_else(
+        || "the simulation stopped (see the report)".to_string(),
+        error_line,
     );
-    match &end_truth {
-        Some(end_truth) => {
-            let et = pipeline::error_json(end_truth);
-            let _ = writeln!(
-                s,
-                "  from the true poses:    translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",
-                f(&et, "translation_mm"),
-                f(&et, "angulation_deg"),
-                f(&et, "rotation_deg"),
-                f(&et, "length_mm")
-            );
-        }
-        None => {
-            let _ = writeln!(
-                s,
-                "  from the true poses:    the simulation stopped (see the report)"
-            );
-        }
-    }
+    let _ = writeln!(s, "  from the true poses:    {from_truth}");
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     for (k, d) in est.detections.iter().enumerate() {
         let _ = writeln!(
             s,

@@ -125,6 +125,12 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> R
     })
 }
 
+/// A file named in a scenario (`robot.urdf`, `femur.mesh`, `plan.template_mesh`): relative to
+/// the scenario's folder, or to the working directory for the built-in default.
+pub fn resolve(scenario_dir: Option<&Path>, file: &str) -> std::path::PathBuf {
+    scenario_dir.map_or_else(|| Path::new(file).to_path_buf(), |d| d.join(file))
+}
+
 /// Load a scenario file, or the built-in default when `path` is `None`.
 pub fn load(path: Option<&Path>) -> Result<(Scenario, String)> {
     match path {

@@ -24,14 +24,6 @@ impl ActuatorKind {
         }
     }
 
-    /// Unit of the joint value: `rad` or `m`.
-    pub fn value_unit(self) -> &'static str {
-        match self {
-            ActuatorKind::Swing => "rad",
-            ActuatorKind::Extend => "m",
-        }
-    }
-
     /// Unit of the joint speed: `rad/s` or `m/s`.
     pub fn speed_unit(self) -> &'static str {
         match self {

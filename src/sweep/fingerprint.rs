@@ -25,7 +25,8 @@ pub struct Fingerprint {
     /// The base scenario as resolved (every default filled in), as JSON.
     pub base_scenario: String,
     /// The contents of the files the base scenario and the swept values read (URDF, meshes),
-    /// or `built-in` for none; one digest over all of them, in order.
+    /// or `built-in` for none; one digest over all of them, in order. Their paths are left
+    /// out, so that shards run from checkouts in different folders still merge.
     pub input_files: String,
     /// The program's version and a digest of its executable.
     pub binary: String,
@@ -34,10 +35,11 @@ pub struct Fingerprint {
 impl Fingerprint {
     /// The fingerprint of a sweep: `text` of the sweep file, `base_json` of the resolved base,
     /// `files` the paths it reads (each read now; a missing one is part of the digest as such).
+    /// It reads every file and the executable, so it is made once, when a sweep writes its
+    /// outputs.
     pub fn new(text: &str, base_json: &str, files: &[std::path::PathBuf]) -> Self {
         let mut all = Vec::new();
         for path in files {
-            all.extend_from_slice(path.display().to_string().as_bytes());
             match std::fs::read(path) {
                 Ok(bytes) => all.extend_from_slice(digest(&bytes).as_bytes()),
                 Err(_) => all.extend_from_slice(b"(unreadable)"),
@@ -79,8 +81,10 @@ impl Fingerprint {
     }
 }
 
-/// The files a scenario reads: `robot.urdf`, `femur.mesh`, `plan.template_mesh`, resolved
-/// against the scenario's folder.
+/// The scenario fields that name a file.
+pub const FILE_FIELDS: [&str; 3] = ["robot.urdf", "femur.mesh", "plan.template_mesh"];
+
+/// The files a scenario reads (its [`FILE_FIELDS`]), resolved against the scenario's folder.
 pub fn scenario_files(
     scenario: &sim::scenario::Scenario,
     dir: Option<&Path>,
@@ -92,7 +96,7 @@ pub fn scenario_files(
     ]
     .into_iter()
     .flatten()
-    .map(|f| dir.map_or_else(|| Path::new(f).to_path_buf(), |d| d.join(f)))
+    .map(|f| crate::scenario_file::resolve(dir, f))
     .collect()
 }
 

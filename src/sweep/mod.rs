@@ -263,7 +263,7 @@ pub fn run(args: &SweepArgs) -> Result<String> {
     let manifest = json!({
         "sweep_file": sweep.path.display().to_string(),
         "description": sweep.file.description,
-        "fingerprint": sweep.fingerprint,
+        "fingerprint": sweep.fingerprint(),
         "cases_total": total,
         "shard": args.shard.map(|(k, n)| format!("{k}/{n}")),
         "fields": fields,

@@ -225,9 +225,10 @@ pub struct Sweep {
     /// The swept fields, in file order.
     pub fields: Vec<FieldPath>,
     values: Vec<Values>,
-    /// What must agree for shards to be joined: the sweep file, the resolved base, the files it
-    /// reads, the binary.
-    pub fingerprint: super::fingerprint::Fingerprint,
+    /// The sweep file's text (for the fingerprint).
+    text: String,
+    /// The files the cases read: the base's, and any swept file name (for the fingerprint).
+    files: Vec<PathBuf>,
 }
 
 /// One case: its number and one value per axis.
@@ -261,7 +262,6 @@ impl Sweep {
             }
         };
         let mut base_json = serde_json::to_value(&base).environment("cannot serialize the base")?;
-        let base_text = base_json.to_string();
         let mut fields = Vec::new();
         let mut values = Vec::new();
         for (k, axis) in file.axes.iter().enumerate() {
@@ -333,15 +333,10 @@ impl Sweep {
         let mut files = super::fingerprint::scenario_files(&base, base_dir.as_deref());
         for (field, v) in fields.iter().zip(&values) {
             if let Values::Grid(list) = v
-                && ["robot.urdf", "femur.mesh", "plan.template_mesh"].contains(&field.text.as_str())
+                && super::fingerprint::FILE_FIELDS.contains(&field.text.as_str())
             {
-                for name in list.iter().filter_map(Value::as_str) {
-                    files.push(
-                        base_dir
-                            .as_deref()
-                            .map_or_else(|| Path::new(name).to_path_buf(), |d| d.join(name)),
-                    );
-                }
+                let names = list.iter().filter_map(Value::as_str);
+                files.extend(names.map(|n| crate::scenario_file::resolve(base_dir.as_deref(), n)));
             }
         }
         let random_axes = values.iter().any(|v| matches!(v, Values::Random(_)));
@@ -370,7 +365,8 @@ impl Sweep {
             base_dir,
             fields,
             values,
-            fingerprint: super::fingerprint::Fingerprint::new(&text, &base_text, &files),
+            text,
+            files,
         };
         let n = sweep.case_count();
         if n > MAX_CASES {
@@ -379,6 +375,14 @@ impl Sweep {
             )));
         }
         Ok(sweep)
+    }
+
+    /// What must agree for shards to be joined: the sweep file, the resolved base, the files it
+    /// reads, the binary (each read now).
+    pub fn fingerprint(&self) -> super::fingerprint::Fingerprint {
+        let base =
+            serde_json::to_value(&self.base).map_or_else(|_| String::new(), |v| v.to_string());
+        super::fingerprint::Fingerprint::new(&self.text, &base, &self.files)
     }
 
     /// Number of cases.

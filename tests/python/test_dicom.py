@@ -53,7 +53,7 @@ def write(path, stored, side, bits, photometric, slope=1.0, intercept=0.0, synta
     ds.PhotometricInterpretation = photometric
     ds.RescaleSlope = f"{slope}"
     ds.RescaleIntercept = f"{intercept}"
-    g = side["geometry"] if "geometry" in side else side
+    g = side  # the sidecar's geometry fields are at its top level
     ds.ImagerPixelSpacing = [g["pixel_pitch_mm"], g["pixel_pitch_mm"]]
     ds.DistanceSourceToDetector = g["source_to_detector_mm"]
     ds.DistanceSourceToIsocenter = g["source_to_isocenter_mm"]
@@ -65,10 +65,9 @@ def write(path, stored, side, bits, photometric, slope=1.0, intercept=0.0, synta
     ds.save_as(path, enforce_file_format=True)
     # The sidecar gives what DICOM cannot (the marker, the field), with a wrong pitch and
     # isocentre: the tags must win.
-    wrong = json.loads(json.dumps(side))
-    wg = wrong["geometry"] if "geometry" in wrong else wrong
-    wg["pixel_pitch_mm"] = 0.5
-    wg["source_to_isocenter_mm"] = 700.0
+    wrong = dict(side)
+    wrong["pixel_pitch_mm"] = 0.5
+    wrong["source_to_isocenter_mm"] = 700.0
     path.with_suffix(".json").write_text(json.dumps(wrong))
 
 

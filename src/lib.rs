@@ -11,6 +11,7 @@ pub mod pipeline;
 pub mod recording;
 pub mod robot_info;
 pub mod run;
+pub mod safety_report;
 pub mod scenario_file;
 pub mod sweep;
 pub mod xray;

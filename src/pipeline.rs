@@ -49,6 +49,9 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
     if let Some(e) = scenario.out_of_range() {
         return Err(Error::bad_input(e));
     }
+    for (index, fault) in scenario.faults.iter().enumerate() {
+        fault.check(index).map_err(Error::bad_input)?;
+    }
     let urdf_robot = match &scenario.robot.urdf {
         None => RobotModel::robossis().bad_input("the built-in URDF")?,
         Some(path) => {
@@ -290,6 +293,10 @@ pub struct Peaks {
     pub states: Vec<TwinState>,
     /// Every state as CSV rows (when asked for): time, ring pose, setpoints, efforts, muscles.
     pub csv: Option<String>,
+    /// Faults, safety crossings, stops and resumes, as they happened.
+    pub events: Vec<sim::TwinEvent>,
+    /// The last state seen (kept in `states` at the end of the run).
+    last: Option<TwinState>,
 }
 
 /// The CSV header of the twin's time series: SI units in the column names.
@@ -341,6 +348,8 @@ impl Peaks {
             progress,
             states: Vec::new(),
             csv: None,
+            events: Vec::new(),
+            last: None,
         }
     }
 }
@@ -358,10 +367,17 @@ impl TwinObserver for Peaks {
         self.muscle_n[k] = self.muscle_n[k].max(state.total_muscle_tension_n());
         if state.step.is_multiple_of(10) {
             self.states.push(state.clone());
+            self.last = None;
+        } else {
+            self.last = Some(state.clone());
         }
         if let Some(csv) = &mut self.csv {
             csv_row(csv, state);
         }
+    }
+
+    fn on_event(&mut self, event: &sim::TwinEvent) {
+        self.events.push(event.clone());
     }
 
     fn on_progress(&mut self, done: usize, total: usize) {
@@ -372,9 +388,49 @@ impl TwinObserver for Peaks {
     }
 }
 
-/// Stage 5: drive the twin along the plan and hold.
-pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Result<(Ended, Peaks)> {
-    let mut twin = sim::Twin::start(
+/// Stage 5's output: where the run ended, its peaks and recorded states, the twin's summary
+/// (faults and the safety record), and why it stopped early, if it did.
+pub struct Simulated {
+    /// Where the twin ended (at the stop, when it stopped).
+    pub end: Ended,
+    /// Peaks, recorded states, events, CSV.
+    pub peaks: Peaks,
+    /// The twin's summary.
+    pub summary: sim::RunSummary,
+    /// The twin stopped on a divergence or a joint limit (the run is complete up to there).
+    pub failure: Option<Error>,
+}
+
+impl Simulated {
+    /// Whether the safety monitor stopped the robot.
+    pub fn safety_stopped(&self) -> bool {
+        self.summary.safety.as_ref().is_some_and(|s| s.stopped)
+    }
+}
+
+/// The faults and safety monitor of a scenario, compiled against its plan.
+pub fn supervision(
+    prep: &Prepared,
+    plan: &Plan,
+) -> Result<(sim::FaultSchedule, Option<sim::SafetyLimits>)> {
+    let s = &prep.scenario;
+    let faults = sim::FaultSchedule::compile(
+        &s.faults,
+        plan,
+        plan.duration_s() + s.simulation.hold_s,
+        prep.twin_options.pin_compliance.is_some(),
+    )
+    .map_err(|e| Error::bad_input(format!("scenario {}: {e}", e.field())))?;
+    let safety = s.safety.enabled.then(|| sim::SafetyLimits::of(&s.safety));
+    Ok((faults, safety))
+}
+
+/// Stage 5: drive the twin along the plan and hold, with the scenario's faults and safety
+/// monitor. An error only when the twin cannot start; a run that stops part way is returned
+/// with its failure, complete up to the stop.
+pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Result<Simulated> {
+    let (faults, safety) = supervision(prep, plan)?;
+    let model = sim::TwinModel::new(
         prep.robot.clone(),
         prep.anatomy.clone(),
         &prep.robot.base_from_ring_home,
@@ -383,16 +439,18 @@ pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Resu
             ..prep.twin_options
         },
     )
-    // An option out of range is bad input; a twin that diverges while it settles is a
-    // simulation that stopped, with its diagnosis.
-    .map_err(|e| match e {
-        sim::TwinError::InvalidOption { .. } => Error::bad_input(e),
-        other => Error::caused(
-            crate::error::ErrorKind::Stopped,
-            "the twin stopped while settling",
-            other,
-        ),
-    })?;
+    .map_err(Error::bad_input)?
+    .with_supervision(faults, safety);
+    let mut twin = sim::Twin::new(Arc::new(model), &prep.robot.base_from_ring_home)
+        // A twin that diverges while it settles is a simulation that stopped, with its
+        // diagnosis.
+        .map_err(|e| {
+            Error::caused(
+                crate::error::ErrorKind::Stopped,
+                "the twin stopped while settling",
+                e,
+            )
+        })?;
     let trajectory = ActuatorTrajectory::from_plan(plan).check_failed("the plan's setpoints")?;
     let bar = progress.then(|| {
         let bar = indicatif::ProgressBar::new(1);
@@ -409,21 +467,31 @@ pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Resu
         peaks.csv = Some(csv_header(&prep.robot));
     }
     let duration = plan.duration_s() + prep.scenario.simulation.hold_s;
-    let summary = twin
+    let failure = twin
         .run(&trajectory, duration, &mut peaks)
-        .stopped("the twin stopped");
+        .err()
+        .map(|e| Error::caused(crate::error::ErrorKind::Stopped, "the twin stopped", e));
     if let Some(bar) = &peaks.progress {
         bar.finish_and_clear();
     }
-    let summary = summary?;
+    if let Some(last) = peaks.last.take() {
+        peaks.states.push(last);
+    }
+    let summary = twin.summary();
     let end = summary
         .final_state
+        .as_ref()
         .map(|s| Ended {
             error: s.alignment,
             proximal_from_distal: prep.anatomy.base_from_proximal.inverse() * s.base_from_distal,
         })
         .ok_or_else(|| Error::stopped("the twin ran no step"))?;
-    Ok((end, peaks))
+    Ok(Simulated {
+        end,
+        peaks,
+        summary,
+        failure,
+    })
 }
 
 /// Where a simulation ended.

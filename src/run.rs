@@ -275,7 +275,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
     });
     let (simulated, main_s) = simulated;
     t.0.push(("simulation", main_s));
-    let (end, peaks) = match simulated {
+    let simulated = match simulated {
         Ok(v) => v,
         Err(e) => {
             report["simulation_error"] = json!(e.chain());
@@ -283,6 +283,20 @@ pub fn run(args: &RunArgs) -> Result<String> {
             return Err(e);
         }
     };
+    // A run the twin or the safety monitor stopped is still reported and recorded in full up to
+    // the end of its simulation; it exits 1 after the files are written.
+    if let Some(e) = &simulated.failure {
+        report["simulation_error"] = json!(e.chain());
+    }
+    report["faults"] = json!(simulated.summary.faults);
+    report["safety"] = crate::safety_report::safety_json(&prep, &simulated);
+    let stop = crate::safety_report::stop_failure(&simulated);
+    let pipeline::Simulated {
+        end,
+        peaks,
+        failure,
+        ..
+    } = simulated;
     // The run from the true poses is a diagnostic: when it fails, the report and the recording
     // are still written, with its failure in them, and the run then exits with that failure.
     let (truth, truth_s) = truth.unwrap_or_else(|_| {
@@ -294,8 +308,12 @@ pub fn run(args: &RunArgs) -> Result<String> {
         )
     });
     t.0.push(("simulation from truth (alongside)", truth_s));
+    let truth = truth.and_then(|t| match t.failure {
+        Some(e) => Err(e),
+        None => Ok(t.end),
+    });
     let (end_truth, truth_failure) = match truth {
-        Ok((ended, _)) => (Some(ended.error), None),
+        Ok(ended) => (Some(ended.error), None),
         Err(e) => {
             report["simulation_from_truth_error"] = json!(e.chain());
             (None, Some(e))
@@ -409,6 +427,9 @@ pub fn run(args: &RunArgs) -> Result<String> {
             e.length_m * 1e3
         )
     };
+    for line in crate::safety_report::summary_lines(&report) {
+        let _ = writeln!(s, "  {line}");
+    }
     let _ = writeln!(s, "\n  final error:            {}", error_line(&end));
     let from_truth = end_truth.as_ref().map_or_else(
         || "the simulation stopped (see the report)".to_string(),
@@ -458,6 +479,12 @@ pub fn run(args: &RunArgs) -> Result<String> {
         }
         Ok(None) => {}
         Err(e) => return Err(e.context(s)),
+    }
+    if let Some(e) = failure {
+        return Err(e.context(s));
+    }
+    if let Some(e) = stop {
+        return Err(e.context(s));
     }
     if let Some(e) = truth_failure {
         return Err(e.context(s));

@@ -43,6 +43,12 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario> {
         let at = line_of(text, &e.field).map_or_else(String::new, |line| format!(":{line}"));
         return Err(Error::bad_input(format!("{origin}{at}: {e}")));
     }
+    for (index, fault) in scenario.faults.iter().enumerate() {
+        if let Err(e) = fault.check(index) {
+            let at = line_of(text, &e.field).map_or_else(String::new, |line| format!(":{line}"));
+            return Err(Error::bad_input(format!("{origin}{at}: {e}")));
+        }
+    }
     Ok(scenario)
 }
 
@@ -84,6 +90,12 @@ pub fn schema() -> serde_json::Value {
 /// The line (1-based) where `section.key` (or `section.key[k]`) is set in TOML `text`: the key
 /// under its `[section]` header, or as a dotted key at the top.
 pub fn line_of(text: &str, field: &str) -> Option<usize> {
+    if let Some((table, rest)) = field.split_once('[')
+        && let Some((index, key)) = rest.split_once("].")
+        && let Ok(index) = index.parse::<usize>()
+    {
+        return line_in_entry(text, table, index, key.split('[').next()?);
+    }
     let field = field.split('[').next()?;
     let (section, key) = field.split_once('.')?;
     let mut current = String::new();
@@ -102,6 +114,36 @@ pub fn line_of(text: &str, field: &str) -> Option<usize> {
         }
     }
     None
+}
+
+/// The line (1-based) of `key` in the `index`-th `[[table]]` entry of TOML `text`, or of the
+/// entry's header when the key is not set there.
+fn line_in_entry(text: &str, table: &str, index: usize, key: &str) -> Option<usize> {
+    let header = format!("[[{table}]]");
+    let mut seen = 0;
+    let mut start = None;
+    for (k, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.starts_with('[') {
+            if start.is_some() {
+                break;
+            }
+            if line == header {
+                if seen == index {
+                    start = Some(k + 1);
+                }
+                seen += 1;
+            }
+            continue;
+        }
+        if start.is_some()
+            && let Some((lhs, _)) = line.split_once('=')
+            && lhs.trim() == key
+        {
+            return Some(k + 1);
+        }
+    }
+    start
 }
 
 /// Parse any TOML file of this tool (scenario or sweep); errors give `origin:line:column`, the
@@ -176,5 +218,10 @@ mod tests {
         assert_eq!(line_of(text, "simulation.hold_s"), Some(1));
         assert_eq!(line_of(text, "carm.view_angles_deg[1]"), Some(3));
         assert_eq!(line_of(text, "carm.blur_px"), None);
+        let text = "[[fault]]\nkind = \"muscle_spasm\"\n[[fault]]\nkind = \"power_loss\"\nat_s = 3\n[safety]\nat_s = 1\n";
+        assert_eq!(line_of(text, "fault[1].at_s"), Some(5));
+        assert_eq!(line_of(text, "fault[1].brakes"), Some(3));
+        assert_eq!(line_of(text, "fault[0].kind"), Some(2));
+        assert_eq!(line_of(text, "fault[2].kind"), None);
     }
 }

@@ -124,10 +124,15 @@ pub struct Muscle {
 impl Muscle {
     /// `max(0, pretension + k (L - L_rest) + c dL/dt)`, capped at the maximum force, N.
     pub fn tension(&self, length_m: f64, rate_m_per_s: f64) -> f64 {
+        self.tension_with_tone(length_m, rate_m_per_s, 1.0)
+    }
+
+    /// [`Muscle::tension`] with the law times `tone` before the cap, N.
+    pub fn tension_with_tone(&self, length_m: f64, rate_m_per_s: f64, tone: f64) -> f64 {
         let raw = self.pretension_n
             + self.stiffness_n_per_m * (length_m - self.rest_length_m)
             + self.damping_n_s_per_m * rate_m_per_s;
-        raw.clamp(0.0, self.max_force_n)
+        (tone * raw).clamp(0.0, self.max_force_n)
     }
 }
 
@@ -424,6 +429,18 @@ impl MuscleSet {
         twist: Option<(Vector3<f64>, Vector3<f64>)>,
         state: &mut MuscleState,
     ) {
+        self.evaluate_with_tone(proximal_from_distal, twist, 1.0, state);
+    }
+
+    /// [`MuscleSet::evaluate`] with every muscle's tension law times `tone` (a spasm), each
+    /// still capped at its maximum force.
+    pub fn evaluate_with_tone(
+        &self,
+        proximal_from_distal: &Isometry3<f64>,
+        twist: Option<(Vector3<f64>, Vector3<f64>)>,
+        tone: f64,
+        state: &mut MuscleState,
+    ) {
         let n = self.muscles.len();
         state.lengths_m.resize(n, 0.0);
         state.rates_m_per_s.resize(n, 0.0);
@@ -447,7 +464,7 @@ impl MuscleSet {
                 }
                 None => 0.0,
             };
-            let tension = m.tension(length, rate);
+            let tension = m.tension_with_tone(length, rate, tone);
             let force = unit * tension;
             state.lengths_m[i] = length;
             state.rates_m_per_s[i] = rate;

@@ -17,7 +17,7 @@ use crate::error::PlanError;
 use crate::pose::PoseRecord;
 
 /// The five steps, in order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum StepKind {
     /// 1: along +z until the ends clear.

@@ -37,6 +37,11 @@ pub struct Scenario {
     pub tolerance: ToleranceSection,
     /// Where results go.
     pub outputs: OutputsSection,
+    /// The safety monitor.
+    pub safety: crate::scenario_faults::SafetySection,
+    /// Faults injected into the run (`[[fault]]`, none by default).
+    #[serde(rename = "fault")]
+    pub faults: Vec<crate::scenario_faults::FaultEntry>,
 }
 
 /// `[robot]`: the URDF and overrides of its values (left out: the URDF's).

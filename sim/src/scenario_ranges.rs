@@ -285,6 +285,117 @@ pub const RANGES: &[FieldRange] = &[
     range("tolerance.angulation_deg", 0.0, 90.0, "a tolerance"),
     range("tolerance.rotation_deg", 0.0, 90.0, "a tolerance"),
     range("tolerance.length_mm", 0.0, 100.0, "a tolerance"),
+    range(
+        "fault.at_s",
+        0.0,
+        3600.0,
+        "within an hour of the plan's start",
+    ),
+    range(
+        "fault.step_fraction",
+        0.0,
+        1.0,
+        "from the step's start to its end",
+    ),
+    range(
+        "fault.duration_s",
+        0.001,
+        3600.0,
+        "a step (1 ms) to an hour",
+    ),
+    range(
+        "fault.fraction",
+        0.0,
+        1.0,
+        "none of the rating or stiffness left to all of it",
+    ),
+    range(
+        "fault.offset_mm",
+        -50.0,
+        50.0,
+        "an encoder error within the screw's travel",
+    ),
+    range(
+        "fault.offset_deg",
+        -30.0,
+        30.0,
+        "an encoder error within the swing range",
+    ),
+    range(
+        "fault.drift_mm_per_s",
+        -20.0,
+        20.0,
+        "up to twice a drive's rated speed",
+    ),
+    range(
+        "fault.drift_deg_per_s",
+        -20.0,
+        20.0,
+        "up to twice a drive's rated speed",
+    ),
+    range(
+        "fault.factor",
+        0.0,
+        10.0,
+        "tone switched off to ten times (a severe spasm)",
+    ),
+    range("fault.ramp_s", 0.0, 60.0, "at once to a minute"),
+    range(
+        "fault.force_n",
+        -2000.0,
+        2000.0,
+        "a knock up to a person leaning on the ring",
+    ),
+    range(
+        "safety.effort_fraction",
+        0.1,
+        1.0,
+        "a tenth of the rating to the rating",
+    ),
+    range(
+        "safety.tracking_error_mm",
+        0.01,
+        50.0,
+        "above the servo's noise, within the screw's travel",
+    ),
+    range(
+        "safety.tracking_error_deg",
+        0.01,
+        30.0,
+        "above the servo's noise, within the swing range",
+    ),
+    range(
+        "safety.velocity_fraction",
+        0.1,
+        10.0,
+        "a tenth to ten times the rated speed",
+    ),
+    range(
+        "safety.bone_force_n",
+        10.0,
+        5000.0,
+        "above the fragment's weight, below a femur's strength",
+    ),
+    range("safety.stop_ramp_ms", 1.0, 1000.0, "a step to a second"),
+    range(
+        "safety.brake_engage_ms",
+        0.0,
+        500.0,
+        "at once to half a second",
+    ),
+    range(
+        "safety.brake_holding_ratio",
+        0.1,
+        10.0,
+        "a tenth to ten times the drive's rating",
+    ),
+    range("safety.resume_delay_s", 0.0, 60.0, "at once to a minute"),
+    range(
+        "safety.run_after_stop_s",
+        0.0,
+        60.0,
+        "the stop itself to a minute after it",
+    ),
 ];
 
 impl Scenario {
@@ -366,6 +477,41 @@ impl Scenario {
         one("tolerance.angulation_deg", t.angulation_deg);
         one("tolerance.rotation_deg", t.rotation_deg);
         one("tolerance.length_mm", t.length_mm);
+        let y = &self.safety;
+        one("safety.effort_fraction", y.effort_fraction);
+        one("safety.tracking_error_mm", y.tracking_error_mm);
+        one("safety.tracking_error_deg", y.tracking_error_deg);
+        one("safety.velocity_fraction", y.velocity_fraction);
+        one("safety.bone_force_n", y.bone_force_n);
+        one("safety.stop_ramp_ms", y.stop_ramp_ms);
+        one("safety.brake_engage_ms", y.brake_engage_ms);
+        one("safety.brake_holding_ratio", y.brake_holding_ratio);
+        one("safety.resume_delay_s", y.resume_delay_s);
+        one("safety.run_after_stop_s", y.run_after_stop_s);
+        for (k, e) in self.faults.iter().enumerate() {
+            let mut entry = |field: &'static str, key: &str, v: Option<f64>| {
+                if let Some(v) = v {
+                    out.push((format!("fault[{k}].{key}"), field, v));
+                }
+            };
+            entry("fault.at_s", "at_s", e.at_s);
+            entry("fault.step_fraction", "step_fraction", e.step_fraction);
+            entry("fault.duration_s", "duration_s", e.duration_s);
+            entry("fault.fraction", "fraction", e.fraction);
+            entry("fault.offset_mm", "offset_mm", e.offset_mm);
+            entry("fault.offset_deg", "offset_deg", e.offset_deg);
+            entry("fault.drift_mm_per_s", "drift_mm_per_s", e.drift_mm_per_s);
+            entry(
+                "fault.drift_deg_per_s",
+                "drift_deg_per_s",
+                e.drift_deg_per_s,
+            );
+            entry("fault.factor", "factor", e.factor);
+            entry("fault.ramp_s", "ramp_s", e.ramp_s);
+            for (i, v) in e.force_n.iter().flatten().enumerate() {
+                out.push((format!("fault[{k}].force_n[{i}]"), "fault.force_n", *v));
+            }
+        }
         let mut many = |field: &'static str, values: &[f64]| {
             for (k, &v) in values.iter().enumerate() {
                 out.push((format!("{field}[{k}]"), field, v));
@@ -413,6 +559,25 @@ mod tests {
         s.robot.extend_speed_mm_per_s = Some(10.0);
         s.robot.ring_radius_mm = Some(200.0);
         s.robot.extend_range_mm = Some([-80.0, 140.0]);
+        // One fault with every number set, so that each has a range.
+        s.faults.push(crate::scenario_faults::FaultEntry {
+            kind: crate::scenario_faults::FaultKindChoice::ActuatorWeak,
+            at_s: Some(1.0),
+            in_step: None,
+            step_fraction: Some(0.5),
+            duration_s: Some(1.0),
+            actuator: None,
+            fraction: Some(0.5),
+            offset_mm: Some(1.0),
+            offset_deg: Some(1.0),
+            drift_mm_per_s: Some(1.0),
+            drift_deg_per_s: Some(1.0),
+            factor: Some(2.0),
+            ramp_s: Some(1.0),
+            force_n: Some([1.0, 2.0, 3.0]),
+            on: None,
+            brakes: None,
+        });
         let fields: Vec<&str> = s.numbers().iter().map(|n| n.1).collect();
         // Every number of the serialized scenario (so a field added later is not missed).
         fn leaves(v: &serde_json::Value, path: &str, out: &mut Vec<String>) {

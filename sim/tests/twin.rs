@@ -12,18 +12,8 @@ use sim::{
     check_plan,
 };
 
-fn robot() -> Arc<RobotModel> {
-    Arc::new(RobotModel::robossis().unwrap())
-}
-
-fn relaxed_weightless() -> Arc<Anatomy> {
-    let mut spec = AnatomySpec::default();
-    spec.muscles.total_pretension_n = 0.0;
-    spec.muscles.total_stiffness_n_per_m = 0.0;
-    spec.muscles.total_damping_n_s_per_m = 0.0;
-    spec.gravity_in_base = Vector3::zeros();
-    Arc::new(Anatomy::new(&spec).unwrap())
-}
+mod common;
+use common::{relaxed_weightless, robot};
 
 fn pose(robot: &RobotModel, t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
     let home = robot.base_from_ring_home;

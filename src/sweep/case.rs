@@ -132,13 +132,29 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
             .check("this case", true)
             .map_err(|e| reason(&e))?;
         r.simulated_s = plan.duration_s() + prep.scenario.simulation.hold_s;
-        let (end, peaks) =
-            pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;
+        let simulated = pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;
+        if let Some(e) = &simulated.failure {
+            return Err(reason(e));
+        }
         r.dynamic = Some(StepPeaks {
-            efforts: peaks.efforts,
-            muscle_n: peaks.muscle_n,
+            efforts: simulated.peaks.efforts,
+            muscle_n: simulated.peaks.muscle_n,
         });
-        r.final_error = Some((end.error, FinalFrom::Twin));
+        r.final_error = Some((simulated.end.error, FinalFrom::Twin));
+        if let Some(stop) = simulated
+            .summary
+            .safety
+            .as_ref()
+            .and_then(|s| s.events.first())
+        {
+            r.reason = format!(
+                "safety stop at {:.3} s: {} of {} over its limit",
+                stop.time_s,
+                stop.trigger.name(),
+                stop.subject
+            );
+            return Ok(());
+        }
     }
     if let Some((e, from)) = r.final_error
         && !pipeline::within_tolerance(&prep.scenario, &e)

@@ -115,6 +115,27 @@ fn arm_joint(spec: &JointSpec, model: &TwinModel) -> rapier3d_f64::prelude::Gene
     builder.build()
 }
 
+/// The compliant pins' six spring axes: (axis, stiffness N/m or N·m/rad, the mass kg or
+/// nominal inertia kg·m² their damping is critical for).
+pub(crate) fn pin_axes(
+    model: &TwinModel,
+    compliance: &crate::twin::PinCompliance,
+) -> [(JointAxis, f64, f64); 6] {
+    let (stiffness, rotational) = (
+        compliance.stiffness_n_per_m,
+        compliance.rotational_stiffness_nm_per_rad,
+    );
+    let mass = model.anatomy.distal.mass_kg;
+    [
+        (JointAxis::LinX, stiffness, mass),
+        (JointAxis::LinY, stiffness, mass),
+        (JointAxis::LinZ, stiffness, mass),
+        (JointAxis::AngX, rotational, 1e-3),
+        (JointAxis::AngY, rotational, 1e-3),
+        (JointAxis::AngZ, rotational, 1e-4),
+    ]
+}
+
 /// Build the world with the moving ring at `start` (its inverse kinematics).
 pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
     let robot = &model.robot;
@@ -147,7 +168,6 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             (ring, ring, None)
         }
         Some(compliance) => {
-            let stiffness = compliance.stiffness_n_per_m;
             let ring = world.bodies.insert(dynamic(&base_from_ring, ring_props));
             let fragment = world.bodies.insert(dynamic(
                 &(base_from_ring * ring_from_distal),
@@ -157,20 +177,11 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             // motors on a free joint, targets zero, so the stiffness is exactly the given one.
             // It is anchored on the distal axis at the pins' stiffness centre.
             let at_pins = Isometry3::translation(0.0, 0.0, compliance.anchor_from_fracture_m);
-            let rotational = compliance.rotational_stiffness_nm_per_rad;
             let mut builder = GenericJointBuilder::new(JointAxesMask::empty())
                 .local_frame1(pose_to_glam(&(ring_from_distal * at_pins)))
                 .local_frame2(pose_to_glam(&at_pins))
                 .contacts_enabled(false);
-            let mass = model.anatomy.distal.mass_kg;
-            for (axis, k, m) in [
-                (JointAxis::LinX, stiffness, mass),
-                (JointAxis::LinY, stiffness, mass),
-                (JointAxis::LinZ, stiffness, mass),
-                (JointAxis::AngX, rotational, 1e-3),
-                (JointAxis::AngY, rotational, 1e-3),
-                (JointAxis::AngZ, rotational, 1e-4),
-            ] {
+            for (axis, k, m) in pin_axes(model, &compliance) {
                 // Critical damping for the fragment's mass or a nominal inertia.
                 builder = builder.motor_model(axis, MotorModel::ForceBased).set_motor(
                     axis,

@@ -7,21 +7,26 @@
 //! go in parallel.
 
 mod build;
+pub mod events;
+pub mod input;
+mod plant;
 mod state;
 
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
-use robot_model::{ACTUATOR_COUNT, ARM_COUNT, JointKind, RobotModel};
+use robot_model::{ACTUATOR_COUNT, JointKind, RobotModel};
 use serde::{Deserialize, Serialize};
 
 use crate::anatomy::Anatomy;
-use crate::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
+use crate::control::{Reference, Sensed, ServoController};
+use crate::fault::{FaultRecord, FaultSchedule, FaultState};
 use crate::muscles::MuscleState;
-use crate::outcome::twist_about;
+use crate::safety::{SafetyLimits, SafetyMonitor};
 use crate::trajectory::ActuatorTrajectory;
-use build::Built;
 pub(crate) use build::fragment_inertial;
+pub use events::TwinEvent;
+use plant::Plant;
 pub use state::{RunSummary, TwinError, TwinObserver, TwinState};
 
 /// Step, solver, servo and divergence settings of the twin.
@@ -59,6 +64,10 @@ pub struct TwinOptions {
     /// Before t = 0 the twin holds the start pose this long, s, so that the servos have taken
     /// up the arms' own weight and the run starts at rest in equilibrium (0 = no settling).
     pub settle_s: f64,
+    /// A brake or a jammed joint holds with this times its servo's stiffness.
+    pub lock_stiffness_scale: f64,
+    /// ... and this times its servo's damping.
+    pub lock_damping_scale: f64,
 }
 
 impl Default for TwinOptions {
@@ -85,6 +94,12 @@ impl Default for TwinOptions {
             pin_compliance: None,
             record_every: 10,
             settle_s: 0.5,
+            // A holding brake or a seized screw is far stiffer than the position loop: 100x
+            // the servo stiffness, with ten times its damping (about critical for the rod and
+            // ring behind an extend drive), is stiff and still well inside the implicit
+            // spring's stable range at 100 us substeps.
+            lock_stiffness_scale: 100.0,
+            lock_damping_scale: 10.0,
         }
     }
 }
@@ -137,6 +152,10 @@ pub struct TwinModel {
     pub ring_from_distal: Isometry3<f64>,
     /// Settings.
     pub options: TwinOptions,
+    /// The faults injected into a run (none by default).
+    pub faults: FaultSchedule,
+    /// The safety monitor's limits (`None`: no monitor).
+    pub safety: Option<SafetyLimits>,
 }
 
 impl TwinModel {
@@ -194,7 +213,27 @@ impl TwinModel {
             anatomy,
             ring_from_distal,
             options,
+            faults: FaultSchedule::default(),
+            safety: None,
         })
+    }
+
+    /// This model with `faults` injected and the monitor watching with `safety`.
+    pub fn with_supervision(mut self, faults: FaultSchedule, safety: Option<SafetyLimits>) -> Self {
+        self.faults = faults;
+        self.safety = safety;
+        self
+    }
+
+    /// The brakes' holding effort, times the ratings (the monitor's, else its default).
+    fn brake_holding_ratio(&self) -> f64 {
+        self.safety.map_or_else(
+            || {
+                SafetyLimits::of(&crate::scenario_faults::SafetySection::default())
+                    .brake_holding_ratio
+            },
+            |s| s.brake_holding_ratio,
+        )
     }
 
     /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium
@@ -246,60 +285,22 @@ impl TwinModel {
     }
 }
 
-/// Actuator efforts (N·m, N) and the ball and universal-joint reactions (N, base frame) of one
-/// substep, or their mean over a step.
-#[derive(Debug, Clone, Copy, Default)]
-struct JointForces {
-    efforts: [f64; ACTUATOR_COUNT],
-    balls: [Vector3<f64>; ARM_COUNT],
-    universals: [Vector3<f64>; ARM_COUNT],
-}
-
-impl JointForces {
-    fn accumulate(&mut self, other: &Self, weight: f64) {
-        for (a, b) in self.efforts.iter_mut().zip(other.efforts) {
-            *a += weight * b;
-        }
-        for (a, b) in self.balls.iter_mut().zip(other.balls) {
-            *a += weight * b;
-        }
-        for (a, b) in self.universals.iter_mut().zip(other.universals) {
-            *a += weight * b;
-        }
-    }
-}
-
-/// A running twin: its rapier world, servo integrators and state.
+/// A running twin: the plant, the controller that drives it, the faults injected between them
+/// and the safety monitor watching the robot's sensors (a small Drake diagram).
 pub struct Twin {
     model: Arc<TwinModel>,
-    built: Built,
-    state: TwinState,
-    integral: [f64; ACTUATOR_COUNT],
-    saturated_s: [f64; ACTUATOR_COUNT],
-    muscles: MuscleState,
+    plant: Plant,
+    controller: ServoController,
+    fault_state: FaultState,
+    monitor: Option<SafetyMonitor>,
     /// An extra constant wrench on the moving ring (force N, moment about its origin N·m, base
     /// frame), for tests and calibration.
     extra_load: Option<(Vector3<f64>, Vector3<f64>)>,
-}
-
-/// Apply a force and a moment about the body frame's origin (base frame, N and N·m) to a body,
-/// as a force at its centre of mass plus the matching torque. The centre of mass comes from the
-/// body's pose and local mass properties, because rapier's cached world centre of mass is only
-/// valid after a step.
-fn apply_wrench(
-    body: &mut rapier3d_f64::prelude::RigidBody,
-    base_from_body: &Isometry3<f64>,
-    force: &Vector3<f64>,
-    moment_about_origin: &Vector3<f64>,
-) {
-    let local_com = vec_from_glam(body.mass_properties().local_mprops.local_com);
-    let com = base_from_body * nalgebra::Point3::from(local_com);
-    let lever = com.coords - base_from_body.translation.vector;
-    body.add_force(vec_to_glam(force), false);
-    body.add_torque(
-        vec_to_glam(&(moment_about_origin - lever.cross(force))),
-        false,
-    );
+    /// Events since the observer last took them.
+    events: Vec<TwinEvent>,
+    /// The faults seen so far.
+    fault_records: Vec<FaultRecord>,
+    summary: RunSummary,
 }
 
 impl Twin {
@@ -315,7 +316,8 @@ impl Twin {
         Self::new(Arc::new(model), base_from_ring_start)
     }
 
-    /// Build the world with the moving ring at `base_from_ring_start`, at rest.
+    /// Build the world with the moving ring at `base_from_ring_start` and let it settle at rest
+    /// (faults and monitor start at t = 0, after settling).
     pub fn new(
         model: Arc<TwinModel>,
         base_from_ring_start: &Isometry3<f64>,
@@ -324,38 +326,48 @@ impl Twin {
             .robot
             .inverse_kinematics(base_from_ring_start)
             .map_err(|source| TwinError::Start { source })?;
-        let built = build::build(&model, &ik);
-        let integral = model.servo_preload(base_from_ring_start);
-        let mut twin = Self {
-            state: TwinState::empty(&model),
-            built,
-            model,
-            integral,
-            saturated_s: [0.0; ACTUATOR_COUNT],
-            muscles: MuscleState::default(),
-            extra_load: None,
-        };
         let hold = ik.joints.actuated();
-        twin.state.setpoints = hold;
-        twin.measure();
+        let plant = Plant::new(model.clone(), &ik);
+        let controller = ServoController::new(hold, model.servo_preload(base_from_ring_start));
+        let mut twin = Self {
+            plant,
+            controller,
+            fault_state: FaultState::default(),
+            monitor: None,
+            extra_load: None,
+            events: Vec::new(),
+            fault_records: Vec::new(),
+            summary: RunSummary::new(&model),
+            model,
+        };
         let settle_steps = (twin.model.options.settle_s / twin.model.options.dt_s).round() as usize;
         for _ in 0..settle_steps {
             twin.step(&hold, &[0.0; ACTUATOR_COUNT])?;
         }
-        twin.state.step = 0;
-        twin.state.time_s = 0.0;
-        twin.saturated_s = [0.0; ACTUATOR_COUNT];
+        twin.plant.reset_clock();
+        twin.monitor = twin.model.safety.map(SafetyMonitor::new);
+        twin.summary = RunSummary::new(&twin.model);
+        twin.events.clear();
         Ok(twin)
     }
 
     /// The state after the last step.
     pub fn state(&self) -> &TwinState {
-        &self.state
+        &self.plant.state
     }
 
     /// The shared model.
     pub fn model(&self) -> &TwinModel {
         &self.model
+    }
+
+    /// The run so far: peaks, faults and the monitor's record (also after a failed step).
+    pub fn summary(&self) -> RunSummary {
+        let mut summary = self.summary.clone();
+        summary.faults.clone_from(&self.fault_records);
+        summary.safety = self.monitor.as_ref().map(|m| m.record.clone());
+        summary.final_state = Some(self.plant.state.clone());
+        summary
     }
 
     /// Apply a constant extra wrench to the moving ring from now on (force N, moment about the
@@ -364,281 +376,133 @@ impl Twin {
         self.extra_load = load;
     }
 
-    fn body_pose(&self, handle: rapier3d_f64::prelude::RigidBodyHandle) -> Isometry3<f64> {
-        self.built
-            .world
-            .bodies
-            .get(handle)
-            .map_or_else(Isometry3::identity, |b| pose_from_glam(b.position()))
+    /// What the robot's sensors read now, at `t` (the faults' encoder errors included).
+    fn sense(&self, t: f64) -> Sensed {
+        let state = &self.plant.state;
+        let sensor = self
+            .model
+            .safety
+            .is_some_and(|s| s.force_sensor)
+            .then(|| self.plant.muscle_force_n());
+        crate::fault::sensed(
+            &self.model.faults,
+            t,
+            &self.plant.actuated_positions(),
+            &state.actuator_efforts,
+            sensor,
+        )
     }
 
-    /// Actuator efforts and joint reactions from the last substep's impulses.
-    fn joint_forces(&self) -> JointForces {
-        let dt_sub = self.built.world.integration_parameters.dt;
-        let mut out = JointForces::default();
-        let joints = &self.built.world.impulse_joints;
-        for (i, arm) in self.model.robot.arms.iter().enumerate() {
-            let handles = self.built.arms[i];
-            let rod = self.body_pose(handles.rod);
-            for kind in [
-                robot_model::ActuatorKind::Swing,
-                robot_model::ActuatorKind::Extend,
-            ] {
-                let (handle, axis) = handles.actuated(kind);
-                if let Some(j) = joints.get(handle) {
-                    // The motor impulse acts on body 1 (the parent); the actuator effort on the
-                    // child is its opposite.
-                    let id = robot_model::ActuatorId { arm: i, kind };
-                    out.efforts[id.index()] = -j.data.motors[axis as usize].impulse / dt_sub;
-                }
-            }
-            if let Some(j) = joints.get(handles.ball) {
-                // Ball impulses are along frame 1 (the rod's ball frame); the constraint pushes
-                // body 2 (the ring) with minus this.
-                let frame = rod.rotation * arm.ball.rod_from_ball.rotation;
-                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
-                out.balls[i] = -(frame * impulse) / dt_sub;
-            }
-            if let Some(j) = joints.get(handles.swing) {
-                let frame =
-                    arm.swing.parent_from_joint.rotation * build::axis_frame(&arm.swing.axis);
-                let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
-                out.universals[i] = -(frame * impulse) / dt_sub;
-            }
-        }
-        out
-    }
-
-    /// Read joint values, forces, muscles, closure residual and alignment from the world.
-    fn measure(&mut self) {
-        let robot = &self.model.robot;
-        let forces = self.joint_forces();
-        let ring_pose = self.body_pose(self.built.ring);
-        let fragment_pose = match self.built.pins {
-            None => ring_pose * self.model.ring_from_distal,
-            Some(_) => self.body_pose(self.built.fragment),
-        };
-        let state = &mut self.state;
-        state.base_from_ring = ring_pose;
-        state.actuator_efforts = forces.efforts;
-        state.ball_forces_n = forces.balls;
-        state.universal_forces_n = forces.universals;
-        state.loop_residual_m = 0.0;
-        for (i, arm) in robot.arms.iter().enumerate() {
-            let handles = self.built.arms[i];
-            let poses: [Isometry3<f64>; 3] = std::array::from_fn(|k| {
-                self.built
-                    .world
-                    .bodies
-                    .get(handles.bodies()[k])
-                    .map_or_else(Isometry3::identity, |b| pose_from_glam(b.position()))
-            });
-            let parent = [Isometry3::identity(), poses[0], poses[1]];
-            for (k, spec) in [&arm.swing, &arm.tilt, &arm.extend].into_iter().enumerate() {
-                let rel = spec.parent_from_joint.inverse() * parent[k].inverse() * poses[k];
-                state.joint_values[i][k] = match spec.kind {
-                    JointKind::Revolute => twist_about(&rel.rotation, &spec.axis),
-                    JointKind::Prismatic => rel.translation.vector.dot(&spec.axis),
-                };
-            }
-            let rod_side = poses[2] * arm.ball.rod_from_ball;
-            let ring_side = ring_pose * arm.ball.ring_from_ball;
-            let gap = (rod_side.translation.vector - ring_side.translation.vector).norm();
-            state.loop_residual_m = state.loop_residual_m.max(gap);
-            state.cone_rad[i] = (rod_side.rotation * Vector3::z())
-                .dot(&(ring_side.rotation * Vector3::z()))
-                .clamp(-1.0, 1.0)
-                .acos();
-        }
-        let anatomy = &self.model.anatomy;
-        let proximal_from_distal = anatomy.base_from_proximal.inverse() * fragment_pose;
-        state.base_from_distal = fragment_pose;
-        state.alignment = anatomy.alignment_error(&proximal_from_distal);
-        // Muscles at the current pose and velocity.
-        let (v, w) = self.built.world.bodies.get(self.built.fragment).map_or(
-            (Vector3::zeros(), Vector3::zeros()),
-            |b| {
-                let com = vec_from_glam(b.center_of_mass());
-                let v_origin = vec_from_glam(b.linvel())
-                    + vec_from_glam(b.angvel()).cross(&(fragment_pose.translation.vector - com));
-                (v_origin, vec_from_glam(b.angvel()))
-            },
-        );
-        let to_proximal = anatomy.base_from_proximal.rotation.inverse();
-        anatomy.muscles.evaluate(
-            &proximal_from_distal,
-            Some((to_proximal * v, to_proximal * w)),
-            &mut self.muscles,
-        );
-        state.muscle_lengths_m.clone_from(&self.muscles.lengths_m);
-        state.muscle_tensions_n.clone_from(&self.muscles.tensions_n);
-    }
-
-    /// Advance one step towards `setpoints` (moving at `rates`): servo targets with integral
-    /// action, muscle forces, one rapier step, then measurement and the divergence checks.
+    /// Advance one step towards `setpoints` (moving at `rates`): the sensors read, the
+    /// controller commands, the monitor's stop and the faults act on the commands, the plant
+    /// steps, and the monitor watches the result.
     pub fn step(
         &mut self,
         setpoints: &[f64; ACTUATOR_COUNT],
         rates: &[f64; ACTUATOR_COUNT],
     ) -> Result<&TwinState, TwinError> {
-        let options = self.model.options;
-        let dt = options.dt_s;
-        // Servo integrators (once per step) and gains.
-        let mut targets = [(0.0, 0.0, 0.0); ACTUATOR_COUNT];
-        for i in 0..ARM_COUNT {
-            for slot in 0..2 {
-                let k = 2 * i + slot;
-                let measured = self.state.joint_values[i][2 * slot];
-                self.integral[k] += options.integral_rate_per_s * (setpoints[k] - measured) * dt;
-                let kind = if slot == 0 {
-                    JointKind::Revolute
-                } else {
-                    JointKind::Prismatic
-                };
-                let (stiffness, damping) = self.model.servo_gains(kind);
-                targets[k] = (self.integral[k], stiffness, damping);
-            }
-        }
-        // Muscle pull on the body carrying the distal fragment, and the extra load on the ring.
-        let anatomy = &self.model.anatomy;
-        let to_base = anatomy.base_from_proximal.rotation;
-        let force = to_base * self.muscles.force_on_distal_n;
-        let moment = to_base * self.muscles.moment_on_distal_nm;
-        let origin = self.state.base_from_distal.translation.vector;
-        let ring_origin = self.state.base_from_ring.translation.vector;
-        let ring_pose = self.state.base_from_ring;
-        let fragment_pose = self.state.base_from_distal;
-        let bodies = &mut self.built.world.bodies;
-        for handle in [self.built.ring, self.built.fragment] {
-            if let Some(b) = bodies.get_mut(handle) {
-                // Rapier keeps user forces and torques until they are cleared, each separately.
-                b.reset_forces(false);
-                b.reset_torques(false);
-            }
-        }
-        // The pull is given about the distal origin; the body is the ring itself when the pins
-        // are rigid, so the moment is carried over to that body's own origin.
-        let base_from_body = if self.built.fragment == self.built.ring {
-            ring_pose
-        } else {
-            fragment_pose
+        let model = self.model.clone();
+        let dt = model.options.dt_s;
+        let t0 = self.plant.state.time_s;
+        let t1 = (self.plant.state.step + 1) as f64 * dt;
+        let supervised = self.monitor.is_some() || !model.faults.is_empty();
+        let sensed = self.sense(t0);
+        let reference = Reference {
+            setpoints: *setpoints,
+            rates: *rates,
         };
-        if let Some(b) = bodies.get_mut(self.built.fragment) {
-            apply_wrench(
-                b,
-                &base_from_body,
-                &force,
-                &(moment + (origin - base_from_body.translation.vector).cross(&force)),
+        let mut drives = self.controller.command(&model, &sensed, &reference, dt);
+        if let Some(monitor) = &self.monitor {
+            monitor.override_drives(&model, t1, &mut drives);
+        }
+        let mut input =
+            model
+                .faults
+                .actuate(&model.robot, t0, t1, model.brake_holding_ratio(), drives);
+        if let Some((force_n, moment_nm)) = self.extra_load {
+            input.ring_wrench.force_n += force_n;
+            input.ring_wrench.moment_nm += moment_nm;
+        }
+        if supervised {
+            self.note_faults(t1);
+        }
+        self.plant.state.setpoints = *setpoints;
+        let result = self.plant.step(&input).map(|_| ());
+        let push = model.faults.fragment_push_n(t1);
+        self.plant.state.bone_force_n = (self.plant.muscle_force_n() + push).norm();
+        self.summary.absorb(&self.plant.state);
+        result?;
+        if let Some(monitor) = &mut self.monitor {
+            let sensed = crate::fault::sensed(
+                &model.faults,
+                t1,
+                &self.plant.actuated_positions(),
+                &self.plant.state.actuator_efforts,
+                model
+                    .safety
+                    .is_some_and(|s| s.force_sensor)
+                    .then(|| self.plant.muscle_force_n()),
             );
-        }
-        if let (Some((f, m)), Some(b)) = (self.extra_load, bodies.get_mut(self.built.ring)) {
-            apply_wrench(
-                b,
-                &ring_pose,
-                &f,
-                &(m + (ring_origin - ring_pose.translation.vector).cross(&f)),
-            );
-        }
-        // The servos update every substep, their targets interpolated from the last setpoints
-        // to these (a target held over the whole step would ramp each servo's force down within
-        // the step, a sawtooth of stiffness x travel per step); efforts are the step's means.
-        let previous = self.state.setpoints;
-        let substeps = options.substeps.max(1);
-        let mut mean = JointForces::default();
-        for j in 1..=substeps {
-            let s = j as f64 / substeps as f64;
-            for i in 0..ARM_COUNT {
-                for kind in [
-                    robot_model::ActuatorKind::Swing,
-                    robot_model::ActuatorKind::Extend,
-                ] {
-                    let (joint, axis) = self.built.arms[i].actuated(kind);
-                    let k = robot_model::ActuatorId { arm: i, kind }.index();
-                    let (integral, stiffness, damping) = targets[k];
-                    let target = previous[k] + (setpoints[k] - previous[k]) * s;
-                    if let Some(joint) = self.built.world.impulse_joints.get_mut(joint, false) {
-                        joint
-                            .data
-                            .set_motor(axis, target + integral, rates[k], stiffness, damping);
-                    }
-                }
+            let was_stopped = monitor.is_stopped();
+            let cleared = model.faults.all_cleared(t1);
+            for event in monitor.observe(&model, self.plant.state.step, &sensed, setpoints, cleared)
+            {
+                self.events.push(TwinEvent::Safety(event));
             }
-            self.built.world.step();
-            mean.accumulate(&self.joint_forces(), 1.0 / substeps as f64);
-        }
-        self.state.step += 1;
-        self.state.time_s = self.state.step as f64 * dt;
-        self.state.setpoints = *setpoints;
-        self.measure();
-        self.state.actuator_efforts = mean.efforts;
-        self.state.ball_forces_n = mean.balls;
-        self.state.universal_forces_n = mean.universals;
-        self.check()?;
-        Ok(&self.state)
-    }
-
-    /// The divergence checks on the state just measured.
-    fn check(&mut self) -> Result<(), TwinError> {
-        let s = &self.state;
-        let (step, time_s) = (s.step, s.time_s);
-        if !s.is_finite() {
-            return Err(TwinError::NonFinite { step, time_s });
-        }
-        if s.loop_residual_m > self.model.options.loop_tolerance_m {
-            return Err(TwinError::LoopOpened {
-                step,
-                time_s,
-                residual_m: s.loop_residual_m,
-                tolerance_m: self.model.options.loop_tolerance_m,
-            });
-        }
-        let robot = &self.model.robot;
-        for (k, spec) in robot.actuators().iter().enumerate() {
-            if s.actuator_efforts[k].abs() >= 0.999 * spec.effort_rating {
-                self.saturated_s[k] += self.model.options.dt_s;
-                if self.saturated_s[k] > self.model.options.saturation_limit_s {
-                    return Err(TwinError::Saturated {
-                        step,
-                        time_s,
-                        actuator: spec.name.clone(),
-                        rating: spec.effort_rating,
-                        duration_s: self.saturated_s[k],
-                    });
-                }
-            } else {
-                self.saturated_s[k] = 0.0;
-            }
-        }
-        for (i, arm) in robot.arms.iter().enumerate() {
-            for (k, spec) in [&arm.swing, &arm.tilt, &arm.extend].into_iter().enumerate() {
-                let value = s.joint_values[i][k];
-                if !(spec.lower..=spec.upper).contains(&value) {
-                    return Err(TwinError::JointOutOfRange {
-                        step,
-                        time_s,
-                        joint: spec.name.clone(),
-                        value,
-                        lower: spec.lower,
-                        upper: spec.upper,
-                    });
-                }
-            }
-            if s.cone_rad[i] > arm.ball.cone_half_angle_rad {
-                return Err(TwinError::JointOutOfRange {
-                    step,
-                    time_s,
-                    joint: arm.ball.name.clone(),
-                    value: s.cone_rad[i],
-                    lower: 0.0,
-                    upper: arm.ball.cone_half_angle_rad,
+            if monitor.is_stopped() && !was_stopped {
+                self.summary.state_at_stop = Some(self.plant.state.clone());
+                self.events.push(TwinEvent::Stopped {
+                    time_s: t1,
+                    category: monitor.limits().stop_category,
                 });
             }
+            if let Some(&resumed) = monitor.record.resumed_s.last()
+                && resumed == t1
+            {
+                self.events.push(TwinEvent::Resumed { time_s: t1 });
+            }
         }
-        Ok(())
+        Ok(&self.plant.state)
     }
 
-    /// Drive `trajectory` for `duration_s` (its end plus any hold), passing every
-    /// `record_every`-th state (and the last) to `observer`.
+    /// Record the faults that start or end in the step ending at `t1`.
+    fn note_faults(&mut self, t1: f64) {
+        for change in self.fault_state.changes(&self.model.faults, t1) {
+            let fault = &self.model.faults.faults[change.index];
+            let subject = fault.effect.subject(&self.model.robot);
+            if change.started {
+                self.fault_records.push(FaultRecord {
+                    time_s: fault.start_s,
+                    end_s: None,
+                    kind: fault.effect.kind(),
+                    subject: subject.clone(),
+                });
+            } else if let Some(r) = self
+                .fault_records
+                .iter_mut()
+                .rev()
+                .find(|r| r.kind == fault.effect.kind() && r.subject == subject)
+            {
+                r.end_s = Some(fault.end_s);
+            }
+            self.events.push(TwinEvent::Fault {
+                time_s: if change.started {
+                    fault.start_s
+                } else {
+                    fault.end_s
+                },
+                kind: fault.effect.kind(),
+                subject,
+                actuator: fault.effect.actuator(),
+                started: change.started,
+            });
+        }
+    }
+
+    /// Drive `trajectory` for `duration_s` of plan time (its end plus any hold), passing every
+    /// `record_every`-th state (and the last) and every event to `observer`. The plan's clock
+    /// slows to rest in a controlled stop and waits while stopped; a stop that is not resumed
+    /// ends the run `run_after_stop_s` after it completes.
     pub fn run(
         &mut self,
         trajectory: &ActuatorTrajectory,
@@ -648,19 +512,49 @@ impl Twin {
         let dt = self.model.options.dt_s;
         let steps = (duration_s / dt).round() as usize;
         let record_every = self.model.options.record_every;
-        let mut summary = RunSummary::new(&self.model);
-        observer.on_state(&self.state);
-        for k in 1..=steps {
-            // The instant this step ends at, computed as the step counter does (not time + dt).
-            let (q, rates) = trajectory.at((self.state.step + 1) as f64 * dt);
-            let state = self.step(&q, &rates)?;
-            summary.absorb(state);
-            if k % record_every == 0 || k == steps {
-                observer.on_state(state);
-                observer.on_progress(k, steps);
+        observer.on_state(&self.plant.state);
+        // Plan time lost to stops, s; zero in a run that never stops, so that its plan time is
+        // exactly the step count times the step.
+        let mut paused_s = 0.0;
+        let mut done = 0;
+        let mut k = 0;
+        loop {
+            k += 1;
+            let t1 = (self.plant.state.step + 1) as f64 * dt;
+            let rate = self.monitor.as_ref().map_or(1.0, |m| m.clock_rate(t1));
+            if rate < 1.0 {
+                paused_s += (1.0 - rate) * dt;
+            }
+            let plan_t = t1 - paused_s;
+            let (q, mut rates) = trajectory.at(plan_t);
+            for r in &mut rates {
+                *r *= rate;
+            }
+            let stepped = self.step(&q, &rates).map(|_| ());
+            for event in self.events.drain(..) {
+                observer.on_event(&event);
+            }
+            if let Err(e) = stepped {
+                observer.on_state(&self.plant.state);
+                return Err(e);
+            }
+            let plan_steps = ((plan_t / dt).round() as usize).min(steps);
+            done = done.max(plan_steps);
+            let ended_stop = self.monitor.as_ref().is_some_and(|m| {
+                m.is_stopped()
+                    && m.record
+                        .stop_completed_s
+                        .is_some_and(|s| t1 >= s + m.limits().run_after_stop_s - 1e-9)
+            });
+            let last = plan_steps >= steps || ended_stop;
+            if k % record_every == 0 || last {
+                observer.on_state(&self.plant.state);
+                observer.on_progress(if ended_stop { steps } else { done }, steps);
+            }
+            if last {
+                break;
             }
         }
-        summary.final_state = Some(self.state.clone());
-        Ok(summary)
+        Ok(self.summary())
     }
 }

@@ -39,6 +39,9 @@ pub struct TwinState {
     pub loop_residual_m: f64,
     /// Alignment error against the true anatomy.
     pub alignment: AlignmentError,
+    /// The force the distal pins carry to the bone (the muscles' pull and any push on the
+    /// fragment), N: the truth the safety monitor estimates.
+    pub bone_force_n: f64,
 }
 
 impl TwinState {
@@ -59,6 +62,7 @@ impl TwinState {
             muscle_tensions_n: vec![0.0; muscles],
             loop_residual_m: 0.0,
             alignment: AlignmentError::default(),
+            bone_force_n: 0.0,
         }
     }
 
@@ -94,6 +98,10 @@ impl TwinState {
 pub trait TwinObserver {
     /// A recorded state (every `record_every` steps, the first and the last).
     fn on_state(&mut self, state: &TwinState);
+    /// A fault started or ended, a safety limit was crossed, a stop ended or the plan resumed.
+    fn on_event(&mut self, event: &crate::twin::TwinEvent) {
+        let _ = event;
+    }
     /// Progress: `done` of `total` steps.
     fn on_progress(&mut self, done: usize, total: usize) {
         let _ = (done, total);
@@ -123,6 +131,14 @@ pub struct RunSummary {
     pub peak_muscle_total_n: f64,
     /// Widest closure gap, m.
     pub worst_loop_residual_m: f64,
+    /// Largest force on the bone, N.
+    pub peak_bone_force_n: f64,
+    /// The faults injected, in the order they started.
+    pub faults: Vec<crate::fault::FaultRecord>,
+    /// The safety monitor's record (`None`: no monitor).
+    pub safety: Option<crate::safety::SafetyRecord>,
+    /// The state when the safety monitor's stop ended.
+    pub state_at_stop: Option<TwinState>,
     /// The last state.
     pub final_state: Option<TwinState>,
 }
@@ -134,6 +150,10 @@ impl RunSummary {
             peak_efforts: [0.0; ACTUATOR_COUNT],
             peak_muscle_total_n: 0.0,
             worst_loop_residual_m: 0.0,
+            peak_bone_force_n: 0.0,
+            faults: Vec::new(),
+            safety: None,
+            state_at_stop: None,
             final_state: None,
         }
     }
@@ -145,6 +165,7 @@ impl RunSummary {
         }
         self.peak_muscle_total_n = self.peak_muscle_total_n.max(s.total_muscle_tension_n());
         self.worst_loop_residual_m = self.worst_loop_residual_m.max(s.loop_residual_m);
+        self.peak_bone_force_n = self.peak_bone_force_n.max(s.bone_force_n);
     }
 }
 

@@ -1,0 +1,23 @@
+//! Shared fixtures of the twin's tests: the built-in robot and an anatomy without loads.
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use robot_model::RobotModel;
+use sim::{Anatomy, AnatomySpec};
+
+/// The built-in Robossis robot.
+pub fn robot() -> Arc<RobotModel> {
+    Arc::new(RobotModel::robossis().unwrap())
+}
+
+/// No muscles, no gravity: the only loads are the ones a test puts on.
+pub fn relaxed_weightless() -> Arc<Anatomy> {
+    let mut spec = AnatomySpec::default();
+    spec.muscles.total_pretension_n = 0.0;
+    spec.muscles.total_stiffness_n_per_m = 0.0;
+    spec.muscles.total_damping_n_s_per_m = 0.0;
+    spec.gravity_in_base = Vector3::zeros();
+    Arc::new(Anatomy::new(&spec).unwrap())
+}

@@ -85,6 +85,56 @@ fn link_mesh(visuals: &[robot_model::Visual]) -> Option<Mesh3D> {
 }
 
 /// Poses of every robot link with visuals at a moving-ring pose (`None`: out of reach), by
+/// A fault's window and what it acts on, for drawing it in the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Faulted {
+    /// Start, s.
+    pub from_s: f64,
+    /// End, s (infinite: to the end).
+    pub to_s: f64,
+    /// The faulted actuator.
+    pub actuator: Option<robot_model::ActuatorId>,
+    /// Every arm (a power loss).
+    pub every_arm: bool,
+}
+
+impl Faulted {
+    /// The windows of the faults in a run's events.
+    pub fn from_events(events: &[sim::TwinEvent]) -> Vec<Self> {
+        let mut out: Vec<(Self, sim::FaultKindChoice, String)> = Vec::new();
+        for e in events {
+            if let sim::TwinEvent::Fault {
+                time_s,
+                kind,
+                subject,
+                actuator,
+                started,
+            } = e
+            {
+                if *started {
+                    out.push((
+                        Self {
+                            from_s: *time_s,
+                            to_s: f64::INFINITY,
+                            actuator: *actuator,
+                            every_arm: *kind == sim::FaultKindChoice::PowerLoss,
+                        },
+                        *kind,
+                        subject.clone(),
+                    ));
+                } else if let Some(open) = out
+                    .iter_mut()
+                    .rev()
+                    .find(|(f, k, s)| k == kind && s == subject && f.to_s.is_infinite())
+                {
+                    open.0.to_s = *time_s;
+                }
+            }
+        }
+        out.into_iter().map(|(f, _, _)| f).collect()
+    }
+}
+
 /// link name: the fixed ring, the moving ring, and each arm's cardan, cylinder and rod.
 fn link_poses(
     robot: &robot_model::RobotModel,
@@ -242,6 +292,18 @@ impl Recording {
         plan: &Plan,
     ) -> Result<()> {
         let r = &self.rec;
+        for joint in prep.robot.actuators() {
+            r.log_static(
+                format!("plots/actuators/limits/{}", joint.name).as_str(),
+                &SeriesLines::new()
+                    .with_names([
+                        format!("{} safety limit +", joint.name),
+                        format!("{} safety limit -", joint.name),
+                    ])
+                    .with_colors([[200u8, 40, 40], [200, 40, 40]])
+                    .with_widths([1.0f32]),
+            )?;
+        }
         for arm in &prep.robot.arms {
             r.log_static(
                 format!("plots/reaction_components/{}_n", arm.ball.name).as_str(),
@@ -360,6 +422,58 @@ impl Recording {
         Ok(())
     }
 
+    /// The run's faults, safety crossings, stops and resumes on the timeline, as a text log
+    /// with a level (faults warn, safety stops are errors).
+    pub fn log_events(&self, events: &[sim::TwinEvent]) -> Result<()> {
+        let r = &self.rec;
+        for event in events {
+            r.set_duration_secs(TIMELINE, event.time_s());
+            let level = match event.level() {
+                sim::twin::events::EventLevel::Info => rerun::TextLogLevel::INFO,
+                sim::twin::events::EventLevel::Warn => rerun::TextLogLevel::WARN,
+                sim::twin::events::EventLevel::Error => rerun::TextLogLevel::ERROR,
+            };
+            r.log("events", &TextLog::new(event.message()).with_level(level))?;
+        }
+        Ok(())
+    }
+
+    /// The faulted parts at one recorded state, drawn in red over the scene: each faulted
+    /// actuator's arm (every arm in a power loss), the pushed body's push, or a clear when none.
+    pub fn log_faulted(&self, prep: &Prepared, s: &TwinState, faulted: &[Faulted]) -> Result<()> {
+        let r = &self.rec;
+        let active: Vec<&Faulted> = faulted
+            .iter()
+            .filter(|f| (f.from_s..f.to_s).contains(&s.time_s))
+            .collect();
+        if active.is_empty() {
+            r.log("world/faulted", &rerun::Clear::recursive())?;
+            return Ok(());
+        }
+        let Ok(ik) = prep.robot.inverse_kinematics(&s.base_from_ring) else {
+            return Ok(());
+        };
+        let mut strips = Vec::new();
+        for f in active {
+            let arms: Vec<usize> = match f.actuator {
+                Some(id) => vec![id.arm],
+                None if f.every_arm => (0..ik.arms.len()).collect(),
+                None => Vec::new(),
+            };
+            for i in arms {
+                let g = &ik.arms[i];
+                strips.push([p3(&g.p_universal_in_base), p3(&g.p_ball_in_base)]);
+            }
+        }
+        r.log(
+            "world/faulted/arms",
+            &LineStrips3D::new(strips)
+                .with_radii([0.012f32])
+                .with_colors([[230u8, 30, 30, 200]]),
+        )?;
+        Ok(())
+    }
+
     /// One recorded twin state.
     pub fn log_state(&self, prep: &Prepared, s: &TwinState) -> Result<()> {
         let r = &self.rec;
@@ -398,11 +512,24 @@ impl Recording {
                 .with_radii([0.003f32])
                 .with_colors(colours),
         )?;
+        let monitor = prep
+            .scenario
+            .safety
+            .enabled
+            .then_some(prep.scenario.safety.effort_fraction);
         for (k, joint) in robot.actuators().iter().enumerate() {
             r.log(
                 format!("plots/actuators/{}", joint.name).as_str(),
                 &Scalars::new([s.actuator_efforts[k]]),
             )?;
+            // The safety monitor's effort limit, both signs, beside each effort.
+            if let Some(fraction) = monitor {
+                let limit = fraction * joint.effort_rating;
+                r.log(
+                    format!("plots/actuators/limits/{}", joint.name).as_str(),
+                    &Scalars::new([limit, -limit]),
+                )?;
+            }
         }
         // The ball forces on the ring as arrows at the ball centres, 0.2 mm per N (500 N is
         // 10 cm), and as components in the base frame.

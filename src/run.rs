@@ -81,15 +81,24 @@ fn log_run(
     acq: &pipeline::Acquired,
     est: &pipeline::Estimated,
     plan: &sim::Plan,
-    states: &[sim::TwinState],
+    states: Timeline<'_>,
 ) -> Result<()> {
     rec.send_layout()?;
     rec.log_static(prep, acq, est, plan)?;
+    let (states, events) = states;
+    let faulted = crate::recording::Faulted::from_events(events);
     for state in states {
         rec.log_state(prep, state)?;
+        if !faulted.is_empty() {
+            rec.log_faulted(prep, state, &faulted)?;
+        }
     }
+    rec.log_events(events)?;
     Ok(())
 }
+
+/// The twin's recorded states and the run's events.
+type Timeline<'a> = (&'a [sim::TwinState], &'a [sim::TwinEvent]);
 
 /// What a recording shows of a run: the models, the X-rays, the estimates and the plan.
 type Logged<'a> = (
@@ -100,12 +109,7 @@ type Logged<'a> = (
 );
 
 /// Write the recording through a temporary file and a rename.
-fn write_recording(
-    path: &Path,
-    name: &str,
-    run: Logged<'_>,
-    states: &[sim::TwinState],
-) -> Result<()> {
+fn write_recording(path: &Path, name: &str, run: Logged<'_>, states: Timeline<'_>) -> Result<()> {
     let (prep, acq, est, plan) = run;
     let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
     let result = (|| -> Result<()> {
@@ -135,7 +139,7 @@ fn hand_to_viewer(
     path: &Path,
     name: &str,
     run: Logged<'_>,
-    states: &[sim::TwinState],
+    states: Timeline<'_>,
 ) -> Result<Option<String>> {
     match viewer {
         Viewer::None => Ok(None),
@@ -379,7 +383,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
         .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.rrd")));
     let logged = (&prep, &acq, &est, &plan);
     t.time("recording", || {
-        write_recording(&rrd_path, &name, logged, &peaks.states)
+        write_recording(&rrd_path, &name, logged, (&peaks.states, &peaks.events))
     })?;
 
     // The summary table.
@@ -473,7 +477,13 @@ pub fn run(args: &RunArgs) -> Result<String> {
     let timing: Vec<String> = t.0.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect();
     let _ = writeln!(s, "  timings: {}", timing.join(", "));
     // Last, so that a missing viewer loses nothing: the files are written and the summary shown.
-    match hand_to_viewer(&args.viewer, &rrd_path, &name, logged, &peaks.states) {
+    match hand_to_viewer(
+        &args.viewer,
+        &rrd_path,
+        &name,
+        logged,
+        (&peaks.states, &peaks.events),
+    ) {
         Ok(Some(line)) => {
             let _ = writeln!(s, "  {line}");
         }

@@ -44,6 +44,7 @@ pub fn safety_json(prep: &Prepared, simulated: &Simulated) -> Value {
         "events": record.events,
         "first_crossing_s": first_crossing,
         "stop_completed_s": record.stop_completed_s,
+        "held_at_stop": record.held_at_stop,
         "time_to_stop_s": time_to_stop,
         "fault_to_stop_s": first_fault.zip(record.stop_completed_s).map(|(f, s)| s - f),
         "resumed_s": record.resumed_s,

@@ -279,6 +279,10 @@ fn every_shipped_scenario_runs_to_the_exit_code_the_readme_gives() {
         .filter_map(|l| {
             let cells: Vec<&str> = l.split('|').map(str::trim).collect();
             let name = cells.get(1)?.strip_prefix('`')?.strip_suffix(".toml`")?;
+            // The fault scenarios (`faults/...`) have their own table and test (cli_faults.rs).
+            if name.contains('/') {
+                return None;
+            }
             let figures: Option<Vec<f64>> = cells
                 .get(4)?
                 .split(',')

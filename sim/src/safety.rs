@@ -135,6 +135,9 @@ pub struct SafetyRecord {
     pub events: Vec<SafetyEvent>,
     /// When the stop ended (brakes engaged or holding), s.
     pub stop_completed_s: Option<f64>,
+    /// Whether every drive held its joint (servo, brake or jam) when the stop ended: false when
+    /// nothing could stop the robot (a power loss without brakes).
+    pub held_at_stop: Option<bool>,
     /// When the plan resumed, s.
     pub resumed_s: Vec<f64>,
     /// Largest |effort| / rating of any actuator from the trip to the stop's end.

@@ -451,6 +451,7 @@ impl Twin {
             }
             if monitor.is_stopped() && !was_stopped {
                 self.summary.state_at_stop = Some(self.plant.state.clone());
+                monitor.record.held_at_stop = Some(!input.drives.contains(&input::Drive::Limp));
                 self.events.push(TwinEvent::Stopped {
                     time_s: t1,
                     category: monitor.limits().stop_category,

@@ -1,0 +1,180 @@
+//! The shipped fault scenarios run to the exit code the README gives and meet the stop targets
+//! (a stop within 50 ms of the crossing, no effort over 105 % of its rating after it, the report
+//! and recording written), and malformed `[[fault]]` entries are refused at their line.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::process::Command;
+
+fn robossis() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_robossis"))
+}
+
+fn root() -> &'static std::path::Path {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn every_shipped_fault_scenario_runs_to_its_exit_code_and_stops_in_time() {
+    // The README's fault table: | `faults/name.toml` | what | exit | stop |, the stop column
+    // starting "stops" (the monitor stopped the robot and the drives held it), "trips" (it
+    // tripped, but nothing could hold the robot) or "no stop".
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let documented: Vec<(String, i32, Option<bool>)> = readme
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            let name = cells.get(1)?.strip_prefix("`faults/")?.strip_suffix('`')?;
+            let stop = cells.get(4)?;
+            let stops = if stop.starts_with("stops") {
+                Some(true)
+            } else if stop.starts_with("trips") {
+                Some(false)
+            } else {
+                None
+            };
+            Some((name.to_string(), cells.get(3)?.parse().ok()?, stops))
+        })
+        .collect();
+    let shipped: Vec<String> = std::fs::read_dir(root().join("scenarios/faults"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".toml"))
+        .collect();
+    for name in &shipped {
+        assert!(
+            documented.iter().any(|(d, _, _)| d == name),
+            "faults/{name} is shipped but not in the README's fault table"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (name, code, stops) in &documented {
+        let (report, rrd) = (dir.path().join("r.json"), dir.path().join("r.rrd"));
+        let _ = std::fs::remove_file(&report);
+        let _ = std::fs::remove_file(&rrd);
+        let out = robossis()
+            .arg("run")
+            .arg(root().join("scenarios/faults").join(name))
+            .args(["--quiet", "--report"])
+            .arg(&report)
+            .arg("--rrd")
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(*code), "{name}: {stderr}");
+        // Nothing is lost: the report and the recording are written, also for a stopped run.
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        assert!(
+            std::fs::metadata(&rrd).unwrap().len() > 0,
+            "{name}: no recording"
+        );
+        assert!(
+            !r["faults"].as_array().unwrap().is_empty(),
+            "{name}: no fault in the report"
+        );
+        let safety = &r["safety"];
+        assert_eq!(
+            safety["stopped"].as_bool(),
+            Some(stops.is_some()),
+            "{name}: {safety}"
+        );
+        if let Some(held) = stops {
+            assert_eq!(safety["held_at_stop"].as_bool(), Some(*held), "{name}");
+        }
+        if *stops == Some(true) {
+            let to_stop = safety["time_to_stop_s"].as_f64().unwrap();
+            assert!(
+                to_stop <= 0.050,
+                "{name}: stopped {to_stop} s after the crossing"
+            );
+            let after = safety["peak_effort_ratio_after_stop"].as_f64().unwrap();
+            assert!(after <= 1.05, "{name}: {after} of a rating after the stop");
+            assert!(safety["state_at_stop"]["time_s"].is_number(), "{name}");
+            assert!(
+                stderr.contains("safety monitor stopped the robot"),
+                "{name}: {stderr}"
+            );
+        }
+    }
+}
+
+#[test]
+fn malformed_faults_are_refused_with_their_file_line_and_what_is_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, usize, &str); 8] = [
+        (
+            "[[fault]]\nkind = \"actuator_stall\"\nactuator = \"arm4_swing\"\nat_s = 1\n",
+            3,
+            "expected one of `arm1_swing`",
+        ),
+        (
+            "[[fault]]\nkind = \"actuator_jam\"\n",
+            2,
+            "expected one of `actuator_stall`",
+        ),
+        (
+            "[[fault]]\nkind = \"actuator_weak\"\nactuator = \"arm1_extend\"\nat_s = 1\n",
+            2,
+            "actuator_weak needs `fraction`",
+        ),
+        (
+            "[[fault]]\nkind = \"muscle_spasm\"\nfactor = 2\nat_s = 1\nactuator = \"arm1_swing\"\n",
+            5,
+            "`actuator` does not apply to muscle_spasm",
+        ),
+        (
+            "[[fault]]\nkind = \"muscle_spasm\"\nfactor = 2\n",
+            2,
+            "needs a start",
+        ),
+        (
+            "[[fault]]\nkind = \"encoder_offset\"\nactuator = \"arm2_swing\"\noffset_mm = 2\nat_s = 1\n",
+            4,
+            "wrong unit for a swing actuator; use offset_deg",
+        ),
+        (
+            "[[fault]]\nkind = \"muscle_spasm\"\nfactor = 20\nat_s = 1\n",
+            3,
+            "fault[0].factor = 20: allowed is 0 to 10",
+        ),
+        (
+            "[[fault]]\nkind = \"power_loss\"\nbrakes = true\nat_s = 1\nwhen = 3\n",
+            5,
+            "unknown field `when`",
+        ),
+    ];
+    for (k, (text, line, says)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("f{k}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = robossis().arg("check").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {k}: {stderr}");
+        let at = format!("f{k}.toml:{line}");
+        assert!(stderr.contains(&at), "case {k}: no {at} in {stderr}");
+        assert!(stderr.contains(says), "case {k}: no `{says}` in {stderr}");
+    }
+    // A pin fault on rigid pins names the field to set.
+    let path = dir.path().join("rigid.toml");
+    std::fs::write(
+        &path,
+        "[[fault]]\nkind = \"pin_loosening\"\nfraction = 0.5\nat_s = 1\n",
+    )
+    .unwrap();
+    let out = robossis()
+        .arg("run")
+        .arg(&path)
+        .args(["--quiet", "--report"])
+        .arg(dir.path().join("rigid.json"))
+        .arg("--rrd")
+        .arg(dir.path().join("rigid.rrd"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("pins.compliant = true"), "{stderr}");
+    assert!(
+        !dir.path().join("rigid.rrd").exists(),
+        "a refused run wrote a recording"
+    );
+}

@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use nalgebra::{Vector3, Vector6};
-use robot_model::{ActuatorId, ActuatorKind, RobotModel};
+use robot_model::{ActuatorId, ActuatorKind};
 use sim::fault::{Fault, FaultEffect};
 use sim::scenario_faults::PushTarget;
 use sim::{

@@ -82,6 +82,23 @@ enum Command {
         #[command(subcommand)]
         command: RobotCommand,
     },
+    /// Fault sweep: faults of every kind at random times over a scenario's plan, each run
+    /// through the twin with the safety monitor; prints per kind the share the monitor caught
+    /// before a rating or the bone-force limit was reached, the time from fault to stop and the
+    /// overshoot after it, and why each miss was missed; writes DIR/NAME.json and NAME.csv.
+    FaultSweep {
+        /// The fault-sweep file (TOML; see scenarios/fault_sweeps/).
+        file: PathBuf,
+        /// Output folder (default: the base scenario's outputs.dir).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Force-budget sweep: many scenarios from one base, quasi-static and/or dynamic, in
     /// parallel; writes DIR/cases.csv, summary.json, sweep.json and plots (PNG, SVG).
     ///
@@ -303,6 +320,19 @@ pub fn run(cli: Cli) -> Result<()> {
             command: RobotCommand::Info { urdf, json },
         }) => robot_info(urdf, json),
         Some(Command::Xray { command }) => xray(command),
+        Some(Command::FaultSweep {
+            file,
+            out,
+            threads,
+            quiet,
+        }) => print(
+            &(robossis::fault_sweep::run(&robossis::fault_sweep::FaultSweepArgs {
+                file,
+                out,
+                threads,
+                progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            })? + "\n"),
+        ),
         Some(Command::Sweep {
             command: Some(SweepCommand::Merge { shards, out }),
             ..

@@ -7,6 +7,7 @@ pub mod acquisition;
 pub mod budget;
 pub mod error;
 pub mod export;
+pub mod fault_sweep;
 pub mod pipeline;
 pub mod recording;
 pub mod robot_info;

@@ -178,3 +178,62 @@ fn malformed_faults_are_refused_with_their_file_line_and_what_is_allowed() {
         "a refused run wrote a recording"
     );
 }
+
+#[test]
+fn a_fault_sweep_judges_every_fault_and_names_each_miss() {
+    // One fault of each kind over the idealized cylinder's reduction.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "description = \"one of each\"\nbase = {:?}\ncases = 7\nseed = 3\n",
+            root().join("scenarios/cylinder_shaft.toml")
+        ),
+    )
+    .unwrap();
+    let out = robossis()
+        .arg("fault-sweep")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.path())
+        .args(["--quiet", "--threads", "2"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("sweep.json")).unwrap()).unwrap();
+    let cases = r["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 7);
+    let mut kinds: Vec<&str> = cases
+        .iter()
+        .map(|c| c["fault"]["kind"].as_str().unwrap())
+        .collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    assert_eq!(kinds.len(), 7, "one of each kind: {kinds:?}");
+    let all = &r["summary"]["all"];
+    let counted = ["caught", "harmless", "missed"]
+        .iter()
+        .map(|k| all[k].as_u64().unwrap())
+        .sum::<u64>();
+    assert_eq!(counted, 7);
+    for c in cases {
+        assert!(!c["why"].as_str().unwrap().is_empty(), "{c}");
+        if c["verdict"] == "caught" {
+            assert!(c["tripped_s"].as_f64().unwrap() >= c["fault"]["at_s"].as_f64().unwrap());
+        }
+    }
+    assert!(
+        std::fs::metadata(dir.path().join("sweep.csv"))
+            .unwrap()
+            .len()
+            > 0
+    );
+    assert!(stdout.contains("caught share"), "{stdout}");
+}

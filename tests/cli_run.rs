@@ -355,6 +355,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
         ("marker.offset_from_fracture_mm", 3),
         ("robot.extend_range_mm", 2),
         ("simulation.gravity_m_per_s2", 3),
+        ("fault.force_n", 3),
     ];
     let mut tried = 0;
     for r in sim::scenario_ranges::RANGES {
@@ -410,11 +411,22 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
                 None if r.field.ends_with("positions_mm") => format!("[{}]", text_of(value)),
                 None => text_of(value),
             };
-            std::fs::write(
-                &path,
-                format!("# mutated\n\n[{section}]\n{key} = {value_text}\n"),
-            )
-            .unwrap();
+            // A fault's number goes into a `[[fault]]` entry (its kind's other fields are
+            // checked after the ranges).
+            let (text, field) = if section == "fault" {
+                (
+                    format!(
+                        "# mutated\n\n[[fault]]\n{key} = {value_text}\nkind = \"muscle_spasm\"\n"
+                    ),
+                    format!("fault[0].{key}"),
+                )
+            } else {
+                (
+                    format!("# mutated\n\n[{section}]\n{key} = {value_text}\n"),
+                    r.field.to_string(),
+                )
+            };
+            std::fs::write(&path, text).unwrap();
             let out = run_in(&path, dir.path());
             let stderr = String::from_utf8_lossy(&out.stderr);
             assert_eq!(
@@ -424,7 +436,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
                 r.field
             );
             assert!(
-                stderr.contains("mutated.toml:4") && stderr.contains(r.field),
+                stderr.contains("mutated.toml:4") && stderr.contains(&field),
                 "{} = {value_text}: {stderr}",
                 r.field
             );

@@ -431,6 +431,7 @@ impl Twin {
         let push = model.faults.fragment_push_n(t1);
         self.plant.state.bone_force_n = (self.plant.muscle_force_n() + push).norm();
         self.summary.absorb(&self.plant.state);
+        self.note_exceedances(&model);
         result?;
         if let Some(monitor) = &mut self.monitor {
             let sensed = crate::fault::sensed(
@@ -464,6 +465,29 @@ impl Twin {
             }
         }
         Ok(&self.plant.state)
+    }
+
+    /// Record when an effort first reaches its rating and the bone force first passes the
+    /// monitor's limit (the truth the monitor's catches are judged against).
+    fn note_exceedances(&mut self, model: &TwinModel) {
+        let s = &self.plant.state;
+        if self.summary.first_at_rating_s.is_none()
+            && model
+                .robot
+                .actuators()
+                .iter()
+                .zip(&s.actuator_efforts)
+                .any(|(a, e)| e.abs() >= 0.999 * a.effort_rating)
+        {
+            self.summary.first_at_rating_s = Some(s.time_s);
+        }
+        if self.summary.first_over_bone_limit_s.is_none()
+            && model
+                .safety
+                .is_some_and(|l| s.bone_force_n > l.bone_force_n)
+        {
+            self.summary.first_over_bone_limit_s = Some(s.time_s);
+        }
     }
 
     /// Record the faults that start or end in the step ending at `t1`.

@@ -137,6 +137,10 @@ pub struct RunSummary {
     pub faults: Vec<crate::fault::FaultRecord>,
     /// The safety monitor's record (`None`: no monitor).
     pub safety: Option<crate::safety::SafetyRecord>,
+    /// When an actuator's effort first reached its rating (within 0.1 %), s.
+    pub first_at_rating_s: Option<f64>,
+    /// When the force on the bone first passed the monitor's limit, s.
+    pub first_over_bone_limit_s: Option<f64>,
     /// The state when the safety monitor's stop ended.
     pub state_at_stop: Option<TwinState>,
     /// The last state.
@@ -153,6 +157,8 @@ impl RunSummary {
             peak_bone_force_n: 0.0,
             faults: Vec::new(),
             safety: None,
+            first_at_rating_s: None,
+            first_over_bone_limit_s: None,
             state_at_stop: None,
             final_state: None,
         }

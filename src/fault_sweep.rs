@@ -47,10 +47,11 @@ pub enum Verdict {
     /// The monitor stopped the robot, and held it, before any rating or the bone-force limit
     /// was reached.
     Caught,
-    /// Nothing reached a rating or the bone-force limit, and the monitor did not stop (the fault
-    /// did not threaten them).
+    /// Nothing reached a rating or the bone-force limit, the monitor did not stop, and the
+    /// reduction still ended within tolerance.
     Harmless,
-    /// A rating or the bone-force limit was reached first, or the robot could not be stopped.
+    /// A rating or the bone-force limit was reached first, the robot could not be stopped, or
+    /// the reduction ended beyond tolerance with nothing tripped.
     Missed,
 }
 
@@ -173,7 +174,12 @@ pub fn draw_faults(file: &FaultSweepFile, plan_s: f64) -> Vec<FaultEntry> {
 }
 
 /// Judge one simulated case.
-fn judge(index: usize, fault: FaultEntry, simulated: &pipeline::Simulated) -> FaultCase {
+fn judge(
+    index: usize,
+    fault: FaultEntry,
+    scenario: &sim::scenario::Scenario,
+    simulated: &pipeline::Simulated,
+) -> FaultCase {
     let summary = &simulated.summary;
     let safety = summary.safety.clone().unwrap_or_default();
     let fault_s = summary.faults.first().map_or(0.0, |f| f.time_s);
@@ -227,10 +233,20 @@ fn judge(index: usize, fault: FaultEntry, simulated: &pipeline::Simulated) -> Fa
                 Verdict::Missed,
                 format!("the twin stopped: {}", e.chain().replace('\n', " ")),
             ),
-            None => (
-                Verdict::Harmless,
-                "no rating or bone-force limit reached, and no limit crossed".into(),
-            ),
+            None => match summary.final_state.as_ref().map(|s| s.alignment) {
+                Some(e) if !pipeline::within_tolerance(scenario, &e) => (
+                    Verdict::Missed,
+                    format!(
+                        "nothing the robot senses crossed a limit, but the reduction ended {:.2} mm / {:.2} deg off (beyond the tolerance)",
+                        e.translation_m * 1e3,
+                        e.angulation_rad.to_degrees()
+                    ),
+                ),
+                _ => (
+                    Verdict::Harmless,
+                    "no rating or bone-force limit reached, no limit crossed, and the reduction ended within tolerance".into(),
+                ),
+            },
         },
     };
     FaultCase {
@@ -339,7 +355,7 @@ pub fn run(args: &FaultSweepArgs) -> Result<String> {
                 let (plan, _) = pipeline::plan(&prep, &proximal, &distal)?;
                 let simulated = pipeline::simulate(&prep, &plan, false, false)?;
                 bar.inc(1);
-                Ok(judge(index, fault.clone(), &simulated))
+                Ok(judge(index, fault.clone(), &prep.scenario, &simulated))
             })
             .collect()
     });
@@ -412,13 +428,14 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
         let share = v["caught_share_of_threatening"]
             .as_f64()
             .map_or_else(|| "-".to_string(), |x| format!("{:.0} %", 100.0 * x));
+        let n = |k: &str| v[k].as_u64().unwrap_or(0);
         let _ = writeln!(
             s,
             "  {name:<16} {:>6} {:>7} {:>9} {:>7} {share:>13} {:>19.1} ms {:>24.1} %",
-            v["cases"],
-            v["caught"],
-            v["harmless"],
-            v["missed"],
+            n("cases"),
+            n("caught"),
+            n("harmless"),
+            n("missed"),
             v["median_fault_to_stop_s"].as_f64().unwrap_or(f64::NAN) * 1e3,
             v["max_overshoot_after_stop"].as_f64().unwrap_or(f64::NAN) * 100.0
         );

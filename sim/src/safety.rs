@@ -23,8 +23,10 @@ pub struct SafetyLimits {
     pub tracking_error_rad: f64,
     /// Speed limit, fraction of each actuator's rated speed.
     pub velocity_fraction: f64,
-    /// Bone-force limit, N.
+    /// The force the bone must never carry, N.
     pub bone_force_n: f64,
+    /// The monitor trips at this fraction of it.
+    pub bone_force_fraction: f64,
     /// Whether the bone force comes from a pin force sensor (else from the efforts).
     pub force_sensor: bool,
     /// How the robot stops.
@@ -52,6 +54,7 @@ impl SafetyLimits {
             tracking_error_rad: s.tracking_error_deg.to_radians(),
             velocity_fraction: s.velocity_fraction,
             bone_force_n: s.bone_force_n,
+            bone_force_fraction: s.bone_force_fraction,
             force_sensor: s.force_sensor,
             stop_category: s.stop_category,
             stop_ramp_s: s.stop_ramp_ms * 1e-3,
@@ -324,7 +327,12 @@ impl SafetyMonitor {
             }
         }
         if let Some(force) = self.bone_force(model, sensed) {
-            out.push((Trigger::BoneForce, ACTUATOR_COUNT, force, l.bone_force_n));
+            out.push((
+                Trigger::BoneForce,
+                ACTUATOR_COUNT,
+                force,
+                l.bone_force_fraction * l.bone_force_n,
+            ));
         }
         self.last = Some((sensed.time_s, sensed.positions));
         out

@@ -333,8 +333,12 @@ pub struct SafetySection {
     pub tracking_error_deg: f64,
     /// Stop when an actuator moves faster than this fraction of its rated speed (default 1.5).
     pub velocity_fraction: f64,
-    /// Stop when the force on the bone passes this, N (default 600; see the README).
+    /// The force the bone must never carry, N (default 600; see the README).
     pub bone_force_n: f64,
+    /// Stop when the force on the bone passes this fraction of `bone_force_n` (default 0.9), so
+    /// that the stop can end before the limit itself is reached (as `effort_fraction` does for
+    /// the ratings).
+    pub bone_force_fraction: f64,
     /// Read the bone force from a force sensor between the ring and the pins (default false:
     /// estimated from the motor efforts through the statics).
     pub force_sensor: bool,
@@ -363,6 +367,7 @@ impl Default for SafetySection {
             tracking_error_deg: 0.5,
             velocity_fraction: 1.5,
             bone_force_n: 600.0,
+            bone_force_fraction: 0.9,
             force_sensor: false,
             stop_category: StopCategory::Category1,
             stop_ramp_ms: 20.0,

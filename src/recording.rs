@@ -96,6 +96,8 @@ pub struct Faulted {
     pub actuator: Option<robot_model::ActuatorId>,
     /// Every arm (a power loss).
     pub every_arm: bool,
+    /// The distal pins (a loosening).
+    pub pins: bool,
 }
 
 impl Faulted {
@@ -118,6 +120,7 @@ impl Faulted {
                             to_s: f64::INFINITY,
                             actuator: *actuator,
                             every_arm: *kind == sim::FaultKindChoice::PowerLoss,
+                            pins: *kind == sim::FaultKindChoice::PinLoosening,
                         },
                         *kind,
                         subject.clone(),
@@ -229,13 +232,32 @@ impl Recording {
     }
 
     /// The default layout: the 3D scene beside the two X-rays, with the plots below.
-    pub fn send_layout(&self) -> Result<()> {
+    pub fn send_layout(&self, robot: &robot_model::RobotModel) -> Result<()> {
         use rerun::blueprint::{
             Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
             TextLogView, TimeSeriesView, Vertical,
         };
         let series =
             |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin).into();
+        // One view per kind of actuator (N and N m apart), each effort with the safety
+        // monitor's limits.
+        let efforts = |kind: robot_model::ActuatorKind, name: &str| {
+            let contents: Vec<String> = robot_model::ActuatorId::ALL
+                .iter()
+                .filter(|id| id.kind == kind)
+                .flat_map(|id| {
+                    let joint = &robot.actuator(*id).name;
+                    [
+                        format!("+ /plots/actuators/{joint}"),
+                        format!("+ /plots/actuators/limits/{joint}"),
+                    ]
+                })
+                .collect();
+            TimeSeriesView::new(name)
+                .with_origin("plots/actuators")
+                .with_contents(contents)
+                .into()
+        };
         let layout = Vertical::new([
             Horizontal::new([
                 Spatial3DView::new("robot, bones and muscles")
@@ -255,7 +277,8 @@ impl Recording {
             .into(),
             Horizontal::new([
                 Tabs::new([
-                    series("actuators", "plots/actuators"),
+                    efforts(robot_model::ActuatorKind::Extend, "extend forces (N)"),
+                    efforts(robot_model::ActuatorKind::Swing, "swing torques (N m)"),
                     series("muscles", "plots/muscles"),
                     series("joint reactions", "plots/reactions"),
                     series("ball forces, base frame", "plots/reaction_components"),
@@ -264,6 +287,9 @@ impl Recording {
                 Tabs::new([
                     series("alignment error", "plots/alignment"),
                     series("closure gap", "plots/loop_residual_mm"),
+                    TextLogView::new("faults and safety")
+                        .with_origin("events")
+                        .into(),
                     TextLogView::new("plan steps").with_origin("plan").into(),
                 ])
                 .into(),
@@ -439,7 +465,7 @@ impl Recording {
     }
 
     /// The faulted parts at one recorded state, drawn in red over the scene: each faulted
-    /// actuator's arm (every arm in a power loss), the pushed body's push, or a clear when none.
+    /// actuator's arm (every arm in a power loss), the loosening pins, or a clear when none.
     pub fn log_faulted(&self, prep: &Prepared, s: &TwinState, faulted: &[Faulted]) -> Result<()> {
         let r = &self.rec;
         let active: Vec<&Faulted> = faulted
@@ -454,7 +480,22 @@ impl Recording {
             return Ok(());
         };
         let mut strips = Vec::new();
-        for f in active {
+        if active.iter().any(|f| f.pins) {
+            // The loosening pins, in the fragment as it sits now, thicker than the pins.
+            let radius = (1.0e-3 * prep.scenario.pins.diameter_mm) as f32;
+            r.log(
+                "world/faulted/pins",
+                &LineStrips3D::new(pin_strips(
+                    prep,
+                    &s.base_from_distal,
+                    &prep.scenario.pins.distal_positions_mm,
+                    1.0,
+                ))
+                .with_radii([radius])
+                .with_colors([[230u8, 30, 30, 255]]),
+            )?;
+        }
+        for f in &active {
             let arms: Vec<usize> = match f.actuator {
                 Some(id) => vec![id.arm],
                 None if f.every_arm => (0..ik.arms.len()).collect(),
@@ -465,11 +506,12 @@ impl Recording {
                 strips.push([p3(&g.p_universal_in_base), p3(&g.p_ball_in_base)]);
             }
         }
+        // Wider than the arm's own cylinder (about 30 mm), so that it shows around it.
         r.log(
             "world/faulted/arms",
             &LineStrips3D::new(strips)
-                .with_radii([0.012f32])
-                .with_colors([[230u8, 30, 30, 200]]),
+                .with_radii([0.022f32])
+                .with_colors([[230u8, 30, 30, 255]]),
         )?;
         Ok(())
     }

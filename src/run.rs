@@ -83,7 +83,7 @@ fn log_run(
     plan: &sim::Plan,
     states: Timeline<'_>,
 ) -> Result<()> {
-    rec.send_layout()?;
+    rec.send_layout(&prep.robot)?;
     rec.log_static(prep, acq, est, plan)?;
     let (states, events) = states;
     let faulted = crate::recording::Faulted::from_events(events);

@@ -65,15 +65,12 @@ pub fn stop_failure(simulated: &Simulated) -> Option<Error> {
     if !record.stopped {
         return None;
     }
+    let (value, limit, unit) = first.in_display_units();
     Some(Error::stopped(format!(
-        "the safety monitor stopped the robot at {:.3} s: {} of {} was {:.4} {} over its limit {:.4} {}",
+        "the safety monitor stopped the robot at {:.3} s: {} of {} was {value:.3} {unit}, over its limit {limit:.3} {unit}",
         first.time_s,
         first.trigger.name(),
         first.subject,
-        first.value,
-        first.unit,
-        first.limit,
-        first.unit
     )))
 }
 

@@ -3,7 +3,7 @@
 //! `[safety]` limits, and stops the robot in the chosen IEC 60204-1 category when one is
 //! crossed; optionally it resumes the plan once the faults have cleared.
 
-use nalgebra::{Isometry3, Matrix6, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use robot_model::{ACTUATOR_COUNT, ActuatorId, ActuatorKind};
 use serde::Serialize;
 
@@ -129,6 +129,20 @@ pub struct SafetyEvent {
     pub unit: &'static str,
 }
 
+impl SafetyEvent {
+    /// The value and limit in display units (mm, deg, mm/s, deg/s, N, N m) and that unit.
+    pub fn in_display_units(&self) -> (f64, f64, &'static str) {
+        let (scale, unit) = match self.unit {
+            "m" => (1e3, "mm"),
+            "rad" => (1f64.to_degrees(), "deg"),
+            "m/s" => (1e3, "mm/s"),
+            "rad/s" => (1f64.to_degrees(), "deg/s"),
+            other => (1.0, other),
+        };
+        (self.value * scale, self.limit * scale, unit)
+    }
+}
+
 /// The monitor's whole record of a run.
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct SafetyRecord {
@@ -149,6 +163,8 @@ pub struct SafetyRecord {
     pub peak_effort_ratio_after_stop: f64,
     /// The actuator of that peak.
     pub peak_after_stop_actuator: Option<String>,
+    /// The last estimate of the force on the bone, N.
+    pub bone_force_estimate_n: f64,
     /// Per trigger, the largest value over limit seen while watching (1 = at the limit).
     pub peak_ratio: Vec<(Trigger, f64)>,
 }
@@ -266,22 +282,11 @@ impl SafetyMonitor {
             .ok()?;
         self.pose_guess = Some(ik.base_from_ring);
         let g = model.anatomy.gravity_in_base;
-        let zero = robot_model::Vector6f::zeros();
-        let base = robot.statics_with_arm_weight(&ik, &zero, &g).ok()?;
-        // The efforts are linear in the ring's load: their columns give the load back.
-        let mut map = Matrix6::zeros();
-        for j in 0..6 {
-            let mut unit = zero;
-            unit[j] = 1.0;
-            let e = robot.statics(&ik, &unit).ok()?;
-            for k in 0..ACTUATOR_COUNT {
-                map[(k, j)] = e.actuator_efforts[k];
-            }
-        }
-        let measured = robot_model::Vector6f::from_iterator(
-            (0..ACTUATOR_COUNT).map(|k| sensed.efforts[k] - base.actuator_efforts[k]),
-        );
-        let load = map.lu().solve(&measured)?;
+        // Virtual work: the efforts hold the ring against the load, J^T efforts + load + the
+        // arms' weight (as a ring wrench) = 0, with J the inverse Jacobian (q_dot = J twist).
+        let efforts = robot_model::Vector6f::from_column_slice(&sensed.efforts);
+        let arms = robot.arm_weight_wrench(&ik, &g).ok()?;
+        let load = -(robot.jacobian(&ik).transpose() * efforts) - arms;
         let weight = (robot.moving_ring_inertial.mass_kg + model.anatomy.distal.mass_kg) * g;
         Some((Vector3::new(load[0], load[1], load[2]) - weight).norm())
     }
@@ -327,6 +332,7 @@ impl SafetyMonitor {
             }
         }
         if let Some(force) = self.bone_force(model, sensed) {
+            self.record.bone_force_estimate_n = force;
             out.push((
                 Trigger::BoneForce,
                 ACTUATOR_COUNT,

@@ -371,6 +371,12 @@ pub const RANGES: &[FieldRange] = &[
         "a tenth to ten times the rated speed",
     ),
     range(
+        "safety.bone_force_fraction",
+        0.1,
+        1.0,
+        "a tenth of the bone-force limit to the limit",
+    ),
+    range(
         "safety.bone_force_n",
         10.0,
         5000.0,
@@ -483,6 +489,7 @@ impl Scenario {
         one("safety.tracking_error_deg", y.tracking_error_deg);
         one("safety.velocity_fraction", y.velocity_fraction);
         one("safety.bone_force_n", y.bone_force_n);
+        one("safety.bone_force_fraction", y.bone_force_fraction);
         one("safety.stop_ramp_ms", y.stop_ramp_ms);
         one("safety.brake_engage_ms", y.brake_engage_ms);
         one("safety.brake_holding_ratio", y.brake_holding_ratio);

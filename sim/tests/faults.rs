@@ -550,3 +550,24 @@ fn the_same_fault_run_is_bitwise_identical() {
     assert_eq!(a, b);
     assert_eq!(sa, sb);
 }
+
+#[test]
+fn the_monitor_estimates_the_bone_force_from_the_efforts_by_virtual_work() {
+    // Held still under the muscles and gravity: the estimate from the six efforts through
+    // J^T, less the arms', ring's and fragment's weight, is the pull the pins carry.
+    let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
+    let mut twin = twin(
+        anatomy,
+        FaultSchedule::default(),
+        Some(limits(StopCategory::Category1)),
+        TwinOptions::default(),
+    );
+    let state = hold(&mut twin, &home_setpoints(), 500);
+    let estimate = twin.summary().safety.unwrap().bone_force_estimate_n;
+    assert!(state.bone_force_n > 100.0, "{} N", state.bone_force_n);
+    assert!(
+        (estimate - state.bone_force_n).abs() <= 0.01 * state.bone_force_n,
+        "estimate {estimate} N, true {} N",
+        state.bone_force_n
+    );
+}

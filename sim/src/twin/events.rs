@@ -82,15 +82,14 @@ impl TwinEvent {
                 kind.name(),
                 if *started { "starts" } else { "ends" }
             ),
-            TwinEvent::Safety(e) => format!(
-                "safety stop: {} of {} is {:.4} {} over its limit {:.4} {}",
-                e.trigger.name(),
-                e.subject,
-                e.value,
-                e.unit,
-                e.limit,
-                e.unit,
-            ),
+            TwinEvent::Safety(e) => {
+                let (value, limit, unit) = e.in_display_units();
+                format!(
+                    "safety stop: {} of {} is {value:.3} {unit}, over its limit {limit:.3} {unit}",
+                    e.trigger.name(),
+                    e.subject,
+                )
+            }
             TwinEvent::Stopped { category, .. } => format!(
                 "stopped ({})",
                 match category {

@@ -61,8 +61,11 @@ pub fn schema() -> serde_json::Value {
             continue;
         };
         let section_schema = &schema["properties"][section];
+        // A section (`$ref`, or `allOf` with a default), or an array of entries (`[[fault]]`).
         let reference = if section_schema["$ref"].is_string() {
             &section_schema["$ref"]
+        } else if section_schema["items"]["$ref"].is_string() {
+            &section_schema["items"]["$ref"]
         } else {
             &section_schema["allOf"][0]["$ref"]
         };

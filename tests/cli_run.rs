@@ -182,6 +182,8 @@ fn schema_describes_every_section() {
         "simulation",
         "tolerance",
         "outputs",
+        "safety",
+        "fault",
     ] {
         assert!(
             schema["properties"][section].is_object(),
@@ -198,6 +200,12 @@ fn schema_describes_every_section() {
     assert_eq!(
         defs["CarmSection"]["properties"]["view_angles_deg"]["items"]["minimum"],
         -89.0
+    );
+    // The `[[fault]]` entries' numbers too, on the entry's definition.
+    assert_eq!(defs["FaultEntry"]["properties"]["factor"]["maximum"], 10.0);
+    assert_eq!(
+        defs["SafetySection"]["properties"]["bone_force_n"]["minimum"],
+        10.0
     );
 }
 

@@ -88,35 +88,11 @@ pub fn draw_faults(file: &FaultSweepFile, plan_s: f64) -> Vec<FaultEntry> {
         .clone()
         .unwrap_or_else(|| FaultKindChoice::ALL.to_vec());
     let mut rng = ChaCha8Rng::seed_from_u64(file.seed);
-    let actuators = [
-        ActuatorChoice::Arm1Swing,
-        ActuatorChoice::Arm1Extend,
-        ActuatorChoice::Arm2Swing,
-        ActuatorChoice::Arm2Extend,
-        ActuatorChoice::Arm3Swing,
-        ActuatorChoice::Arm3Extend,
-    ];
+    let actuators = robot_model::ActuatorId::ALL.map(ActuatorChoice::of);
     (0..file.cases)
         .map(|i| {
             let kind = kinds[i % kinds.len()];
-            let mut e = FaultEntry {
-                kind,
-                at_s: Some(rng.random_range(0.0..plan_s.max(0.01))),
-                in_step: None,
-                step_fraction: None,
-                duration_s: None,
-                actuator: None,
-                fraction: None,
-                offset_mm: None,
-                offset_deg: None,
-                drift_mm_per_s: None,
-                drift_deg_per_s: None,
-                factor: None,
-                ramp_s: None,
-                force_n: None,
-                on: None,
-                brakes: None,
-            };
+            let mut e = FaultEntry::new(kind, rng.random_range(0.0..plan_s.max(0.01)));
             let actuator = actuators[rng.random_range(0..actuators.len())];
             match kind {
                 FaultKindChoice::ActuatorStall => e.actuator = Some(actuator),

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::control::Sensed;
 use crate::plan::Plan;
 use crate::scenario_faults::{FaultEntry, FaultKindChoice, PushTarget};
-use crate::twin::input::{Drive, PlantInput, Wrench};
+use crate::twin::input::{Drive, PlantInput};
 
 /// What a fault does, in SI.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -482,13 +482,5 @@ pub fn sensed(
         positions: schedule.sense(t, positions),
         efforts: *efforts,
         pin_force_n: pin_force.map(|f| (f + schedule.fragment_push_n(t)).norm()),
-    }
-}
-
-/// A wrench of only a force, for tests and pushes.
-pub fn force_only(force_n: Vector3<f64>) -> Wrench {
-    Wrench {
-        force_n,
-        moment_nm: Vector3::zeros(),
     }
 }

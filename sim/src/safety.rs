@@ -214,11 +214,6 @@ impl SafetyMonitor {
         &self.limits
     }
 
-    /// Whether the robot is stopping or stopped.
-    pub fn is_stopping(&self) -> bool {
-        matches!(self.phase, Phase::Stopping { .. } | Phase::Stopped)
-    }
-
     /// Whether a stop has ended and the plan has not resumed.
     pub fn is_stopped(&self) -> bool {
         self.phase == Phase::Stopped

@@ -183,6 +183,28 @@ pub struct FaultEntryError {
 const TIMING: [&str; 4] = ["at_s", "in_step", "step_fraction", "duration_s"];
 
 impl FaultEntry {
+    /// An entry of `kind` starting at `at_s` with none of its other fields set.
+    pub fn new(kind: FaultKindChoice, at_s: f64) -> Self {
+        Self {
+            kind,
+            at_s: Some(at_s),
+            in_step: None,
+            step_fraction: None,
+            duration_s: None,
+            actuator: None,
+            fraction: None,
+            offset_mm: None,
+            offset_deg: None,
+            drift_mm_per_s: None,
+            drift_deg_per_s: None,
+            factor: None,
+            ramp_s: None,
+            force_n: None,
+            on: None,
+            brakes: None,
+        }
+    }
+
     /// The kind-specific fields that are set, by name.
     fn set_fields(&self) -> Vec<&'static str> {
         let mut out = Vec::new();

@@ -568,12 +568,8 @@ mod tests {
         s.robot.extend_range_mm = Some([-80.0, 140.0]);
         // One fault with every number set, so that each has a range.
         s.faults.push(crate::scenario_faults::FaultEntry {
-            kind: crate::scenario_faults::FaultKindChoice::ActuatorWeak,
-            at_s: Some(1.0),
-            in_step: None,
             step_fraction: Some(0.5),
             duration_s: Some(1.0),
-            actuator: None,
             fraction: Some(0.5),
             offset_mm: Some(1.0),
             offset_deg: Some(1.0),
@@ -582,8 +578,10 @@ mod tests {
             factor: Some(2.0),
             ramp_s: Some(1.0),
             force_n: Some([1.0, 2.0, 3.0]),
-            on: None,
-            brakes: None,
+            ..crate::scenario_faults::FaultEntry::new(
+                crate::scenario_faults::FaultKindChoice::ActuatorWeak,
+                1.0,
+            )
         });
         let fields: Vec<&str> = s.numbers().iter().map(|n| n.1).collect();
         // Every number of the serialized scenario (so a field added later is not missed).

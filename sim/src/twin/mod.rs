@@ -433,17 +433,8 @@ impl Twin {
         self.summary.absorb(&self.plant.state);
         self.note_exceedances(&model);
         result?;
+        let sensed = self.sense(t1);
         if let Some(monitor) = &mut self.monitor {
-            let sensed = crate::fault::sensed(
-                &model.faults,
-                t1,
-                &self.plant.actuated_positions(),
-                &self.plant.state.actuator_efforts,
-                model
-                    .safety
-                    .is_some_and(|s| s.force_sensor)
-                    .then(|| self.plant.muscle_force_n()),
-            );
             let was_stopped = monitor.is_stopped();
             let cleared = model.faults.all_cleared(t1);
             for event in monitor.observe(&model, self.plant.state.step, &sensed, setpoints, cleared)

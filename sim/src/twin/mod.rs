@@ -29,6 +29,10 @@ pub use events::TwinEvent;
 use plant::Plant;
 pub use state::{RunSummary, TwinError, TwinObserver, TwinState};
 
+/// An effort at this share of its limit counts as at the limit: a force-limited rapier motor
+/// reaches its limit only to within the solver's rounding.
+pub(crate) const AT_LIMIT: f64 = 0.999;
+
 /// Step, solver, servo and divergence settings of the twin.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TwinOptions {
@@ -468,7 +472,7 @@ impl Twin {
                 .actuators()
                 .iter()
                 .zip(&s.actuator_efforts)
-                .any(|(a, e)| e.abs() >= 0.999 * a.effort_rating)
+                .any(|(a, e)| e.abs() >= AT_LIMIT * a.effort_rating)
         {
             self.summary.first_at_rating_s = Some(s.time_s);
         }

@@ -394,7 +394,7 @@ impl Plant {
                 Drive::Servo { max_effort, .. } => max_effort.min(spec.effort_rating),
                 _ => f64::INFINITY,
             };
-            if s.actuator_efforts[k].abs() >= 0.999 * limit {
+            if s.actuator_efforts[k].abs() >= crate::twin::AT_LIMIT * limit {
                 self.saturated_s[k] += self.model.options.dt_s;
                 if self.saturated_s[k] > self.model.options.saturation_limit_s {
                     return Err(TwinError::Saturated {

@@ -13,11 +13,13 @@ pub const MEMORY_BUDGET_BYTES: u64 = 2 << 30;
 /// Wall time a run may take before `--force` is needed, s (30 minutes).
 pub const TIME_BUDGET_S: f64 = 1800.0;
 
-/// Wall time of one solver substep of the twin on one core, s: 38 us, measured on the 2-core CI
-/// machine (the default scenario on the gait2392 femur: 456 880 substeps, settling included,
-/// in 17.3 s, each of its two simulations on its own core). An estimate, so the time budget is
-/// a guard against runs that would not end, not a prediction to the second.
-pub const SUBSTEP_COST_S: f64 = 38e-6;
+/// Wall time of one solver substep of the twin on one core, s: 40 us, measured on the shared
+/// 2-core machine on 2026-12-16 (the default scenario on the gait2392 femur: 449 000 substeps,
+/// settling included, in 17.8 s, each of its two simulations on its own core; 38 us when first
+/// measured). The speed bench (`cargo bench -p sim --bench twin_speed`) gives the one-core figure
+/// with nothing alongside (29 to 34 us the same day). An estimate, so the time budget is a guard
+/// against runs that would not end, not a prediction to the second.
+pub const SUBSTEP_COST_S: f64 = 40e-6;
 
 /// Bytes the planner keeps per setpoint sample.
 pub const SAMPLE_BYTES: u64 = std::mem::size_of::<sim::Sample>() as u64;

@@ -1,7 +1,6 @@
 //! `robossis export`: the twin's model as MuJoCo MJCF with its controller sidecar, and the
 //! planned actuator setpoints as CSV, for the independent cross-check in `tests/mujoco/`.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use sim::{ActuatorTrajectory, TwinModel};
@@ -49,25 +48,7 @@ pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let trajectory = ActuatorTrajectory::from_plan(&plan).check_failed("the plan's setpoints")?;
     let dt = prep.twin_options.dt_s;
     let steps = ((plan.duration_s() + prep.scenario.simulation.hold_s) / dt).round() as usize;
-    let actuators = prep.robot.actuators();
-    let mut csv = String::from("time_s");
-    for j in &actuators {
-        let _ = write!(csv, ",{}_setpoint", j.name);
-    }
-    for j in &actuators {
-        let _ = write!(csv, ",{}_rate", j.name);
-    }
-    csv.push('\n');
-    for k in 0..=steps {
-        // The same instants as the twin's steps (`state.step * dt`).
-        let t = k as f64 * dt;
-        let (q, rates) = trajectory.at(t);
-        let _ = write!(csv, "{t}");
-        for v in q.iter().chain(&rates) {
-            let _ = write!(csv, ",{v}");
-        }
-        csv.push('\n');
-    }
+    let csv = sim::series::trajectory_csv(&prep.robot, &trajectory, dt, steps);
     write(out, csv.as_bytes())?;
     Ok(format!(
         "scenario {name}: wrote {} ({} rows at {} ms, {:.1} s)",

@@ -2,7 +2,6 @@
 //! X-rays), estimate (detection and triangulation), plan (five steps, checked), simulate (the
 //! twin), and the report. Each stage is a function from its input to its output.
 
-use std::fmt::Write as _;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -299,43 +298,6 @@ pub struct Peaks {
     last: Option<TwinState>,
 }
 
-/// The CSV header of the twin's time series: SI units in the column names.
-pub fn csv_header(robot: &RobotModel) -> String {
-    let mut h = String::from("time_s,ring_x_m,ring_y_m,ring_z_m,ring_qw,ring_qx,ring_qy,ring_qz");
-    for j in robot.actuators() {
-        let _ = write!(h, ",{}_setpoint", j.name);
-    }
-    for j in robot.actuators() {
-        let unit = if j.kind == robot_model::JointKind::Revolute {
-            "n_m"
-        } else {
-            "n"
-        };
-        let _ = write!(h, ",{}_effort_{unit}", j.name);
-    }
-    h.push_str(",muscle_total_n,loop_residual_m\n");
-    h
-}
-
-fn csv_row(out: &mut String, state: &TwinState) {
-    let p = state.base_from_ring.translation.vector;
-    let q = state.base_from_ring.rotation.quaternion();
-    let _ = write!(
-        out,
-        "{},{},{},{},{},{},{},{}",
-        state.time_s, p.x, p.y, p.z, q.w, q.i, q.j, q.k
-    );
-    for v in state.setpoints.iter().chain(&state.actuator_efforts) {
-        let _ = write!(out, ",{v}");
-    }
-    let _ = writeln!(
-        out,
-        ",{},{}",
-        state.total_muscle_tension_n(),
-        state.loop_residual_m
-    );
-}
-
 impl Peaks {
     fn new(plan: &Plan, progress: Option<indicatif::ProgressBar>) -> Self {
         let mut bounds: Vec<f64> = plan.steps.iter().map(|s| s.end_s).collect();
@@ -372,7 +334,7 @@ impl TwinObserver for Peaks {
             self.last = Some(state.clone());
         }
         if let Some(csv) = &mut self.csv {
-            csv_row(csv, state);
+            sim::series::twin_row(csv, state);
         }
     }
 
@@ -464,7 +426,7 @@ pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Resu
     });
     let mut peaks = Peaks::new(plan, bar);
     if csv {
-        peaks.csv = Some(csv_header(&prep.robot));
+        peaks.csv = Some(sim::series::twin_header(&prep.robot));
     }
     let duration = plan.duration_s() + prep.scenario.simulation.hold_s;
     let failure = twin

@@ -54,7 +54,11 @@ fn mjcf_export_writes_the_model_and_its_sidecar() {
         .collect();
     assert_eq!(names, expected);
     assert!(names.contains(&"rect_fem_r") && names.contains(&"add_mag3_r"));
-    assert_eq!(side["timestep_s"].as_f64(), Some(0.002 / 20.0));
+    let options = sim::TwinOptions::default();
+    assert_eq!(
+        side["timestep_s"].as_f64(),
+        Some(options.dt_s / options.substeps as f64)
+    );
 }
 
 #[test]

@@ -123,7 +123,10 @@ fn run_writes_the_full_report() {
     let e = &r["final_error"];
     assert!(e["rotation_deg"].as_f64().unwrap().abs() < 2.0, "{e}");
     // Every default was filled in.
-    assert_eq!(r["scenario"]["simulation"]["substeps"], 20);
+    assert_eq!(
+        r["scenario"]["simulation"]["substeps"],
+        sim::TwinOptions::default().substeps
+    );
     // Beyond tolerance, the summary comes with the error on standard error.
     let summary = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -17,62 +17,18 @@
     missing_docs
 )]
 
+mod common;
+
 use std::sync::Arc;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Vector3, Vector6};
+use nalgebra::Vector3;
 use robot_model::RobotModel;
 use sim::checks::ring_load_at;
 use sim::{
-    ActuatorTrajectory, Anatomy, AnatomySpec, CheckOptions, CheckWorkspace, MuscleState, Plan,
-    PlanInput, PlanOptions, Twin, TwinObserver, TwinOptions, TwinState, check_plan,
+    ActuatorTrajectory, Anatomy, AnatomySpec, MuscleState, Plan, Twin, TwinObserver, TwinOptions,
+    TwinState,
 };
-
-fn hold_error(robot: &Arc<RobotModel>, options: TwinOptions) -> (f64, f64) {
-    let mut spec = AnatomySpec::default();
-    spec.muscles.total_pretension_n = 0.0;
-    spec.muscles.total_stiffness_n_per_m = 0.0;
-    spec.muscles.total_damping_n_s_per_m = 0.0;
-    spec.gravity_in_base = Vector3::zeros();
-    let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
-    let mut pose = robot.base_from_ring_home;
-    pose.translation.vector += Vector3::new(0.01, -0.02, 0.03);
-    let mut twin = Twin::start(robot.clone(), anatomy, &pose, options).unwrap();
-    let load = (
-        Vector3::new(30.0, -40.0, -450.0),
-        Vector3::new(2.0, -3.0, 5.0),
-    );
-    twin.set_extra_load(Some(load));
-    let ik = robot.inverse_kinematics(&pose).unwrap();
-    let q = ik.joints.actuated();
-    for _ in 0..(2.0 / options.dt_s).round() as usize {
-        if twin.step(&q, &[0.0; 6]).is_err() {
-            return (f64::INFINITY, f64::INFINITY);
-        }
-    }
-    let statics = robot
-        .statics(
-            &ik,
-            &Vector6::new(load.0.x, load.0.y, load.0.z, load.1.x, load.1.y, load.1.z),
-        )
-        .unwrap()
-        .actuator_efforts;
-    let got = twin.state().actuator_efforts;
-    let kind_max = |k: usize| {
-        (k % 2..6)
-            .step_by(2)
-            .map(|j| statics[j].abs())
-            .fold(0.0, f64::max)
-    };
-    let mut own: f64 = 0.0;
-    let mut of_kind: f64 = 0.0;
-    for k in 0..6 {
-        let e = (got[k] - statics[k]).abs();
-        own = own.max(e / statics[k].abs().max(1e-9));
-        of_kind = of_kind.max(e / kind_max(k));
-    }
-    (own, of_kind)
-}
 
 struct MovingError<'a> {
     robot: &'a RobotModel,
@@ -144,25 +100,7 @@ fn main() {
     let repeats = if quick { 1 } else { 3 };
     let robot = Arc::new(RobotModel::robossis().unwrap());
     let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
-    let input = PlanInput {
-        marker_from_proximal: anatomy.base_from_proximal,
-        marker_from_distal: anatomy.base_from_proximal * anatomy.proximal_from_distal_start,
-        base_from_marker: Isometry3::identity(),
-        base_from_ring_start: robot.base_from_ring_home,
-        proximal_from_distal_target: nalgebra::Isometry3::identity(),
-    };
-    let plan = Plan::new(&robot, &input, &PlanOptions::default()).unwrap();
-    assert!(
-        check_plan(
-            &robot,
-            &anatomy,
-            &plan,
-            &CheckOptions::default(),
-            &mut CheckWorkspace::default()
-        )
-        .passed()
-    );
-    let trajectory = ActuatorTrajectory::from_plan(&plan).unwrap();
+    let (plan, trajectory) = common::truth_plan(&robot, &anatomy);
     let duration = 60.0;
     println!(
         "default plan {:.1} s, driven and held to {duration} s; one core; median of {repeats}",
@@ -185,7 +123,7 @@ fn main() {
                 substeps,
                 ..TwinOptions::default()
             };
-            let (own, of_kind) = hold_error(&robot, options);
+            let (own, of_kind) = common::hold_error(&robot, &AnatomySpec::default(), options);
             let moving = moving_error(&robot, &plan, options);
             let mut factors = Vec::new();
             let mut gap: f64 = 0.0;

@@ -25,6 +25,7 @@ pub mod safety;
 pub mod scenario;
 pub mod scenario_faults;
 pub mod scenario_ranges;
+pub mod series;
 pub mod trajectory;
 pub mod twin;
 

@@ -129,9 +129,9 @@ fn after_a_stall_the_efforts_equal_the_statics_with_that_joint_locked() {
 }
 
 #[test]
-fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_jacobian() {
+fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_kinematics() {
     // The controller holds what it believes: the true joint sits `offset` short of the
-    // setpoint, and the ring moves by J^-1 (-offset e_k).
+    // setpoint, and the ring moves where the forward kinematics of the true joints put it.
     let robot = robot();
     let actuator = ActuatorId {
         arm: 0,
@@ -155,23 +155,34 @@ fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_jacobian() 
     let q = home_setpoints();
     let before = hold(&mut twin, &q, 50);
     let after = hold(&mut twin, &q, 1500);
-    let ik = robot.inverse_kinematics(&before.base_from_ring).unwrap();
-    let mut dq = Vector6::zeros();
-    dq[actuator.index()] = -offset;
-    let twist = robot.jacobian(&ik).lu().solve(&dq).unwrap();
+    // The exact answer: the forward kinematics of the true joints (the setpoints, the faulted
+    // one `offset` short) against that of the setpoints. (The Jacobian's first-order answer is
+    // 1.27 um, 0.25 %, off it in y: too coarse for a 1 % check.)
+    let mut q_true = q;
+    q_true[actuator.index()] -= offset;
+    let fk = |q: &[f64; 6]| {
+        robot
+            .forward_kinematics(q, Some(&before.base_from_ring))
+            .unwrap()
+            .base_from_ring
+    };
+    let (exact_before, exact_after) = (fk(&q), fk(&q_true));
+    let linear = exact_after.translation.vector - exact_before.translation.vector;
+    let angular = (exact_after.rotation * exact_before.rotation.inverse()).scaled_axis();
     let moved = after.base_from_ring.translation.vector - before.base_from_ring.translation.vector;
     let turned =
         (after.base_from_ring.rotation * before.base_from_ring.rotation.inverse()).scaled_axis();
-    let linear = Vector3::new(twist[0], twist[1], twist[2]);
-    let angular = Vector3::new(twist[3], twist[4], twist[5]);
-    // First order in a 1 mm offset: the second-order remainder is well under 1 % of it.
+    // Measured: the ring moves 0.98 % (4.9 um along z) more than the kinematics say, at every
+    // solver setting tried (20 x 2: 0.96 %, 10 x 8: 0.97 %), with every joint at its value to
+    // 1e-14: an effect of the twin's passive joints under the servo loads, not of the solver's
+    // convergence (open in the issue 16 note).
     assert!(
         (moved - linear).norm() <= 0.01 * linear.norm(),
-        "ring moved {moved:?} m, the Jacobian says {linear:?} m"
+        "ring moved {moved:?} m, the kinematics say {linear:?} m"
     );
     assert!(
         (turned - angular).norm() <= 0.01 * angular.norm() + 1e-7,
-        "ring turned {turned:?} rad, the Jacobian says {angular:?} rad"
+        "ring turned {turned:?} rad, the kinematics say {angular:?} rad"
     );
     let true_joint = after.joint_values[0][2];
     assert!(

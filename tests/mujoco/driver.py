@@ -89,13 +89,21 @@ class Driver:
         for j in range(1, self.substeps + 1):
             s = j / self.substeps
             d.ctrl[:] = previous + (target - previous) * s + self.integral + self.kv / self.kp * rate
-            mujoco.mj_step(m, d)
+            self.mj_step()
             mean += d.actuator_force
         mujoco.mj_forward(m, d)
+        self.after_step()
         # The muscles at the new state, held over the next step (the twin measures them after
         # each step and applies them during the next).
         self.muscle_total = self._apply_muscles()
         return mean / self.substeps
+
+    def mj_step(self):
+        """One MuJoCo step (a subclass may time it)."""
+        mujoco.mj_step(self.model, self.data)
+
+    def after_step(self):
+        """Called after each control step, before the muscles are applied (a hook)."""
 
     def ring_pose(self):
         return self.data.xpos[self.ring].copy(), self.data.xquat[self.ring].copy()
@@ -108,7 +116,11 @@ def simulate(xml_path, sidecar_path, trajectory_path):
     ring position (m) and quaternion (w x y z), mean actuator efforts, muscle total; and the
     wall time of the run proper (settling excluded), s.
     """
-    driver = Driver(xml_path, sidecar_path)
+    return drive(Driver(xml_path, sidecar_path), trajectory_path)
+
+
+def drive(driver, trajectory_path, on_start=None):
+    """`simulate` with a given driver; `on_start(driver)` is called after the settling hold."""
     _, traj = read_csv(trajectory_path)
     n_act = len(driver.names)
     setpoints, rates = traj[:, 1 : 1 + n_act], traj[:, 1 + n_act : 1 + 2 * n_act]
@@ -127,6 +139,8 @@ def simulate(xml_path, sidecar_path, trajectory_path):
     out["position_m"][0], out["quaternion"][0] = driver.ring_pose()
     out["muscle_total_n"][0] = driver.muscle_total
     out["efforts"][0] = settle_efforts
+    if on_start is not None:
+        on_start(driver)
     start = time.perf_counter()
     for k in range(1, rows):
         out["efforts"][k] = driver.step(setpoints[k - 1], setpoints[k], rates[k])

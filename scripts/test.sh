@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs every test of the project on a fresh machine: formatting and lints, the Rust tests, and
-# the Python cross-checks (URDF parsers, MuJoCo) against the release binary.
+# the Python cross-checks (URDF parsers, MuJoCo, gVirtualXray) against the release binary.
 # Everything is built once, in the release profile, so the tests and the binary share one build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,12 +16,25 @@ echo "== release binary"
 # cargo test has built it (the integration tests run it): the same build, no second one.
 test -x target/release/robossis || cargo build --release --bins
 
+echo "== system libraries of gVirtualXray (headless EGL on Mesa)"
+GVXR_LIBS="libegl1 libgl1-mesa-dri libxcb-res0 libxcb-ewmh2 libxcb-composite0 libxcb-xinerama0 libxcb-keysyms1 libxcb-icccm4"
+missing=""
+for lib in $GVXR_LIBS; do
+  dpkg -s "$lib" >/dev/null 2>&1 || missing="$missing $lib"
+done
+if [ -n "$missing" ]; then
+  echo "installing:$missing"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq $missing >/dev/null
+fi
+
 echo "== Python environment (.venv)"
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-echo "== Python cross-checks (URDF parsers, imaging, recordings; the twin against MuJoCo)"
-# -s: the MuJoCo cross-check prints its agreement figures and the engines' speed ratio.
-ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python tests/mujoco -q -s
+echo "== Python cross-checks (URDF parsers, imaging, recordings; the twin against MuJoCo; the renderer against gVirtualXray)"
+# -s: the MuJoCo and gVXR cross-checks print their agreement figures.
+ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python tests/mujoco tests/gvxr -q -s

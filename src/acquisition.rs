@@ -188,6 +188,19 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
     Ok(g)
 }
 
+/// View `k` of a scenario: its sidecar geometry and its true pose about `isocenter` (marker
+/// frame, m).
+pub fn view(
+    scenario: &Scenario,
+    isocenter: &Point3<f64>,
+    k: usize,
+) -> Result<(ViewGeometry, ViewPose)> {
+    let geometry = view_geometry(scenario, k)?;
+    let angle = scenario.carm.view_angles_deg[k].to_radians();
+    let pose = ViewPose::from_angle(&geometry, isocenter, angle);
+    Ok((geometry, pose))
+}
+
 /// Stage 2's output: the two radiographs and what is true about them.
 pub struct Acquired {
     /// The images.
@@ -216,8 +229,7 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         marker_from_distal,
     };
     for k in 0..2 {
-        let geometry = view_geometry(&prep.scenario, k)?;
-        let pose = ViewPose::from_angle(&geometry, &isocenter, c.view_angles_deg[k].to_radians());
+        let (geometry, pose) = view(&prep.scenario, &isocenter, k)?;
         let options = RenderOptions {
             photons_per_pixel: c.photons_per_pixel,
             blur_sigma_px: c.blur_px,

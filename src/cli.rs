@@ -61,7 +61,8 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Export for other tools: the model as MuJoCo MJCF, the planned setpoints as CSV.
+    /// Export for other tools: the model as MuJoCo MJCF, the planned setpoints as CSV, the X-ray
+    /// scene as meshes.
     Export {
         #[command(subcommand)]
         command: ExportCommand,
@@ -154,6 +155,15 @@ enum ExportCommand {
         scenario: Option<PathBuf>,
         /// Output CSV file.
         #[arg(long, value_name = "OUT.csv")]
+        out: PathBuf,
+    },
+    /// The X-ray scene as STL meshes in the marker frame (mm) with DIR/scene.json (each body's
+    /// attenuation, each view's rig), for another renderer (the gVirtualXray cross-check).
+    XrayScene {
+        /// Scenario file (TOML); the built-in default when left out.
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
 }
@@ -302,6 +312,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Command::Export {
             command: ExportCommand::Trajectory { scenario, out },
         }) => print(&(robossis::export::trajectory(scenario.as_deref(), &out)? + "\n")),
+        Some(Command::Export {
+            command: ExportCommand::XrayScene { scenario, out },
+        }) => print(&(robossis::export::xray_scene(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Check { scenario }) => {
             let text = robossis::run::check(scenario.as_deref())?;
             print(&text)

@@ -1,5 +1,7 @@
 //! `robossis export`: the twin's model as MuJoCo MJCF with its controller sidecar, and the
-//! planned actuator setpoints as CSV, for the independent cross-check in `tests/mujoco/`.
+//! planned actuator setpoints as CSV, for the independent cross-check in `tests/mujoco/`; the
+//! X-ray scene as STL meshes with their attenuation and the views' rigs, for the one in
+//! `tests/gvxr/`.
 
 use std::path::Path;
 
@@ -56,5 +58,62 @@ pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
         steps + 1,
         dt * 1e3,
         steps as f64 * dt
+    ))
+}
+
+/// `robossis export xray-scene [SCENARIO] --out DIR`: every body the renderer traces as a closed
+/// STL mesh in the marker frame (mm), and `DIR/scene.json` with each body's attenuation (net of
+/// what it displaces, 1/m) and each view's rig (source, detector centre, detector axes, pixels),
+/// the same as `robossis xray render` uses.
+pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
+    let (prep, name) = crate::run::load(scenario)?;
+    let (phantom, isocenter, _, _) = crate::acquisition::phantom(&prep.scenario, &prep.anatomy);
+    let meshes =
+        imaging::scene_mesh::scene_meshes(&phantom.scene()).bad_input("export xray-scene")?;
+    let mut bodies = Vec::new();
+    for (k, body) in meshes.iter().enumerate() {
+        let file = format!("body{k:02}.stl");
+        let bytes = imaging::scene_mesh::stl_bytes_mm(&body.mesh_in_marker)
+            .environment("cannot write the STL")?;
+        write(&out.join(&file), &bytes)?;
+        bodies.push(serde_json::json!({
+            "name": body.name, "file": file, "mu_per_m": body.mu_per_m,
+        }));
+    }
+    let mut views = Vec::new();
+    for k in 0..2 {
+        let (g, pose) = crate::acquisition::view(&prep.scenario, &isocenter, k)?;
+        let source = pose.origin_in_marker.coords;
+        let pitch = g.pitch_m();
+        let centre = source
+            + pose.w * g.sid_m()
+            + pose.u * ((0.5 * f64::from(g.width_px) - g.principal_point_px[0]) * pitch)
+            + pose.v * ((0.5 * f64::from(g.height_px) - g.principal_point_px[1]) * pitch);
+        let mm = |v: nalgebra::Vector3<f64>| [v.x * 1e3, v.y * 1e3, v.z * 1e3];
+        views.push(serde_json::json!({
+            "image": format!("view{}.png", k + 1),
+            "projection": g.projection,
+            "source_mm": mm(source),
+            "detector_centre_mm": mm(centre),
+            "u": pose.u.as_slice(),
+            "v": pose.v.as_slice(),
+            "pixel_pitch_mm": g.pixel_pitch_mm,
+            "size_px": [g.width_px, g.height_px],
+            "field_of_view_diameter_mm": g.field_of_view_diameter_mm,
+        }));
+    }
+    let scene = serde_json::json!({
+        "scenario": name,
+        "frame": "marker (mm); u runs along image columns, v along rows (row 0 first)",
+        "attenuation": "mu_per_m adds over what the body displaces; transmission = exp(-sum mu L)",
+        "bodies": bodies,
+        "views": views,
+    });
+    let json = serde_json::to_vec_pretty(&scene).environment("cannot serialize the scene")?;
+    write(&out.join("scene.json"), &json)?;
+    Ok(format!(
+        "scenario {name}: wrote {} meshes and {}",
+        meshes.len(),
+        out.join("scene.json").display()
     ))
 }

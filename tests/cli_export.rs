@@ -1,5 +1,5 @@
-//! End-to-end tests of `robossis export mjcf`, `export trajectory` and `run --csv`: what the
-//! MuJoCo cross-check (tests/mujoco) reads.
+//! End-to-end tests of `robossis export mjcf`, `export trajectory`, `export xray-scene` and
+//! `run --csv`: what the MuJoCo and gVirtualXray cross-checks (tests/mujoco, tests/gvxr) read.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
@@ -119,4 +119,79 @@ fn the_trajectory_and_the_twin_series_have_the_same_steps() {
         assert_eq!(t[0], w[0], "same instants");
         assert_eq!(&t[1..7], &w[8..14], "same setpoints at t = {}", t[0]);
     }
+}
+
+#[test]
+fn xray_scene_export_writes_closed_meshes_and_the_c_arm_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = robossis()
+        .args(["export", "xray-scene", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let scene: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("scene.json")).unwrap()).unwrap();
+    let bodies = scene["bodies"].as_array().unwrap();
+    let names: Vec<&str> = bodies.iter().map(|b| b["name"].as_str().unwrap()).collect();
+    // The default scenario: thigh, coin, four pins, two fragments with their canals.
+    assert_eq!(bodies.len(), 10, "{names:?}");
+    for body in bodies {
+        let file = dir.path().join(body["file"].as_str().unwrap());
+        let mesh = imaging::TriangleMesh::from_stl(&std::fs::read(&file).unwrap(), "export")
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert!(mesh.is_closed(), "{} is closed", body["name"]);
+        if body["name"] == "coin" {
+            // Written in mm, read as m: the coin of the default scenario, 24.26 x 1.75 mm.
+            let exact = std::f64::consts::PI * 12.13f64.powi(2) * 1.75;
+            assert!((mesh.volume_m3() / exact - 1.0).abs() < 1e-4);
+            assert_eq!(
+                body["mu_per_m"].as_f64(),
+                Some(imaging::scene::mu::CUPRONICKEL)
+            );
+        }
+    }
+    let scenario = sim::scenario::Scenario::default();
+    for view in scene["views"].as_array().unwrap() {
+        let v3 = |key: &str| {
+            let a: Vec<f64> = view[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            nalgebra::Vector3::new(a[0], a[1], a[2])
+        };
+        let (u, v) = (v3("u"), v3("v"));
+        let beam = v3("detector_centre_mm") - v3("source_mm");
+        assert!((beam.norm() - scenario.carm.source_to_detector_mm).abs() < 1e-9);
+        assert!(u.dot(&v).abs() < 1e-12 && u.dot(&beam).abs() < 1e-9 && v.dot(&beam).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn xray_scene_export_refuses_the_cut_cylinder_femur() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = robossis()
+        .args([
+            "export",
+            "xray-scene",
+            "scenarios/cylinder_shaft.toml",
+            "--out",
+        ])
+        .arg(dir.path())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("proximal fragment") && stderr.contains("femur.shape"),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("scene.json").exists());
 }

@@ -17,6 +17,7 @@ pub mod phantom;
 pub mod pins;
 pub mod render;
 pub mod scene;
+pub mod scene_mesh;
 pub mod thinning;
 pub mod triangulate;
 

@@ -1,0 +1,307 @@
+"""The project's X-ray renderer against gVirtualXray (gVXR), as MuJoCo checks the physics.
+
+`robossis export xray-scene` writes the scene the renderer traces (the gait2392 fragment meshes
+and canals, the thigh, the coin and the four steel half-pins, each as a closed STL mesh in the
+marker frame, with its attenuation) and each view's rig; render.py builds the same C-arm in gVXR.
+On the default scenario's two views (-45 and +45 deg, 1024 x 1024, one energy):
+
+- line integrals: log-attenuation inside the bone and inside the coin agrees within 2 %;
+- projected geometry: the coin's centre (gVXR's path-length centroid against the sidecar's truth,
+  which the project's projection gives) and the bone's edges (where the log-attenuation
+  first rises across each outer cortex, in both images) agree within 0.3 px;
+- the whole chain: `xray locate` on gVXR's views, with the detector's Poisson noise and blur
+  added as the project's renderer adds them, is as accurate as on the project's own views.
+
+Both renderers are noise-free and unblurred for the first two checks. The figures are printed
+(pytest -s). gVXR renders at twice the resolution (2 x 2 rays per pixel, as the project does);
+two such views with their path lengths take about a minute on two cores.
+"""
+import json
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+import render  # noqa: E402
+
+# The issue's limits (issue 13): relative log-attenuation, px.
+LOG_ATTENUATION_SHARE = 0.02
+GEOMETRY_PX = 0.3
+# Quantisation floor of a 16-bit transmission image: below this the file holds no signal.
+FLOOR = 8.0 / 65535.0
+
+FRAGMENTS = ["proximal fragment (mesh)", "distal fragment (mesh)"]
+
+
+def run(binary, *args):
+    subprocess.run([str(binary), *map(str, args)], check=True, capture_output=True, text=True)
+
+
+def write_scenario(path, photons, blur):
+    path.write_text(
+        "[carm]\nview_angles_deg = [-45.0, 45.0]\n"
+        f"photons_per_pixel = {photons}\nblur_px = {blur}\n"
+    )
+    return path
+
+
+def read_transmission(path):
+    return np.asarray(Image.open(path), dtype=np.float64) / 65535.0
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory, robossis_bin):
+    """The noise-free scene exported and rendered by both, with gVXR's path lengths."""
+    folder = tmp_path_factory.mktemp("gvxr")
+    scenario = write_scenario(folder / "plain.toml", 0.0, 0.0)
+    run(robossis_bin, "export", "xray-scene", scenario, "--out", folder)
+    run(robossis_bin, "xray", "render", scenario, "--out", folder)
+    folder, exported = render.load_scene(folder)
+    views = []
+    for k in range(2):
+        transmission, lengths = render.render_view(
+            folder, exported, k, lengths_of=["coin", *FRAGMENTS]
+        )
+        views.append(
+            {
+                "gvxr": transmission,
+                "own": read_transmission(folder / f"view{k + 1}.png"),
+                "lengths": lengths,
+                "sidecar": json.loads((folder / f"view{k + 1}.json").read_text()),
+            }
+        )
+    return folder, exported, views
+
+
+def erode(mask, px):
+    """A mask shrunk by `px` pixels (4-neighbour steps)."""
+    out = mask.copy()
+    for _ in range(px):
+        inner = out.copy()
+        inner[1:, :] &= out[:-1, :]
+        inner[:-1, :] &= out[1:, :]
+        inner[:, 1:] &= out[:, :-1]
+        inner[:, :-1] &= out[:, 1:]
+        out = inner
+    return out
+
+
+def log_attenuation(t):
+    return -np.log(np.clip(t, 1e-12, None))
+
+
+@pytest.mark.parametrize("view", [0, 1])
+def test_log_attenuation_agrees_with_gvxr_inside_the_bone_and_the_coin(scene, view):
+    _, _, views = scene
+    v = views[view]
+    readable = v["own"] > FLOOR
+    la_gvxr, la_own = log_attenuation(v["gvxr"]), log_attenuation(v["own"])
+    for item, names in [("coin", ["coin"]), ("bone", FRAGMENTS)]:
+        inside = np.zeros(la_own.shape, bool)
+        for name in names:
+            inside |= v["lengths"][name] > 0.0
+        # Two pixels in from every edge: the comparison is of the line integrals, not of where
+        # a pixel's four rays straddle an edge.
+        mask = erode(inside, 2) & readable
+        share = np.abs(la_gvxr[mask] - la_own[mask]) / la_own[mask]
+        median, p95 = np.median(share), np.percentile(share, 95)
+        print(
+            f"\n[gvxr] view {view + 1} {item}: {mask.sum()} px, log-attenuation differs by "
+            f"median {100 * median:.4f} %, p95 {100 * p95:.4f} %, max {100 * share.max():.3f} %"
+        )
+        assert mask.sum() > 500, f"the {item} covers pixels in view {view + 1}"
+        assert p95 < LOG_ATTENUATION_SHARE, (
+            f"view {view + 1}, {item}: log-attenuation differs from gVXR's by "
+            f"{100 * p95:.2f} % (p95), more than {100 * LOG_ATTENUATION_SHARE:.0f} %"
+        )
+
+
+def edge_crossing(profile, edge, inward, rise=0.05):
+    """Sub-pixel column, near `edge`, where a row profile of log-attenuation first rises `rise`
+    above its level 5 px outside the edge, walking inward (`inward` = +1 or -1). A level crossing,
+    not the steepest point: the mesh's facets make the cortex rise as straight ramps, on which
+    the steepest point is not defined."""
+    start = edge - 5 * inward
+    level = profile[start] + rise
+    k = start
+    for _ in range(12):
+        nxt = k + inward
+        if profile[nxt] >= level:
+            frac = (level - profile[k]) / (profile[nxt] - profile[k])
+            return k + inward * frac
+        k = nxt
+    return np.nan
+
+
+def bone_edges(v):
+    """Column differences (own - gVXR) of the outer cortex edges along every row that crosses a
+    fragment clear of the pins and the coin, inside the field."""
+    la_gvxr, la_own = log_attenuation(v["gvxr"]), log_attenuation(v["own"])
+    coin = v["lengths"]["coin"] > 0
+    shifts = []
+    for name in FRAGMENTS:
+        bone = v["lengths"][name] > 0
+        for row in range(bone.shape[0]):
+            columns = np.nonzero(bone[row])[0]
+            if len(columns) < 20 or coin[max(row - 6, 0) : row + 7].any():
+                continue
+            # One run of bone across the row (a fragment's shaft), not its end or a cap.
+            if columns[-1] - columns[0] + 1 != len(columns):
+                continue
+            for edge in (columns[0], columns[-1]):
+                window = la_gvxr[row, edge - 6 : edge + 7]
+                # Outside the circular field (the project's image is black there), or a pin
+                # crosses the cortex here (steel adds far more than bone).
+                in_field = (v["own"][row, edge - 6 : edge + 7] > FLOOR).all()
+                if window.size == 0 or not in_field or window.max() - window.min() > 2.0:
+                    continue
+                inward = 1 if edge == columns[0] else -1
+                own = edge_crossing(la_own[row], edge, inward)
+                gvxr = edge_crossing(la_gvxr[row], edge, inward)
+                if np.isfinite(own) and np.isfinite(gvxr):
+                    shifts.append(own - gvxr)
+    return np.asarray(shifts)
+
+
+def coin_centres(v):
+    """The coin's centre in each image, px (pixel centres at i + 0.5): the centroid of its
+    attenuation over the background, over the coin's shadow and a margin. The background is one
+    level, the median just outside the shadow in gVXR's image, taken off both images alike."""
+    inside = v["lengths"]["coin"] > 0
+    grown = ~erode(~inside, 4)
+    ring = ~erode(~inside, 8) & ~grown
+    la_gvxr, la_own = log_attenuation(v["gvxr"]), log_attenuation(v["own"])
+    background = np.median(la_gvxr[ring])
+    rows, cols = np.nonzero(grown)
+
+    def centroid(la):
+        weight = np.clip(la[rows, cols] - background, 0.0, None)
+        return [
+            float(np.sum((cols + 0.5) * weight) / weight.sum()),
+            float(np.sum((rows + 0.5) * weight) / weight.sum()),
+        ]
+
+    return centroid(la_gvxr), centroid(la_own)
+
+
+@pytest.mark.parametrize("view", [0, 1])
+def test_projected_coin_centre_and_bone_edges_agree_with_gvxr(scene, view):
+    _, _, views = scene
+    v = views[view]
+    gvxr_centre, own_centre = coin_centres(v)
+    coin_px = float(np.hypot(*(np.subtract(own_centre, gvxr_centre))))
+    shifts = bone_edges(v)
+    p95 = float(np.percentile(np.abs(shifts), 95))
+    print(
+        f"\n[gvxr] view {view + 1}: coin centre {coin_px:.4f} px apart; "
+        f"{len(shifts)} bone edges differ by median {np.median(shifts):+.4f} px, "
+        f"p95 |.| {p95:.4f} px"
+    )
+    assert coin_px < GEOMETRY_PX, f"view {view + 1}: coin centre {coin_px:.3f} px off"
+    assert len(shifts) > 200, f"view {view + 1}: bone edges found along the rows"
+    assert p95 < GEOMETRY_PX, f"view {view + 1}: bone edges {p95:.3f} px apart (p95)"
+
+
+# "The same accuracy": within a fifth of the issue's median targets (0.5 deg, 0.5 mm). The two
+# noise draws differ (numpy's Poisson here, the renderer's own there).
+SAME_DEG = 0.1
+SAME_MM = 0.1
+PHOTONS = 1.0e5  # the scenario default (carm.photons_per_pixel)
+BLUR_PX = 0.7  # the scenario default (carm.blur_px)
+
+
+def detector(transmission, field, seed):
+    """The project's detector model on a noise-free transmission image: Poisson noise at the
+    photon count, Gaussian blur, black outside the field, 16-bit (render.rs)."""
+    from skimage.filters import gaussian
+
+    rng = np.random.default_rng(seed)
+    t = np.where(field, transmission, 0.0)
+    t = rng.poisson(t * PHOTONS) / PHOTONS
+    t = gaussian(t, sigma=BLUR_PX, preserve_range=True)
+    t = np.where(field, np.clip(t, 0.0, 1.0), 0.0)
+    return np.round(t * 65535.0).astype(np.uint16)
+
+
+def axis_errors(located, truth):
+    """Per fragment: the direction's angle (deg, sign-free) and the distance between the located
+    and the true fracture-end point (mm)."""
+    out = {}
+    for side in ("proximal", "distal"):
+        a = np.asarray(located[side]["direction"])
+        b = np.asarray(truth[side]["direction"])
+        angle = np.degrees(np.arccos(min(1.0, abs(a @ b) / np.linalg.norm(a) / np.linalg.norm(b))))
+        point = np.linalg.norm(np.subtract(located[side]["point_mm"], truth[side]["point_mm"]))
+        out[side] = (float(angle), float(point))
+    return out
+
+
+def test_the_chain_on_gvxr_views_is_as_accurate_as_on_the_projects_own(
+    scene, tmp_path, robossis_bin
+):
+    folder, _, views = scene
+    own_dir = tmp_path / "own"
+    scenario = write_scenario(tmp_path / "noisy.toml", PHOTONS, BLUR_PX)
+    run(robossis_bin, "xray", "render", scenario, "--out", own_dir)
+    gvxr_dir = tmp_path / "gvxr"
+    gvxr_dir.mkdir()
+    for k, v in enumerate(views):
+        name = f"view{k + 1}"
+        field = v["own"] > 0.0
+        Image.fromarray(detector(v["gvxr"], field, seed=k + 1)).save(gvxr_dir / f"{name}.png")
+        shutil.copy(folder / f"{name}.json", gvxr_dir / f"{name}.json")
+    results = {}
+    for label, d in [("own", own_dir), ("gvxr", gvxr_dir)]:
+        out = subprocess.run(
+            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png"],
+            capture_output=True,
+            text=True,
+        )
+        assert out.returncode == 0, f"xray locate on the {label} views: {out.stderr}"
+        located = json.loads(out.stdout)
+        truth = json.loads((d / "view1.json").read_text())["truth"]
+        results[label] = axis_errors(located, truth)
+        thetas = located["views_theta_deg"]
+        print(
+            f"\n[gvxr] chain on {label} views: theta {thetas[0]:+.3f} / {thetas[1]:+.3f} deg; "
+            + "; ".join(
+                f"{side} {a:.3f} deg, end {p:.2f} mm" for side, (a, p) in results[label].items()
+            )
+        )
+    for side in ("proximal", "distal"):
+        (a_own, p_own), (a_gvxr, p_gvxr) = results["own"][side], results["gvxr"][side]
+        assert abs(a_gvxr - a_own) < SAME_DEG, (
+            f"{side} direction: {a_gvxr:.3f} deg off on gVXR's views, {a_own:.3f} on the own"
+        )
+        assert abs(p_gvxr - p_own) < SAME_MM, (
+            f"{side} fracture end: {p_gvxr:.2f} mm off on gVXR's views, {p_own:.2f} on the own"
+        )
+
+
+def test_a_detector_half_a_pixel_off_fails_the_geometry_check(scene):
+    """The geometry check can fail: gVXR's detector moved half a pixel along its columns moves
+    the coin and every edge by half a pixel, past the 0.3 px limit."""
+    import copy
+
+    folder, exported, views = scene
+    moved = copy.deepcopy(exported)
+    view = moved["views"][0]
+    view["detector_centre_mm"] = list(
+        np.add(view["detector_centre_mm"], 0.5 * view["pixel_pitch_mm"] * np.asarray(view["u"]))
+    )
+    transmission, lengths = render.render_view(folder, moved, 0, lengths_of=["coin", *FRAGMENTS])
+    v = dict(views[0], gvxr=transmission, lengths=lengths)
+    gvxr_centre, own_centre = coin_centres(v)
+    coin_px = float(np.hypot(*(np.subtract(own_centre, gvxr_centre))))
+    shifts = bone_edges(v)
+    print(
+        f"\n[gvxr] detector moved 0.5 px: coin centre {coin_px:.3f} px apart, "
+        f"bone edges median {np.median(shifts):+.3f} px"
+    )
+    assert coin_px > GEOMETRY_PX
+    assert abs(np.median(shifts)) > GEOMETRY_PX

@@ -191,7 +191,8 @@ enum XrayCommand {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Detect the coin and both shaft centrelines in one view (reads IMAGE.json beside it).
+    /// Detect the coin and both shaft centrelines in one view (reads IMAGE.json beside it):
+    /// reports whatever it finds, each item with its quality figures or the reason it is refused.
     Detect {
         /// 16-bit grayscale transmission PNG.
         image: PathBuf,
@@ -205,6 +206,10 @@ enum XrayCommand {
         /// at the isocentre (a scenario's `femur.axis_fit_length_mm`).
         #[arg(long, value_name = "MM", default_value_t = 60.0)]
         axis_fit_mm: f64,
+        /// What must be found for exit 0 (the report lists whatever is found either way):
+        /// `coin` for a calibration shot, `fragments`, or `all`.
+        #[arg(long, value_enum, default_value = "all")]
+        need: NeedArg,
     },
     /// Triangulate both shaft axes, in the marker frame, from two views.
     Locate {
@@ -236,6 +241,17 @@ struct SkeletonArgs {
     /// Output PNG (255 on the skeleton).
     #[arg(long, value_name = "OUT.png")]
     out: PathBuf,
+}
+
+/// What `xray detect` must find.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum NeedArg {
+    /// The coin: the view angle and the scale.
+    Coin,
+    /// Both fragments' centrelines.
+    Fragments,
+    /// The coin and both fragments.
+    All,
 }
 
 /// Triangulation methods on the command line.
@@ -449,19 +465,25 @@ fn xray(command: XrayCommand) -> Result<()> {
             overlay,
             json,
             axis_fit_mm,
+            need,
         } => {
             let options = detect_options(axis_fit_mm)?;
-            let value = robossis::xray::detect_command(
+            let need = match need {
+                NeedArg::Coin => robossis::xray::Need::Coin,
+                NeedArg::Fragments => robossis::xray::Need::Fragments,
+                NeedArg::All => robossis::xray::Need::All,
+            };
+            let (value, unmet) = robossis::xray::detect_command(
                 &image,
                 overlay.as_deref(),
                 json.as_deref(),
                 &options,
+                need,
             )?;
             if json.is_none() {
-                print_json(&value)
-            } else {
-                Ok(())
+                print_json(&value)?;
             }
+            unmet.map_or(Ok(()), Err)
         }
         XrayCommand::Locate {
             view1,

@@ -80,38 +80,97 @@ pub fn render_views(
     Ok(views)
 }
 
-/// The detection of one view file as JSON.
-pub fn detection_json(path: &Path, d: &Detection) -> serde_json::Value {
-    let m = &d.marker;
-    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
+/// What `xray detect` must find for exit 0.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Need {
+    /// The coin (a calibration shot: the view angle and the scale).
+    Coin,
+    /// Both fragments' centrelines.
+    Fragments,
+    /// The coin and both fragments (what `locate` needs).
+    All,
+}
+
+fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
     json!({
-        "image": path.display().to_string(),
-        "field": { "centre_px": d.field.centre_px, "radius_px": d.field.radius_px },
-        "marker": {
-            "centre_px": m.ellipse.centre_px,
-            "major_px": m.ellipse.major_px,
-            "minor_px": m.ellipse.minor_px,
-            "angle_deg": m.ellipse.angle_rad.to_degrees(),
-            "fit_rms_px": m.fit_rms_px,
-            "outline_px": m.outline_px,
-        },
-        "theta_paper_deg": m.theta_paper_deg,
-        "theta_deg": m.theta_deg,
-        "scale_mm_per_px": m.scale_mm_per_px,
-        "fragments": { "proximal": line(&d.proximal), "distal": line(&d.distal) },
-        "pins": d.pins,
+        "centre_px": m.ellipse.centre_px,
+        "major_px": m.ellipse.major_px,
+        "minor_px": m.ellipse.minor_px,
+        "angle_deg": m.ellipse.angle_rad.to_degrees(),
+        "fit_rms_px": m.fit_rms_px,
+        "arc_coverage": m.arc_coverage,
+        "theta_sigma_deg": m.theta_sigma_deg,
+        "outline_px": m.outline_px,
     })
 }
 
-/// Read and detect one view.
+fn fragments_json(f: &imaging::detect::Fragments) -> serde_json::Value {
+    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
+    json!({ "proximal": line(&f.proximal), "distal": line(&f.distal) })
+}
+
+/// What one view shows, as JSON: each item found with its quality figures, and each item not
+/// found or refused under `refusals` with the reason.
+pub fn survey_json(path: &Path, survey: &imaging::detect::Survey) -> serde_json::Value {
+    let mut value = json!({
+        "image": path.display().to_string(),
+        "field": { "centre_px": survey.field.centre_px, "radius_px": survey.field.radius_px },
+    });
+    let mut refusals = Vec::new();
+    match &survey.marker {
+        Ok(m) => {
+            value["marker"] = marker_json(m);
+            value["theta_paper_deg"] = json!(m.theta_paper_deg);
+            value["theta_deg"] = json!(m.theta_deg);
+            value["scale_mm_per_px"] = json!(m.scale_mm_per_px);
+        }
+        Err(e) => refusals.push(json!({ "item": "coin", "reason": e.to_string() })),
+    }
+    match &survey.fragments {
+        Ok(f) => {
+            value["fragments"] = fragments_json(f);
+            value["pins"] = json!(f.pins);
+        }
+        Err(e) => refusals.push(json!({ "item": "fragments", "reason": e.to_string() })),
+    }
+    value["refusals"] = json!(refusals);
+    value
+}
+
+/// Read one view and survey it: a file that cannot be read, or whose sidecar does not match the
+/// image, is bad input.
+fn survey_file(
+    path: &Path,
+    options: &imaging::DetectOptions,
+) -> Result<(imaging::Image16, Sidecar, imaging::detect::Survey)> {
+    let (image, sidecar) = read_view(path).bad_input(format!("{}", path.display()))?;
+    let survey = match imaging::detect::survey(&image, &sidecar.geometry, options) {
+        Ok(s) => s,
+        Err(e @ imaging::ImagingError::SizeMismatch { .. }) => {
+            return Err(Error::bad_input(format!("{}: {e}", path.display())));
+        }
+        Err(e) => return Err(Error::check_failed(format!("{}: {e}", path.display()))),
+    };
+    Ok((image, sidecar, survey))
+}
+
+/// Read and detect one view: the coin and both fragments, or exit 1 naming the view and the
+/// item that is missing or refused.
 pub fn detect_file(
     path: &Path,
     options: &imaging::DetectOptions,
 ) -> Result<(imaging::Image16, Sidecar, Detection)> {
-    let (image, sidecar) = read_view(path).bad_input(format!("{}", path.display()))?;
-    // A view that reads but shows no coin or shafts is a failed check, as in `run`.
-    let detection = imaging::detect_with(&image, &sidecar.geometry, options)
-        .check_failed(format!("{}", path.display()))?;
+    let (image, sidecar, survey) = survey_file(path, options)?;
+    let named = |e: imaging::ImagingError| Error::check_failed(format!("{}: {e}", path.display()));
+    let marker = survey.marker.map_err(named)?;
+    let fragments = survey.fragments.map_err(named)?;
+    let detection = Detection {
+        field: survey.field,
+        marker,
+        proximal: fragments.proximal,
+        distal: fragments.distal,
+        pins: fragments.pins,
+    };
     Ok((image, sidecar, detection))
 }
 
@@ -120,17 +179,19 @@ fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     write_atomic(path, &text).environment("cannot write the JSON")
 }
 
-/// `xray detect`.
+/// `xray detect`: the report of what the view shows (written and returned whatever was found)
+/// and, when what `need` asks for is missing, the failed check naming the view and the item.
 pub fn detect_command(
     image: &Path,
     overlay: Option<&Path>,
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
-) -> Result<serde_json::Value> {
-    let (img, _, d) = detect_file(image, options)?;
-    let value = detection_json(image, &d);
+    need: Need,
+) -> Result<(serde_json::Value, Option<Error>)> {
+    let (img, _, survey) = survey_file(image, options)?;
+    let value = survey_json(image, &survey);
     if let Some(path) = overlay {
-        let picture = imaging::overlay::overlay(&img, &d);
+        let picture = imaging::overlay::overlay_survey(&img, &survey);
         let mut bytes = std::io::Cursor::new(Vec::new());
         picture
             .write_to(&mut bytes, image::ImageFormat::Png)
@@ -140,7 +201,18 @@ pub fn detect_command(
     if let Some(path) = json_out {
         write_json(path, &value)?;
     }
-    Ok(value)
+    let (coin, fragments) = (need != Need::Fragments, need != Need::Coin);
+    let missing = [
+        (coin, survey.marker.as_ref().err()),
+        (fragments, survey.fragments.as_ref().err()),
+    ]
+    .into_iter()
+    .filter_map(|(needed, e)| e.filter(|_| needed))
+    .map(ToString::to_string)
+    .collect::<Vec<_>>();
+    let unmet = (!missing.is_empty())
+        .then(|| Error::check_failed(format!("{}: {}", image.display(), missing.join("; "))));
+    Ok((value, unmet))
 }
 
 /// Triangulation of two detected views as JSON.

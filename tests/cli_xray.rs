@@ -185,6 +185,25 @@ fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
         stderr.contains("blank.png") && stderr.contains("no coin"),
         "{stderr}"
     );
+    // A sidecar whose size is not the image's, and a truncated PNG.
+    let side = std::fs::read_to_string(dir.path().join("view1.json"))
+        .unwrap()
+        .replace("\"width_px\": 1024", "\"width_px\": 1000");
+    std::fs::copy(dir.path().join("view1.png"), dir.path().join("sized.png")).unwrap();
+    std::fs::write(dir.path().join("sized.json"), side).unwrap();
+    let sized = dir.path().join("sized.png");
+    fails_with(
+        &[&os("xray"), &os("detect"), sized.as_os_str()],
+        &["sized.png", "1024x1024", "1000x1024"],
+    );
+    let bytes = std::fs::read(dir.path().join("view1.png")).unwrap();
+    let cut = dir.path().join("cut.png");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::copy(dir.path().join("view1.json"), dir.path().join("cut.json")).unwrap();
+    fails_with(
+        &[&os("xray"), &os("detect"), cut.as_os_str()],
+        &["cut.png", "not a readable image"],
+    );
     // Two views of the same angle cannot be triangulated.
     let v1 = dir.path().join("view1.png");
     fails_with(
@@ -366,5 +385,117 @@ fn bad_femur_meshes_and_templates_exit_2_naming_the_file() {
             needles,
         );
         assert!(!report.exists(), "{name}: no report for bad input");
+    }
+}
+
+/// A calibration shot: the coin alone in air, at the rendered view's geometry and pose.
+fn coin_only_view(dir: &Path) -> std::path::PathBuf {
+    render(dir);
+    let (_, sidecar) = imaging::io::read_view(&dir.join("view2.png")).unwrap();
+    let truth = sidecar.truth.clone().unwrap();
+    let theta = truth["theta_deg"].as_f64().unwrap().to_radians();
+    let o = numbers(&truth["view_origin_in_marker_mm"]);
+    let (s, c) = theta.sin_cos();
+    let pose = imaging::ViewPose {
+        origin_in_marker: nalgebra::Point3::new(o[0], o[1], o[2]) * 1e-3,
+        u: nalgebra::Vector3::new(c, 0.0, -s),
+        v: -nalgebra::Vector3::y(),
+        w: nalgebra::Vector3::new(s, 0.0, c),
+    };
+    let marker = sidecar.geometry.marker;
+    let scene = imaging::scene::Scene {
+        bodies: vec![imaging::scene::Body {
+            name: "coin".into(),
+            shape: imaging::scene::Cylinder {
+                base: nalgebra::Point3::new(0.0, 0.0, -0.5e-3 * marker.thickness_mm),
+                axis: nalgebra::Vector3::z(),
+                length: 1e-3 * marker.thickness_mm,
+                radius: 0.5e-3 * marker.diameter_mm,
+                inner_radius: 0.0,
+                cuts: Vec::new(),
+            },
+            mu: imaging::scene::mu::CUPRONICKEL,
+            inner_mu: 0.0,
+        }],
+        meshes: Vec::new(),
+    };
+    let image = imaging::render(
+        &scene,
+        &sidecar.geometry,
+        &pose,
+        &imaging::RenderOptions::default(),
+    );
+    let path = dir.join("coin.png");
+    imaging::io::write_view(&path, &image, &sidecar).unwrap();
+    path
+}
+
+#[test]
+fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
+    let dir = tempfile::tempdir().unwrap();
+    let coin = coin_only_view(dir.path());
+    // A calibration shot: the angle and the scale, the fragments listed as not found.
+    let out = robossis()
+        .args(["xray", "detect", "--need", "coin"])
+        .arg(&coin)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = json_of(&out);
+    let theta = report["theta_deg"].as_f64().unwrap();
+    assert!((theta - 45.0).abs() < 0.45, "theta {theta}");
+    assert!(report["marker"]["arc_coverage"].as_f64().unwrap() > 0.99);
+    assert!(report["marker"]["theta_sigma_deg"].as_f64().unwrap() > 0.0);
+    assert!(report.get("fragments").is_none());
+    let refusals = report["refusals"].as_array().unwrap();
+    assert_eq!(refusals.len(), 1);
+    assert_eq!(refusals[0]["item"], "fragments");
+    // Asked for everything (the default), the same report and exit 1 naming the view and the
+    // missing item.
+    let out = robossis()
+        .args(["xray", "detect"])
+        .arg(&coin)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("coin.png") && stderr.contains("bone fragment"),
+        "{stderr}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["theta_deg"].as_f64(), Some(theta));
+    let out = robossis()
+        .args(["xray", "detect", "--need", "fragments"])
+        .arg(&coin)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    // A full view meets every need, with every quality figure reported.
+    let full = dir.path().join("view2.png");
+    for need in ["coin", "fragments", "all"] {
+        let out = robossis()
+            .args(["xray", "detect", "--need", need])
+            .arg(&full)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "--need {need}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report = json_of(&out);
+        assert!(report["refusals"].as_array().unwrap().is_empty());
+        for side in ["proximal", "distal"] {
+            let f = &report["fragments"][side];
+            assert!(f["samples"].as_u64().unwrap() > 5 && f["rms_px"].as_f64().unwrap() >= 0.0);
+            assert!(f["fit_length_px"].as_f64().unwrap() > 0.0);
+        }
     }
 }

@@ -63,6 +63,14 @@ pub enum ImagingError {
         /// Why.
         reason: String,
     },
+    /// Something was found but its quality is below what an answer needs.
+    #[error("{item} refused: {figure}")]
+    Refused {
+        /// What was refused (`coin`, `proximal fragment`, ...).
+        item: String,
+        /// The figure, its value and the limit.
+        figure: String,
+    },
     /// Fewer than two fragments.
     #[error("found {found} bone fragment(s) in the field; two are needed (proximal and distal)")]
     Fragments {

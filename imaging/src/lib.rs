@@ -3,6 +3,7 @@
 //! triangulation of the shaft axes in the marker frame. No physics here.
 
 pub mod attenuation;
+pub mod centreline;
 pub mod detect;
 pub mod dicom;
 pub mod ellipse;
@@ -21,7 +22,8 @@ pub mod scene_mesh;
 pub mod thinning;
 pub mod triangulate;
 
-pub use detect::{Centreline, DetectOptions, Detection, detect, detect_with};
+pub use centreline::Centreline;
+pub use detect::{DetectOptions, Detection, detect, detect_with};
 pub use error::ImagingError;
 pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};
 pub use marker::MarkerDetection;

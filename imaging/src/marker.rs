@@ -16,6 +16,32 @@ use crate::scene::Cylinder;
 
 /// Number of outline rays.
 const RAYS: usize = 180;
+/// The largest view angle from face-on that the marker is read at, deg.
+pub const MAX_VIEW_DEG: f64 = 80.0;
+/// The least share of the outline rays that must find the coin's edge (the arc coverage).
+pub const MIN_ARC_COVERAGE: f64 = 0.5;
+/// The largest relative standard uncertainty of the view angle that is given as an answer: a
+/// tenth of the issue's 1 % target, so that a given angle is within the target at 10 sigma of
+/// the fit's own noise (the residual-based uncertainty knows nothing of model error).
+pub const MAX_ANGLE_UNCERTAINTY: f64 = 0.001;
+
+/// The thinnest the coin's silhouette gets within `MAX_VIEW_DEG` of face-on: minor over major
+/// axis, `cos(theta) + (thickness / diameter) sin(theta)`.
+pub fn thinnest_axis_ratio(marker: &crate::geometry::MarkerSize) -> f64 {
+    let theta = MAX_VIEW_DEG.to_radians();
+    theta.cos() + marker.thickness_mm / marker.diameter_mm * theta.sin()
+}
+
+/// Where the segmentation found the coin, px.
+#[derive(Debug, Clone, Copy)]
+pub struct CoinSeed {
+    /// The blob's centre.
+    pub centre_px: [f64; 2],
+    /// The coin's radius face-on at the view's magnification.
+    pub radius_px: f64,
+    /// The blob's minor semi-axis (from its second moments).
+    pub minor_radius_px: f64,
+}
 
 /// What the marker tells about a view.
 #[derive(Debug, Clone, Serialize)]
@@ -37,6 +63,11 @@ pub struct MarkerDetection {
     pub outline_px: Vec<[f64; 2]>,
     /// RMS distance between measured and fitted outline, px.
     pub fit_rms_px: f64,
+    /// Share of the outline rays that found the coin's edge (0 to 1).
+    pub arc_coverage: f64,
+    /// Standard uncertainty of `theta_deg` from the fit's residuals (the Gauss-Newton
+    /// covariance), deg.
+    pub theta_sigma_deg: f64,
 }
 
 /// The view pose of a coin at camera coordinates `c` (m) seen at C-arm angle `theta`.
@@ -110,7 +141,12 @@ fn model_radius(
 /// Measured outline: along each ray from `centre`, where the transmission rises half-way from
 /// the coin's plateau to the background just outside the edge, by linear interpolation (px);
 /// with each ray's contrast (the coin's attenuation over the background).
-fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Vec<(f64, f64, f64)> {
+fn measure_outline(
+    att: &Attenuation,
+    centre: [f64; 2],
+    radius_guess: f64,
+    plateau_radius: f64,
+) -> Vec<(f64, f64, f64)> {
     let mut out = Vec::with_capacity(RAYS);
     let step = 0.25;
     for k in 0..RAYS {
@@ -127,7 +163,8 @@ fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Ve
         if samples.len() < 8 {
             continue;
         }
-        let plateau_end = (0.3 * radius_guess / step) as usize;
+        // The plateau: inside the coin along every ray, whichever way it is tilted.
+        let plateau_end = ((plateau_radius / step) as usize).max(2);
         let mut inner: Vec<f64> = samples[..plateau_end.max(1)].to_vec();
         inner.sort_by(f64::total_cmp);
         let plateau = inner[inner.len() / 2];
@@ -176,22 +213,27 @@ fn measure_outline(att: &Attenuation, centre: [f64; 2], radius_guess: f64) -> Ve
 pub fn fit_marker(
     att: &Attenuation,
     geometry: &ViewGeometry,
-    seed_px: [f64; 2],
-    radius_px: f64,
+    seed: &CoinSeed,
 ) -> Result<MarkerDetection, ImagingError> {
-    // Two passes of outline tracing: the second from the fitted ellipse's centre.
-    let mut centre = seed_px;
+    let radius_px = seed.radius_px;
+    // Two passes of outline tracing: the second from the fitted ellipse's centre, with the
+    // fitted minor semi-axis.
+    let mut centre = seed.centre_px;
+    let mut plateau = 0.5 * seed.minor_radius_px;
     let mut outline = Vec::new();
     let mut ellipse = None;
     for _ in 0..2 {
-        outline = measure_outline(att, centre, radius_px * 1.4);
+        outline = measure_outline(att, centre, radius_px * 1.4, plateau);
         let points: Vec<[f64; 2]> = outline
             .iter()
             .map(|(phi, r, _)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
             .collect();
         ellipse = fit_ellipse(&points);
         match ellipse {
-            Some(e) => centre = e.centre_px,
+            Some(e) => {
+                centre = e.centre_px;
+                plateau = 0.25 * e.minor_px;
+            }
             None => break,
         }
     }
@@ -203,10 +245,13 @@ pub fn fit_marker(
             ),
         });
     };
-    if outline.len() < RAYS / 2 {
-        return Err(ImagingError::NoMarker {
-            reason: format!(
-                "only {} of {RAYS} outline rays found the coin's edge",
+    let arc_coverage = outline.len() as f64 / RAYS as f64;
+    if arc_coverage < MIN_ARC_COVERAGE {
+        return Err(ImagingError::Refused {
+            item: "coin".into(),
+            figure: format!(
+                "arc coverage {arc_coverage:.2} ({} of {RAYS} outline rays found its edge), \
+                 below {MIN_ARC_COVERAGE}: the coin is occluded or not a clean ellipse",
                 outline.len()
             ),
         });
@@ -283,25 +328,27 @@ pub fn fit_marker(
         reason: "the initial coin pose does not cover the outline's centre".into(),
     })?;
     let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
-    // Gauss-Newton with numeric derivatives and step halving.
-    for _ in 0..25 {
+    // Forward differences: the angle (rad) and the parallel scale by 1e-5, positions (m) by 1e-7.
+    let jacobian = |params: &[f64], current: &[f64]| {
         let n = params.len();
-        let steps: Vec<f64> = (0..n)
-            .map(|k| match (k, geometry.projection) {
-                (0, _) => 1e-5,
-                (3, Projection::Parallel) => 1e-5,
-                _ => 1e-7,
-            })
-            .collect();
         let mut jac = DMatrix::zeros(current.len(), n);
         for k in 0..n {
-            let mut p = params.clone();
-            p[k] += steps[k];
+            let step = match (k, geometry.projection) {
+                (0, _) | (3, Projection::Parallel) => 1e-5,
+                _ => 1e-7,
+            };
+            let mut p = params.to_vec();
+            p[k] += step;
             let Some(r) = residuals(&p) else { continue };
-            for (row, (rk, r0)) in r.iter().zip(&current).enumerate() {
-                jac[(row, k)] = (rk - r0) / steps[k];
+            for (row, (rk, r0)) in r.iter().zip(current).enumerate() {
+                jac[(row, k)] = (rk - r0) / step;
             }
         }
+        jac
+    };
+    // Gauss-Newton with step halving.
+    for _ in 0..25 {
+        let jac = jacobian(&params, &current);
         let rhs = DVector::from_column_slice(&current);
         let jt = jac.transpose();
         let Some(delta) = (&jt * &jac).lu().solve(&(-(&jt * rhs))) else {
@@ -330,8 +377,47 @@ pub fn fit_marker(
             break;
         }
     }
+    // The angle's uncertainty: s^2 (J^T J)^-1 at the solution, s^2 the residuals' variance.
+    let dof = current.len().saturating_sub(params.len()).max(1) as f64;
+    let variance = cost(&current) / dof;
+    let theta_sigma = {
+        let jac = jacobian(&params, &current);
+        (jac.transpose() * &jac)
+            .try_inverse()
+            .map_or(f64::INFINITY, |inv| {
+                (variance * inv[(0, 0)]).max(0.0).sqrt()
+            })
+    };
     // The sidecar says which way the C-arm turned; the magnitude is the marker's.
     let theta = sign * params[0].abs();
+    let magnitude_deg = params[0].abs().to_degrees();
+    if magnitude_deg > MAX_VIEW_DEG {
+        return Err(ImagingError::Refused {
+            item: "coin".into(),
+            figure: format!(
+                "seen at {magnitude_deg:.1} deg from face-on, beyond the {MAX_VIEW_DEG} deg the \
+                 marker is read at"
+            ),
+        });
+    }
+    let relative = theta_sigma / params[0].abs().max(1e-9);
+    if relative.is_nan() || relative > MAX_ANGLE_UNCERTAINTY {
+        let hint = if magnitude_deg < 45.0 {
+            "a view this close to face-on does not fix its angle: turn the C-arm further"
+        } else {
+            "the outline does not fix the angle (a coin nearly edge-on, or not a clean ellipse)"
+        };
+        return Err(ImagingError::Refused {
+            item: "coin".into(),
+            figure: format!(
+                "the view angle {magnitude_deg:.2} deg has a standard uncertainty of {:.3} deg \
+                 ({:.2} %), more than {:.1} %: {hint}",
+                theta_sigma.to_degrees(),
+                100.0 * relative,
+                100.0 * MAX_ANGLE_UNCERTAINTY
+            ),
+        });
+    }
     let c = Vector3::new(params[1], params[2], depth_of(&params));
     let pose = pose_from(theta, &c, geometry.projection);
     let fit_rms_px = (cost(&current) / current.len() as f64).sqrt();
@@ -347,5 +433,7 @@ pub fn fit_marker(
         coin_in_camera_m: [c.x, c.y, c.z],
         pose,
         fit_rms_px,
+        arc_coverage,
+        theta_sigma_deg: theta_sigma.to_degrees(),
     })
 }

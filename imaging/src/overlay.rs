@@ -6,7 +6,8 @@
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_cross_mut, draw_hollow_circle_mut, draw_line_segment_mut};
 
-use crate::detect::{Centreline, Detection};
+use crate::centreline::Centreline;
+use crate::detect::{Detection, Survey};
 use crate::render::Image16;
 
 /// A radiograph in the clinical convention, bone bright: the log attenuation `-ln(I / I0)`
@@ -43,41 +44,51 @@ pub fn clinical_view(image: &Image16, mirrored: bool) -> Vec<u8> {
 /// The radiograph in the clinical convention (bone bright, [`clinical_view`]) with the
 /// detection drawn on it.
 pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
+    overlay_found(
+        image,
+        &detection.field,
+        Some(&detection.marker),
+        Some((&detection.proximal, &detection.distal, &detection.pins)),
+    )
+}
+
+/// The radiograph with whatever a survey found drawn on it: the field, the coin if found, the
+/// centrelines and pins if found.
+pub fn overlay_survey(image: &Image16, survey: &Survey) -> RgbImage {
+    let fragments = survey.fragments.as_ref().ok();
+    overlay_found(
+        image,
+        &survey.field,
+        survey.marker.as_ref().ok(),
+        fragments.map(|f| (&f.proximal, &f.distal, f.pins.as_slice())),
+    )
+}
+
+fn overlay_found(
+    image: &Image16,
+    field: &crate::attenuation::Circle,
+    marker: Option<&crate::marker::MarkerDetection>,
+    fragments: Option<(&Centreline, &Centreline, &[crate::pins::PinImage])>,
+) -> RgbImage {
     let gray = clinical_view(image, false);
     let width = image.width() as usize;
     let mut out = RgbImage::from_fn(image.width(), image.height(), |x, y| {
         let g = gray[y as usize * width + x as usize];
         Rgb([g, g, g])
     });
-    let f = &detection.field;
+    let f = field;
     draw_hollow_circle_mut(
         &mut out,
         (f.centre_px[0] as i32, f.centre_px[1] as i32),
         f.radius_px as i32,
         Rgb([40, 160, 255]),
     );
-    let e = &detection.marker.ellipse;
-    let (ca, sa) = (e.angle_rad.cos(), e.angle_rad.sin());
-    let point = |t: f64| {
-        let (x, y) = (0.5 * e.major_px * t.cos(), 0.5 * e.minor_px * t.sin());
-        (
-            (e.centre_px[0] + ca * x - sa * y) as f32,
-            (e.centre_px[1] + sa * x + ca * y) as f32,
-        )
+    if let Some(marker) = marker {
+        draw_marker(&mut out, marker);
+    }
+    let Some((proximal_line, distal_line, pins)) = fragments else {
+        return out;
     };
-    let n = 180;
-    for k in 0..n {
-        let t0 = std::f64::consts::TAU * k as f64 / n as f64;
-        let t1 = std::f64::consts::TAU * (k + 1) as f64 / n as f64;
-        draw_line_segment_mut(&mut out, point(t0), point(t1), Rgb([255, 200, 0]));
-    }
-    for p in &detection.marker.outline_px {
-        out.put_pixel(
-            p[0].clamp(0.0, f64::from(out.width() - 1)) as u32,
-            p[1].clamp(0.0, f64::from(out.height() - 1)) as u32,
-            Rgb([255, 60, 60]),
-        );
-    }
     let mut line = |c: &Centreline, colour: Rgb<u8>| {
         draw_line_segment_mut(
             &mut out,
@@ -94,9 +105,9 @@ pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
         );
     };
     let (proximal, distal) = (Rgb([60, 255, 60]), Rgb([255, 60, 255]));
-    line(&detection.proximal, proximal);
-    line(&detection.distal, distal);
-    for pin in &detection.pins {
+    line(proximal_line, proximal);
+    line(distal_line, distal);
+    for pin in pins {
         let colour = match pin.holder {
             crate::pins::Holder::Proximal => proximal,
             crate::pins::Holder::Distal => distal,
@@ -115,4 +126,30 @@ pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
         );
     }
     out
+}
+
+/// The coin's fitted ellipse and its outline points.
+fn draw_marker(out: &mut RgbImage, marker: &crate::marker::MarkerDetection) {
+    let e = &marker.ellipse;
+    let (ca, sa) = (e.angle_rad.cos(), e.angle_rad.sin());
+    let point = |t: f64| {
+        let (x, y) = (0.5 * e.major_px * t.cos(), 0.5 * e.minor_px * t.sin());
+        (
+            (e.centre_px[0] + ca * x - sa * y) as f32,
+            (e.centre_px[1] + sa * x + ca * y) as f32,
+        )
+    };
+    let n = 180;
+    for k in 0..n {
+        let t0 = std::f64::consts::TAU * k as f64 / n as f64;
+        let t1 = std::f64::consts::TAU * (k + 1) as f64 / n as f64;
+        draw_line_segment_mut(out, point(t0), point(t1), Rgb([255, 200, 0]));
+    }
+    for p in &marker.outline_px {
+        out.put_pixel(
+            p[0].clamp(0.0, f64::from(out.width() - 1)) as u32,
+            p[1].clamp(0.0, f64::from(out.height() - 1)) as u32,
+            Rgb([255, 60, 60]),
+        );
+    }
 }

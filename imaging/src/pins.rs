@@ -10,7 +10,8 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::detect::{Centreline, Detection};
+use crate::centreline::Centreline;
+use crate::detect::Detection;
 use crate::geometry::ViewGeometry;
 use crate::triangulate::{ShaftAxis, Triangulation};
 

@@ -5,7 +5,8 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::detect::{Centreline, Detection};
+use crate::centreline::Centreline;
+use crate::detect::Detection;
 use crate::error::ImagingError;
 use crate::geometry::{Projection, ViewGeometry};
 

@@ -1,0 +1,84 @@
+//! The marker from face-on to beyond 80 degrees (issue 13): within 1 % wherever it answers, and
+//! refused, never misread, where the coin cannot fix the angle. On the project's own renders of
+//! the cylinder phantom with noise and blur.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use imaging::{DetectOptions, ImagingError, MarkerDetection};
+
+fn marker_at(theta_deg: f64, seed: u64) -> Result<MarkerDetection, ImagingError> {
+    let fracture = common::displacement(0.02, [0.01, 0.028], [0.1, -0.07], 0.2);
+    let scene = common::phantom(&fracture).scene();
+    let (g, image) = common::perspective_view(&scene, theta_deg, seed);
+    imaging::detect::survey(&image, &g, &DetectOptions::default())
+        .unwrap()
+        .marker
+}
+
+fn relative_error(m: &MarkerDetection, theta_deg: f64) -> f64 {
+    (m.theta_deg.abs() - theta_deg.abs()).abs() / theta_deg.abs()
+}
+
+#[test]
+fn the_marker_reads_30_to_80_degrees_within_one_percent() {
+    for theta in [30.0, 45.0, 60.0, 75.0, 80.0, -75.0, -80.0] {
+        let m = marker_at(theta, 7).unwrap_or_else(|e| panic!("{theta} deg: {e}"));
+        let error = relative_error(&m, theta);
+        eprintln!(
+            "{theta:+5.1} deg: read {:+.4} ({:.3} %), sigma {:.4} deg, arc {:.2}, rms {:.3} px",
+            m.theta_deg,
+            100.0 * error,
+            m.theta_sigma_deg,
+            m.arc_coverage,
+            m.fit_rms_px
+        );
+        assert!(error < 0.01, "{theta} deg read {}", m.theta_deg);
+        assert_eq!(m.theta_deg.signum(), theta.signum());
+        assert!(m.arc_coverage > 0.99 && m.theta_sigma_deg > 0.0);
+    }
+}
+
+#[test]
+fn near_face_on_and_past_80_degrees_the_coin_is_refused_with_its_figure() {
+    for (theta, figure) in [
+        (0.0, "face-on"),
+        (1.0, "face-on"),
+        (10.0, "face-on"),
+        (84.0, "deg"),
+    ] {
+        match marker_at(theta, 3) {
+            Err(ImagingError::Refused { item, figure: text }) => {
+                assert_eq!(item, "coin");
+                assert!(text.contains(figure), "{theta} deg: {text}");
+            }
+            other => panic!("{theta} deg: expected a refusal, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn from_face_on_to_88_degrees_the_angle_is_within_one_percent_or_refused() {
+    // Never a wrong angle with an answer: every 4 degrees, each read within the 1 % target or
+    // refused.
+    let mut answered = 0;
+    for k in 0..=22 {
+        let theta = 4.0 * f64::from(k);
+        match marker_at(theta, 11 + k as u64) {
+            Ok(m) => {
+                let error = relative_error(&m, theta);
+                assert!(
+                    error < 0.01,
+                    "{theta} deg read {} ({:.2} %)",
+                    m.theta_deg,
+                    100.0 * error
+                );
+                answered += 1;
+            }
+            Err(ImagingError::Refused { .. }) => {}
+            Err(e) => panic!("{theta} deg: {e}"),
+        }
+    }
+    // 28 to 80 degrees answer at least.
+    assert!(answered >= 14, "answered {answered} of 23");
+}

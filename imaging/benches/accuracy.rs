@@ -1,5 +1,5 @@
 //! Imaging accuracy and speed (issue: imaging benchmark):
-//! 1. the paper's Fig. 3b: the coin's angle error (%) at 30, 45 and 60 degrees with a 1.75 mm
+//! 1. the paper's Fig. 3b: the coin's angle error (%) at 30, 45, 60, 75 and 80 degrees with a 1.75 mm
 //!    coin and photon noise, the paper's formula against ours, over random coin placements and
 //!    noise, in perspective (a real C-arm) and parallel projection (the paper's assumption);
 //! 2. shaft-axis error over random fractures and view pairs, both triangulation methods:
@@ -47,7 +47,7 @@ fn main() {
     );
     println!("|---|---:|---:|---:|---:|---:|---:|");
     for projection in [Projection::Perspective, Projection::Parallel] {
-        for angle in [30.0f64, 45.0, 60.0] {
+        for angle in [30.0f64, 45.0, 60.0, 75.0, 80.0] {
             let (mut paper, mut ours, mut failures) = (Vec::new(), Vec::new(), 0);
             for trial in 0..trials {
                 let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
@@ -84,7 +84,10 @@ fn main() {
                         paper.push((d.marker.theta_paper_deg - angle).abs() / angle * 100.0);
                         ours.push((d.marker.theta_deg - angle).abs() / angle * 100.0);
                     }
-                    Err(_) => failures += 1,
+                    Err(e) => {
+                        eprintln!("{projection:?} {angle} deg, trial {trial}: {e}");
+                        failures += 1;
+                    }
                 }
             }
             println!(

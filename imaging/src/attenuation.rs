@@ -43,12 +43,18 @@ impl Attenuation {
     /// From a transmission image and its field.
     pub fn new(image: &Image16, field: Circle) -> Self {
         let (w, h) = (image.width() as usize, image.height() as usize);
+        // One logarithm per 16-bit level, not per pixel.
+        let table: Vec<f32> = (0..=u16::MAX)
+            .map(|v| {
+                let i = f64::from(v).max(1.0) / 65535.0;
+                (-i.ln()).min(MAX_ATTENUATION) as f32
+            })
+            .collect();
         let mut values = vec![0.0f32; w * h];
         for (k, p) in image.pixels().enumerate() {
             let (x, y) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
             if field.contains(x, y, 0.0) {
-                let i = f64::from(p[0]).max(1.0) / 65535.0;
-                values[k] = (-i.ln()).min(MAX_ATTENUATION) as f32;
+                values[k] = table[usize::from(p[0])];
             }
         }
         Self {

@@ -268,7 +268,8 @@ pub fn survey(
                 .any(|&(x, y)| residual[y * w + x] > PIN_RESIDUAL)
         })
         .collect();
-    let marker = match coin {
+    // The coin and the fragments are found independently, on two threads.
+    let marker = || match coin {
         None => Err(ImagingError::NoMarker {
             reason: "no compact dense blob of the coin's size in the field".into(),
         }),
@@ -284,7 +285,7 @@ pub fn survey(
             fit_marker(&att, geometry, &seed)
         }
     };
-    let fragments = (|| -> Result<Fragments, ImagingError> {
+    let fragments = || -> Result<Fragments, ImagingError> {
         // Bone: above the background, not metal (with a margin), cleaned up. Pins are kept in
         // (cutting them out would cut the shaft at every pin) and their parts outside the bone
         // opened away: they are far thinner than a shaft.
@@ -476,7 +477,8 @@ pub fn survey(
             distal,
             pins,
         })
-    })();
+    };
+    let (marker, fragments) = rayon::join(marker, fragments);
     Ok(Survey {
         field,
         marker,

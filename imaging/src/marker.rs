@@ -92,7 +92,11 @@ fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
 /// rises half-way from its value at `centre` to the background's: the model's outline radius,
 /// px (`None` if the centre misses). `contrast` is the coin's attenuation at the centre,
 /// `mu * chord(centre)`, as measured, so that the half-transmission chord is
-/// `chord(centre) * -ln((exp(-contrast) + 1) / 2) / contrast`.
+/// `chord(centre) * -ln((exp(-contrast) + 1) / 2) / contrast`. `guess` (px), the measured
+/// radius, only says where to start marching: 4 px inside it, on the same 0.5 px grid as from
+/// the centre, when that point is inside (the chord falls once along the ray, so the crossing
+/// found is the same).
+#[allow(clippy::too_many_arguments)]
 fn model_radius(
     coin: &Cylinder,
     geometry: &ViewGeometry,
@@ -101,6 +105,7 @@ fn model_radius(
     phi: f64,
     max_r: f64,
     contrast: f64,
+    guess: f64,
 ) -> Option<f64> {
     let chord_at = |r: f64| {
         let (o, d) = pose.ray(
@@ -117,8 +122,13 @@ fn model_radius(
     }
     // March out, then bisect the crossing.
     let step = 0.5;
-    let mut inside = 0.0;
-    let mut r = step;
+    let start = ((guess - 4.0) / step).floor().max(0.0) * step;
+    let mut inside = if start > 0.0 && chord_at(start) >= half {
+        start
+    } else {
+        0.0
+    };
+    let mut r = inside + step;
     while r <= max_r {
         if chord_at(r) < half {
             let mut outside = r;
@@ -319,6 +329,7 @@ pub fn fit_marker(
                     *phi,
                     3.0 * radius_px,
                     contrast,
+                    *r,
                 )
                 .map(|m| r - m)
             })
@@ -402,10 +413,16 @@ pub fn fit_marker(
     }
     let relative = theta_sigma / params[0].abs().max(1e-9);
     if relative.is_nan() || relative > MAX_ANGLE_UNCERTAINTY {
-        let hint = if magnitude_deg < 45.0 {
-            "a view this close to face-on does not fix its angle: turn the C-arm further"
+        // Near face-on the outline barely changes with the angle (its minor axis goes as
+        // cos(theta)); elsewhere a loose fit means the outline is not the coin's alone.
+        let hint = if magnitude_deg < 20.0 {
+            "a view this close to face-on does not fix its angle: turn the C-arm further".into()
         } else {
-            "the outline does not fix the angle (a coin nearly edge-on, or not a clean ellipse)"
+            format!(
+                "the outline does not fix the angle (fit RMS {:.3} px: occluded, nearly edge-on, \
+                 or not a clean ellipse)",
+                (cost(&current) / current.len() as f64).sqrt()
+            )
         };
         return Err(ImagingError::Refused {
             item: "coin".into(),

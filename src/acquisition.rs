@@ -233,6 +233,8 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         let options = RenderOptions {
             photons_per_pixel: c.photons_per_pixel,
             blur_sigma_px: c.blur_px,
+            scatter_to_primary: c.scatter_to_primary,
+            scatter_sigma_px: c.scatter_sigma_mm / c.pixel_pitch_mm,
             seed: c.seed.wrapping_add(k as u64),
             ..RenderOptions::default()
         };

@@ -1,5 +1,6 @@
 //! Synthetic radiographs: Beer-Lambert line integrals through the scene for every pixel
-//! (supersampled), the circular field of view, Poisson noise at a photon count, and detector blur;
+//! (supersampled), the circular field of view, an optional scatter background (a share of the
+//! primary through a broad kernel), Poisson noise at a photon count, and detector blur;
 //! 16-bit transmission images (pixel = round(65535 I / I0)).
 
 use image::{ImageBuffer, Luma};
@@ -21,6 +22,11 @@ pub struct RenderOptions {
     pub photons_per_pixel: f64,
     /// Detector blur, Gaussian sigma in pixels (0 = none).
     pub blur_sigma_px: f64,
+    /// Scatter-to-primary ratio: the scatter background is this share of the primary
+    /// transmission blurred by a Gaussian of `scatter_sigma_px` (0 = none).
+    pub scatter_to_primary: f64,
+    /// Scatter kernel, Gaussian sigma at the detector, px.
+    pub scatter_sigma_px: f64,
     /// Rays per pixel along each axis.
     pub supersample: u32,
     /// Seed of the noise; the image depends on nothing else random.
@@ -32,6 +38,9 @@ impl Default for RenderOptions {
         Self {
             photons_per_pixel: 1.0e5,
             blur_sigma_px: 0.7,
+            scatter_to_primary: 0.0,
+            // 40 mm at the default 0.3 mm pitch (the scenario default, carm.scatter_sigma_mm).
+            scatter_sigma_px: 133.0,
             supersample: 2,
             seed: 1,
         }
@@ -70,14 +79,11 @@ pub fn render(
             mesh[(j * n as usize + ky) * w * n as usize + i * n as usize + kx]
         }
     };
-    let mut transmission = vec![0.0f32; w * h];
+    let mut transmission = vec![0.0f64; w * h];
     transmission
         .par_chunks_mut(w)
         .enumerate()
         .for_each(|(j, row)| {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                options.seed ^ (j as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-            );
             for (i, out) in row.iter_mut().enumerate() {
                 let (xc, yc) = (i as f64 + 0.5, j as f64 + 0.5);
                 if !in_field(geometry, xc, yc) {
@@ -92,21 +98,36 @@ pub fn render(
                         sum += (-integral).exp();
                     }
                 }
-                let expected = sum / (n * n) as f64;
-                let value = if options.photons_per_pixel > 0.0 {
-                    let lambda = expected * options.photons_per_pixel;
-                    let counts = if lambda > 0.0 {
-                        Poisson::new(lambda).map_or(lambda, |p| p.sample(&mut rng))
-                    } else {
-                        0.0
-                    };
-                    counts / options.photons_per_pixel
-                } else {
-                    expected
-                };
-                *out = value as f32;
+                *out = sum / (n * n) as f64;
             }
         });
+    if options.scatter_to_primary > 0.0 {
+        let scatter = scatter_background(&transmission, w, h, options);
+        for (t, s) in transmission.iter_mut().zip(&scatter) {
+            if *t > 0.0 {
+                *t += f64::from(*s);
+            }
+        }
+    }
+    if options.photons_per_pixel > 0.0 {
+        transmission
+            .par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                    options.seed ^ (j as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                );
+                for out in row.iter_mut() {
+                    if *out == 0.0 {
+                        continue;
+                    }
+                    let lambda = *out * options.photons_per_pixel;
+                    let counts = Poisson::new(lambda).map_or(lambda, |p| p.sample(&mut rng));
+                    *out = counts / options.photons_per_pixel;
+                }
+            });
+    }
+    let transmission: Vec<f32> = transmission.iter().map(|&t| t as f32).collect();
     let mut float = ImageBuffer::<Luma<f32>, Vec<f32>>::from_raw(w as u32, h as u32, transmission)
         .unwrap_or_else(|| ImageBuffer::new(w as u32, h as u32));
     if options.blur_sigma_px > 0.0 {
@@ -119,4 +140,120 @@ pub fn render(
         let v = float.get_pixel(i, j)[0].clamp(0.0, 1.0);
         Luma([(f64::from(v) * 65535.0).round() as u16])
     })
+}
+
+/// The scatter background: `scatter_to_primary` times the primary transmission (0 outside the
+/// field) blurred by a Gaussian of `scatter_sigma_px`. The kernel is tens of pixels wide, so the
+/// blur runs on 8 x 8 block means and is interpolated back (bilinear): its error is far below
+/// the noise.
+fn scatter_background(primary: &[f64], w: usize, h: usize, options: &RenderOptions) -> Vec<f32> {
+    const BLOCK: usize = 8;
+    let (bw, bh) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
+    let mut coarse = ImageBuffer::<Luma<f32>, Vec<f32>>::new(bw as u32, bh as u32);
+    for (x, y, p) in coarse.enumerate_pixels_mut() {
+        let (x0, y0) = (x as usize * BLOCK, y as usize * BLOCK);
+        let (x1, y1) = ((x0 + BLOCK).min(w), (y0 + BLOCK).min(h));
+        let mut sum = 0.0f32;
+        for j in y0..y1 {
+            sum += primary[j * w + x0..j * w + x1]
+                .iter()
+                .map(|&v| v as f32)
+                .sum::<f32>();
+        }
+        p[0] = sum / ((x1 - x0) * (y1 - y0)) as f32;
+    }
+    let sigma = (options.scatter_sigma_px / BLOCK as f64).max(0.5) as f32;
+    let blurred = imageproc::filter::gaussian_blur_f32(&coarse, sigma);
+    let spr = options.scatter_to_primary as f32;
+    let at = |x: isize, y: isize| {
+        let x = x.clamp(0, bw as isize - 1) as u32;
+        let y = y.clamp(0, bh as isize - 1) as u32;
+        blurred.get_pixel(x, y)[0]
+    };
+    let mut out = vec![0.0f32; w * h];
+    for (k, o) in out.iter_mut().enumerate() {
+        // Block centres sit at (b + 0.5) BLOCK - 0.5 in pixel indices.
+        let fx = ((k % w) as f32 + 0.5) / BLOCK as f32 - 0.5;
+        let fy = ((k / w) as f32 + 0.5) / BLOCK as f32 - 0.5;
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let (tx, ty) = (fx - x0, fy - y0);
+        let (x0, y0) = (x0 as isize, y0 as isize);
+        let top = at(x0, y0) * (1.0 - tx) + at(x0 + 1, y0) * tx;
+        let bottom = at(x0, y0 + 1) * (1.0 - tx) + at(x0 + 1, y0 + 1) * tx;
+        *o = spr * (top * (1.0 - ty) + bottom * ty);
+    }
+    out
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::geometry::{MarkerSize, Projection, ProximalSide, ViewPose};
+    use crate::scene::{Body, Cylinder};
+    use nalgebra::{Point3, Vector3};
+
+    #[test]
+    fn scatter_behind_a_uniform_slab_is_the_stated_share_of_the_primary() {
+        // A slab far wider than the detector's view: the primary is exp(-1) everywhere, so the
+        // detected transmission is exp(-1) (1 + SPR) away from any edge.
+        let geometry = ViewGeometry {
+            projection: Projection::Parallel,
+            source_to_detector_mm: 1000.0,
+            source_to_isocenter_mm: 650.0,
+            pixel_pitch_mm: 1.0,
+            width_px: 128,
+            height_px: 128,
+            principal_point_px: [64.0, 64.0],
+            field_of_view_diameter_mm: None,
+            angle_sign: 1,
+            marker: MarkerSize {
+                diameter_mm: 24.26,
+                thickness_mm: 1.75,
+            },
+            proximal_side: ProximalSide::Top,
+            intensity: "transmission".into(),
+            pixel_center_convention: "i+0.5".into(),
+        };
+        let slab = Body {
+            name: "slab".into(),
+            shape: Cylinder {
+                base: Point3::new(0.0, 0.0, -0.05),
+                axis: Vector3::z(),
+                length: 0.1,
+                radius: 1.0,
+                inner_radius: 0.0,
+                cuts: Vec::new(),
+            },
+            mu: 10.0,
+            inner_mu: 0.0,
+        };
+        let scene = Scene {
+            bodies: vec![slab],
+            meshes: Vec::new(),
+        };
+        let pose = ViewPose::from_angle(&geometry, &Point3::origin(), 0.0);
+        let options = RenderOptions {
+            photons_per_pixel: 0.0,
+            blur_sigma_px: 0.0,
+            scatter_to_primary: 0.4,
+            scatter_sigma_px: 20.0,
+            ..RenderOptions::default()
+        };
+        let image = render(&scene, &geometry, &pose, &options);
+        let centre = f64::from(image.get_pixel(64, 64)[0]) / 65535.0;
+        let expected = (-1.0f64).exp() * 1.4;
+        assert!((centre - expected).abs() < 2e-5, "{centre} vs {expected}");
+        let plain = render(
+            &scene,
+            &geometry,
+            &pose,
+            &RenderOptions {
+                scatter_to_primary: 0.0,
+                ..options
+            },
+        );
+        let primary = f64::from(plain.get_pixel(64, 64)[0]) / 65535.0;
+        assert!((primary - (-1.0f64).exp()).abs() < 2e-5);
+    }
 }

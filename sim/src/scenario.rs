@@ -466,6 +466,11 @@ pub struct CarmSection {
     pub photons_per_pixel: f64,
     /// Detector blur, sigma in pixels (default 0.7).
     pub blur_px: f64,
+    /// Scatter-to-primary ratio of the scatter background (default 0: none). The scatter is
+    /// this share of the primary image blurred by a broad Gaussian, added before the noise.
+    pub scatter_to_primary: f64,
+    /// Width of the scatter kernel, Gaussian sigma at the detector, mm (default 40).
+    pub scatter_sigma_mm: f64,
     /// Noise seed (default 1).
     pub seed: u64,
 }
@@ -482,6 +487,8 @@ impl Default for CarmSection {
             view_angles_deg: [-45.0, 45.0],
             photons_per_pixel: 1.0e5,
             blur_px: 0.7,
+            scatter_to_primary: 0.0,
+            scatter_sigma_mm: 40.0,
             seed: 1,
         }
     }

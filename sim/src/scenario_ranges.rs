@@ -166,6 +166,18 @@ pub const RANGES: &[FieldRange] = &[
         "0 (no noise) to any real dose",
     ),
     range("carm.blur_px", 0.0, 10.0, "detector blur, sigma"),
+    range(
+        "carm.scatter_to_primary",
+        0.0,
+        5.0,
+        "0 (none) to the SPR behind a thick pelvis",
+    ),
+    range(
+        "carm.scatter_sigma_mm",
+        5.0,
+        300.0,
+        "scatter kernels, a few mm to the field's size",
+    ),
     range("carm.seed", 0.0, u64::MAX as f64, "any 64-bit seed"),
     range(
         "marker.diameter_mm",
@@ -442,6 +454,8 @@ impl Scenario {
         );
         one("carm.photons_per_pixel", c.photons_per_pixel);
         one("carm.blur_px", c.blur_px);
+        one("carm.scatter_to_primary", c.scatter_to_primary);
+        one("carm.scatter_sigma_mm", c.scatter_sigma_mm);
         one("carm.seed", c.seed as f64);
         let k = &self.marker;
         one("marker.diameter_mm", k.diameter_mm);

@@ -499,3 +499,39 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
         }
     }
 }
+
+#[test]
+fn regression_scatter_gave_a_fracture_end_28_mm_off_with_exit_0() {
+    // At a scatter-to-primary ratio of 0.1 the distal centreline of view 1 was fitted to a
+    // ribbon 29 px wide where this image shows an 80 px shaft, and `locate` put the distal end 28 mm
+    // off with exit 0. It is now refused, naming the view, the fragment and the figure.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("scatter.toml");
+    std::fs::write(&scenario, "[carm]\nscatter_to_primary = 0.1\n").unwrap();
+    let out = robossis()
+        .args(["xray", "render"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = robossis()
+        .args(["xray", "locate"])
+        .arg(dir.path().join("view1.png"))
+        .arg(dir.path().join("view2.png"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("view1.png")
+            && stderr.contains("distal fragment refused")
+            && stderr.contains("px apart"),
+        "{stderr}"
+    );
+}

@@ -24,6 +24,8 @@ const LEVELS_PER_UNIT: f32 = 40.0;
 const METAL_RESIDUAL: f32 = 1.5;
 /// Residual attenuation somewhere along a pin (steel across a 5 mm pin adds about 4.5).
 pub(crate) const PIN_RESIDUAL: f32 = 3.0;
+/// The least share of the image's shaft width a fragment's centreline must show.
+const MIN_WIDTH_SHARE: f64 = 0.5;
 
 /// Settings of the detection that are not in the view's sidecar.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -443,6 +445,22 @@ pub fn survey(
     };
         let (first_proximal, first_distal) = pass(None)?;
         let (proximal, distal) = pass(Some((&first_proximal, &first_distal)))?;
+        // Both fragments are the one femur's shaft: a centreline whose edges are less than half
+        // the shaft's width apart (the width this image shows) was fitted to something else.
+        for (name, c) in [("proximal", &proximal), ("distal", &distal)] {
+            if c.half_width_px < MIN_WIDTH_SHARE * half_width_px {
+                return Err(ImagingError::Refused {
+                    item: format!("{name} fragment"),
+                    figure: format!(
+                        "its edges are {:.1} px apart, less than {MIN_WIDTH_SHARE} of the \
+                         shaft's {:.1} px in this image: the fit is not on the shaft (low \
+                         contrast, scatter or an overlap)",
+                        2.0 * c.half_width_px,
+                        2.0 * half_width_px
+                    ),
+                });
+            }
+        }
         let segments: Vec<([f64; 2], [f64; 2], f64)> = pin_parts
             .iter()
             .filter(|c| {

@@ -234,7 +234,7 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
             photons_per_pixel: c.photons_per_pixel,
             blur_sigma_px: c.blur_px,
             scatter_to_primary: c.scatter_to_primary,
-            scatter_sigma_px: c.scatter_sigma_mm / c.pixel_pitch_mm,
+            scatter_sigma_mm: c.scatter_sigma_mm,
             seed: c.seed.wrapping_add(k as u64),
             ..RenderOptions::default()
         };

@@ -161,16 +161,9 @@ pub fn detect_file(
     options: &imaging::DetectOptions,
 ) -> Result<(imaging::Image16, Sidecar, Detection)> {
     let (image, sidecar, survey) = survey_file(path, options)?;
-    let named = |e: imaging::ImagingError| Error::check_failed(format!("{}: {e}", path.display()));
-    let marker = survey.marker.map_err(named)?;
-    let fragments = survey.fragments.map_err(named)?;
-    let detection = Detection {
-        field: survey.field,
-        marker,
-        proximal: fragments.proximal,
-        distal: fragments.distal,
-        pins: fragments.pins,
-    };
+    let detection = survey
+        .into_detection()
+        .map_err(|e| Error::check_failed(format!("{}: {e}", path.display())))?;
     Ok((image, sidecar, detection))
 }
 

@@ -164,16 +164,22 @@ pub fn detect_with(
     geometry: &ViewGeometry,
     options: &DetectOptions,
 ) -> Result<Detection, ImagingError> {
-    let found = survey(image, geometry, options)?;
-    let marker = found.marker?;
-    let fragments = found.fragments?;
-    Ok(Detection {
-        field: found.field,
-        marker,
-        proximal: fragments.proximal,
-        distal: fragments.distal,
-        pins: fragments.pins,
-    })
+    survey(image, geometry, options)?.into_detection()
+}
+
+impl Survey {
+    /// The coin and both fragments, or the first reason one of them is missing.
+    pub fn into_detection(self) -> Result<Detection, ImagingError> {
+        let marker = self.marker?;
+        let fragments = self.fragments?;
+        Ok(Detection {
+            field: self.field,
+            marker,
+            proximal: fragments.proximal,
+            distal: fragments.distal,
+            pins: fragments.pins,
+        })
+    }
 }
 
 /// Look for the coin and for the fragments in one image, each on its own. `Err` only when the

@@ -23,10 +23,10 @@ pub struct RenderOptions {
     /// Detector blur, Gaussian sigma in pixels (0 = none).
     pub blur_sigma_px: f64,
     /// Scatter-to-primary ratio: the scatter background is this share of the primary
-    /// transmission blurred by a Gaussian of `scatter_sigma_px` (0 = none).
+    /// transmission blurred by a Gaussian of `scatter_sigma_mm` (0 = none).
     pub scatter_to_primary: f64,
-    /// Scatter kernel, Gaussian sigma at the detector, px.
-    pub scatter_sigma_px: f64,
+    /// Scatter kernel, Gaussian sigma at the detector, mm.
+    pub scatter_sigma_mm: f64,
     /// Rays per pixel along each axis.
     pub supersample: u32,
     /// Seed of the noise; the image depends on nothing else random.
@@ -39,8 +39,8 @@ impl Default for RenderOptions {
             photons_per_pixel: 1.0e5,
             blur_sigma_px: 0.7,
             scatter_to_primary: 0.0,
-            // 40 mm at the default 0.3 mm pitch (the scenario default, carm.scatter_sigma_mm).
-            scatter_sigma_px: 133.0,
+            // The scenario default, carm.scatter_sigma_mm.
+            scatter_sigma_mm: 40.0,
             supersample: 2,
             seed: 1,
         }
@@ -102,7 +102,8 @@ pub fn render(
             }
         });
     if options.scatter_to_primary > 0.0 {
-        let scatter = scatter_background(&transmission, w, h, options);
+        let sigma_px = options.scatter_sigma_mm / geometry.pixel_pitch_mm;
+        let scatter = scatter_background(&transmission, w, h, options.scatter_to_primary, sigma_px);
         for (t, s) in transmission.iter_mut().zip(&scatter) {
             if *t > 0.0 {
                 *t += f64::from(*s);
@@ -142,11 +143,11 @@ pub fn render(
     })
 }
 
-/// The scatter background: `scatter_to_primary` times the primary transmission (0 outside the
-/// field) blurred by a Gaussian of `scatter_sigma_px`. The kernel is tens of pixels wide, so the
+/// The scatter background: `spr` times the primary transmission (0 outside the
+/// field) blurred by a Gaussian of `sigma_px`. The kernel is tens of pixels wide, so the
 /// blur runs on 8 x 8 block means and is interpolated back (bilinear): its error is far below
 /// the noise.
-fn scatter_background(primary: &[f64], w: usize, h: usize, options: &RenderOptions) -> Vec<f32> {
+fn scatter_background(primary: &[f64], w: usize, h: usize, spr: f64, sigma_px: f64) -> Vec<f32> {
     const BLOCK: usize = 8;
     let (bw, bh) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
     let mut coarse = ImageBuffer::<Luma<f32>, Vec<f32>>::new(bw as u32, bh as u32);
@@ -162,9 +163,9 @@ fn scatter_background(primary: &[f64], w: usize, h: usize, options: &RenderOptio
         }
         p[0] = sum / ((x1 - x0) * (y1 - y0)) as f32;
     }
-    let sigma = (options.scatter_sigma_px / BLOCK as f64).max(0.5) as f32;
+    let sigma = (sigma_px / BLOCK as f64).max(0.5) as f32;
     let blurred = imageproc::filter::gaussian_blur_f32(&coarse, sigma);
-    let spr = options.scatter_to_primary as f32;
+    let spr = spr as f32;
     let at = |x: isize, y: isize| {
         let x = x.clamp(0, bw as isize - 1) as u32;
         let y = y.clamp(0, bh as isize - 1) as u32;
@@ -237,7 +238,7 @@ mod tests {
             photons_per_pixel: 0.0,
             blur_sigma_px: 0.0,
             scatter_to_primary: 0.4,
-            scatter_sigma_px: 20.0,
+            scatter_sigma_mm: 20.0,
             ..RenderOptions::default()
         };
         let image = render(&scene, &geometry, &pose, &options);

@@ -100,6 +100,10 @@ fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
         "fit_rms_px": m.fit_rms_px,
         "arc_coverage": m.arc_coverage,
         "theta_sigma_deg": m.theta_sigma_deg,
+        "contrast_read": m.contrast_read,
+        "contrast_primary": m.contrast_primary,
+        "blur_px": m.blur_px,
+        "profile_rms": m.profile_rms,
         "outline_px": m.outline_px,
     })
 }

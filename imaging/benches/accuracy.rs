@@ -2,9 +2,10 @@
 //! 1. the paper's Fig. 3b: the coin's angle error (%) at 30, 45, 60, 75 and 80 degrees with a 1.75 mm
 //!    coin and photon noise, the paper's formula against ours, over random coin placements and
 //!    noise, in perspective (a real C-arm) and parallel projection (the paper's assumption);
-//! 2. shaft-axis error over random fractures and view pairs, both triangulation methods:
+//! 2. the coin's angle error under a scatter background (scatter-to-primary 0 to 0.5), coin only;
+//! 3. shaft-axis error over random fractures and view pairs, both triangulation methods:
 //!    direction (deg) and position at the fracture end (mm), median and 95th percentile;
-//! 3. render and detect time per 1024 x 1024 image (median).
+//! 4. render and detect time per 1024 x 1024 image (median).
 //!
 //! Run: `cargo bench -p imaging --bench accuracy` (`IMAGING_BENCH_TRIALS=N` sets the trials).
 #![allow(
@@ -96,6 +97,47 @@ fn main() {
                 quantile(&mut paper, 0.95),
                 quantile(&mut ours.clone(), 0.5),
                 quantile(&mut ours, 0.95)
+            );
+        }
+    }
+    println!();
+    println!(
+        "## Coin angle error (%) under a scatter background, {trials} trials per cell (perspective; kernel sigma 40 mm)"
+    );
+    println!("| scatter-to-primary | angle (deg) | median | 95th | worst | refused or not found |");
+    println!("|---:|---:|---:|---:|---:|---:|");
+    for spr in [0.0, 0.1, 0.2, 0.3, 0.5] {
+        for angle in [30.0f64, 45.0, 60.0, 75.0] {
+            let (mut errors, mut failures) = (Vec::new(), 0);
+            for trial in 0..trials {
+                let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
+                let phantom = common::phantom(&fracture);
+                let g = common::geometry(Projection::Perspective, 1);
+                let pose = ViewPose::from_angle(&g, &common::isocenter(), angle.to_radians());
+                let img = render(
+                    &phantom.scene(),
+                    &g,
+                    &pose,
+                    &RenderOptions {
+                        seed: trial as u64 + 500,
+                        scatter_to_primary: spr,
+                        ..RenderOptions::default()
+                    },
+                );
+                let survey = imaging::detect::survey(&img, &g, &Default::default()).unwrap();
+                match survey.marker {
+                    Ok(m) => errors.push((m.theta_deg - angle).abs() / angle * 100.0),
+                    Err(e) => {
+                        eprintln!("SPR {spr}, {angle} deg, trial {trial}: {e}");
+                        failures += 1;
+                    }
+                }
+            }
+            println!(
+                "| {spr} | {angle} | {:.2} | {:.2} | {:.2} | {failures} |",
+                quantile(&mut errors.clone(), 0.5),
+                quantile(&mut errors.clone(), 0.95),
+                quantile(&mut errors, 1.0)
             );
         }
     }

@@ -22,6 +22,8 @@ const FACTOR: usize = 4;
 const LEVELS_PER_UNIT: f32 = 40.0;
 /// Residual attenuation above the background that counts as metal.
 const METAL_RESIDUAL: f32 = 1.5;
+/// Residual attenuation above the background that counts as bone.
+const BONE_RESIDUAL: f32 = 0.15;
 /// Residual attenuation somewhere along a pin (steel across a 5 mm pin adds about 4.5).
 pub(crate) const PIN_RESIDUAL: f32 = 3.0;
 /// The least share of the image's shaft width a fragment's centreline must show.
@@ -223,16 +225,19 @@ pub fn survey(
         )
     };
     // Metal: the coin is the compact one among the dense blobs.
-    let metal = GrayImage::from_fn(w as u32, h as u32, |x, y| {
-        let k = y as usize * w + x as usize;
-        Luma([
-            if in_field_low(x as usize, y as usize) && residual[k] > METAL_RESIDUAL {
-                255
-            } else {
-                0
-            },
-        ])
-    });
+    let metal_at = |threshold: f32| {
+        GrayImage::from_fn(w as u32, h as u32, |x, y| {
+            let k = y as usize * w + x as usize;
+            Luma([
+                if in_field_low(x as usize, y as usize) && residual[k] > threshold {
+                    255
+                } else {
+                    0
+                },
+            ])
+        })
+    };
+    let metal = metal_at(METAL_RESIDUAL);
     let expected_area = std::f64::consts::PI * coin_radius_low * coin_radius_low;
     let metal_parts = components(&metal, 6);
     // The coin: among the dense blobs shaped like it, the one holding the most attenuating
@@ -241,35 +246,61 @@ pub fn survey(
     // threshold and the 4x downsampling), and the sum of its residual is its volume times its
     // attenuation, whatever the angle: far more than where cortices overlap in projection.
     let thinnest = crate::marker::thinnest_axis_ratio(&geometry.marker);
-    let coin = metal_parts
-        .iter()
-        .filter(|c| {
-            let (major, minor) = c.spread();
-            // A uniform ellipse of semi-axis s has a second moment of s^2 / 4 along it.
-            let semi_major = 2.0 * major.sqrt();
-            let area = c.pixels.len() as f64;
-            minor > 0.0
-                && (minor / major).sqrt() > 0.6 * thinnest
-                && (0.7..=1.4).contains(&(semi_major / coin_radius_low))
-                && area > 0.1 * expected_area
-                && area < 2.0 * expected_area
-        })
-        .max_by(|a, b| {
-            let material = |c: &Component| {
-                c.pixels
-                    .iter()
-                    .map(|&(x, y)| residual[y * w + x])
-                    .sum::<f32>()
-            };
-            material(a).total_cmp(&material(b))
-        });
+    let coin_among = |parts: &[Component]| -> Option<usize> {
+        parts
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| {
+                let (major, minor) = c.spread();
+                // A uniform ellipse of semi-axis s has a second moment of s^2 / 4 along it.
+                let semi_major = 2.0 * major.sqrt();
+                let area = c.pixels.len() as f64;
+                minor > 0.0
+                    && (minor / major).sqrt() > 0.6 * thinnest
+                    && (0.7..=1.4).contains(&(semi_major / coin_radius_low))
+                    && area > 0.1 * expected_area
+                    && area < 2.0 * expected_area
+            })
+            .max_by(|(_, a), (_, b)| {
+                let material = |c: &Component| {
+                    c.pixels
+                        .iter()
+                        .map(|&(x, y)| residual[y * w + x])
+                        .sum::<f32>()
+                };
+                material(a).total_cmp(&material(b))
+            })
+            .map(|(k, _)| k)
+    };
+    // A scatter background lowers every residual attenuation (the coin's by 40 % at a
+    // scatter-to-primary ratio of 0.2): when no coin passes the metal threshold, it is looked
+    // for at lower ones, halving it in two steps down to the bone's.
+    let lower_coin: Option<Component>;
+    let coin: Option<&Component> = match coin_among(&metal_parts) {
+        Some(k) => Some(&metal_parts[k]),
+        None => {
+            lower_coin = (1..)
+                .map(|k| METAL_RESIDUAL * 0.5f32.powf(0.5 * k as f32))
+                .take_while(|t| *t > BONE_RESIDUAL)
+                .find_map(|t| {
+                    let mut parts = components(&metal_at(t), 6);
+                    coin_among(&parts).map(|k| parts.swap_remove(k))
+                });
+            lower_coin.as_ref()
+        }
+    };
     // Every other dense part is a pin (seen end-on, a short blob); the elongated ones give
     // segments between the extremes of their pixels along their principal axis.
     // (Overlapping cortices seen edge-on can pass the metal threshold; steel across a pin adds
     // several times more.)
     let pin_parts: Vec<&Component> = metal_parts
         .iter()
-        .filter(|c| coin.is_none_or(|coin| !std::ptr::eq(*c, coin)))
+        .filter(|c| {
+            // Not the coin, nor a denser core of a coin found at a lower threshold.
+            coin.is_none_or(|coin| {
+                !std::ptr::eq(*c, coin) && c.pixels.first().is_none_or(|p| !coin.pixels.contains(p))
+            })
+        })
         .filter(|c| {
             c.pixels
                 .iter()
@@ -308,7 +339,7 @@ pub fn survey(
         let bone = GrayImage::from_fn(w as u32, h as u32, |x, y| {
             let k = y as usize * w + x as usize;
             let keep = in_field_low(x as usize, y as usize)
-                && residual[k] > 0.15
+                && residual[k] > BONE_RESIDUAL
                 && metal_margin.as_raw()[k] == 0;
             Luma([if keep { 255 } else { 0 }])
         });

@@ -4,10 +4,12 @@
 
 pub mod attenuation;
 pub mod centreline;
+pub mod coin_profile;
 pub mod detect;
 pub mod dicom;
 pub mod ellipse;
 pub mod error;
+pub mod gauss_newton;
 pub mod geometry;
 pub mod io;
 pub mod marker;

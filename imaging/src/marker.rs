@@ -3,9 +3,11 @@
 //! and the coin's position that reproduce the measured outline through the exact projection of a
 //! coin of the sidecar's diameter and thickness. That corrects the thickness bias (the paper's
 //! 13 % at 30 degrees), the tilt of the coin against its own ray in perspective, and the offset
-//! of the ellipse centre from the projected coin centre.
+//! of the ellipse centre from the projected coin centre. The pose from the outline's crossings
+//! is then refined on the edge profiles themselves ([`crate::coin_profile`]), which also fit the
+//! coin's primary contrast and the blur, so that a scatter background does not bias it.
 
-use nalgebra::{DMatrix, DVector, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 use crate::attenuation::Attenuation;
@@ -18,6 +20,13 @@ use crate::scene::Cylinder;
 const RAYS: usize = 180;
 /// The largest view angle from face-on that the marker is read at, deg.
 pub const MAX_VIEW_DEG: f64 = 80.0;
+/// The relative error of a view angle that the issue's target allows (1 %).
+pub const READING_TOLERANCE: f64 = 0.01;
+/// Largest distance of an outline crossing from the fitted coin for its edge profile to be
+/// used, px.
+const OUTLIER_PX: f64 = 1.0;
+/// Most edge profiles fitted (every second ray: neighbours 2 degrees apart overlap little).
+const MAX_PROFILES: usize = 60;
 /// The least share of the outline rays that must find the coin's edge (the arc coverage).
 pub const MIN_ARC_COVERAGE: f64 = 0.5;
 /// The largest relative standard uncertainty of the view angle that is given as an answer: a
@@ -63,11 +72,24 @@ pub struct MarkerDetection {
     pub outline_px: Vec<[f64; 2]>,
     /// RMS distance between measured and fitted outline, px.
     pub fit_rms_px: f64,
-    /// Share of the outline rays that found the coin's edge (0 to 1).
+    /// Share of the outline rays that found the coin's edge within `OUTLIER_PX` of the fitted
+    /// coin (0 to 1); their edge profiles are the ones fitted.
     pub arc_coverage: f64,
-    /// Standard uncertainty of `theta_deg` from the fit's residuals (the Gauss-Newton
-    /// covariance), deg.
+    /// Standard uncertainty of `theta_deg` from the edge-profile fit's residuals (the
+    /// Gauss-Newton covariance), deg.
     pub theta_sigma_deg: f64,
+    /// The coin's contrast read from its plateau and the background, `ln(outside / plateau)`
+    /// (a scatter background lowers it).
+    pub contrast_read: f64,
+    /// The coin's contrast in the primary beam at the outline's centre, `mu * chord`, fitted
+    /// to the edge profiles. Over `contrast_read` it tells how much scatter lies under the
+    /// coin: `contrast_read` is `-ln((t + s) / (1 + s))` for primary transmission `t =
+    /// exp(-contrast_primary)` and scatter `s` (a share of the primary outside the coin).
+    pub contrast_primary: f64,
+    /// The blur of the edge profiles (detector and sampling together), Gaussian sigma, px.
+    pub blur_px: f64,
+    /// RMS residual of the edge-profile fit, in transmission (0 to 1).
+    pub profile_rms: f64,
 }
 
 /// The view pose of a coin at camera coordinates `c` (m) seen at C-arm angle `theta`.
@@ -284,7 +306,7 @@ pub fn fit_marker(
     let pitch = geometry.pitch_m();
     let a = (centre[0] - geometry.principal_point_px[0]) * pitch;
     let b = (centre[1] - geometry.principal_point_px[1]) * pitch;
-    let mut params: Vec<f64> = match geometry.projection {
+    let params: Vec<f64> = match geometry.projection {
         Projection::Perspective => {
             let z = geometry.sid_m() * d_mm * 1e-3 / (ellipse.major_px * pitch);
             let s = z / geometry.sid_m();
@@ -297,32 +319,34 @@ pub fn fit_marker(
     };
     let mut contrasts: Vec<f64> = outline.iter().map(|o| o.2).collect();
     contrasts.sort_by(f64::total_cmp);
-    let contrast = contrasts[contrasts.len() / 2];
+    let measured_contrast = contrasts[contrasts.len() / 2];
     let depth_of = |p: &[f64]| match geometry.projection {
         Projection::Perspective => p[3],
         Projection::Parallel => 0.0,
     };
-    let residuals = |p: &[f64]| -> Option<Vec<f64>> {
+    // The coin the parameters describe: in parallel projection scaled by the fourth.
+    let coin_of = |p: &[f64]| match geometry.projection {
+        Projection::Perspective => coin.clone(),
+        Projection::Parallel => Cylinder {
+            base: coin.base * p[3],
+            length: coin.length * p[3],
+            radius: coin.radius * p[3],
+            ..coin.clone()
+        },
+    };
+    let pose_of = |p: &[f64]| {
         let c = Vector3::new(p[1], p[2], depth_of(p));
-        let pose = pose_from(sign * p[0], &c, geometry.projection);
-        let scaled;
-        let coin = match geometry.projection {
-            Projection::Perspective => &coin,
-            Projection::Parallel => {
-                scaled = Cylinder {
-                    base: coin.base * p[3],
-                    length: coin.length * p[3],
-                    radius: coin.radius * p[3],
-                    ..coin.clone()
-                };
-                &scaled
-            }
-        };
+        pose_from(sign * p[0], &c, geometry.projection)
+    };
+    // The outline's crossings against the model's, for one contrast.
+    let residuals = |p: &[f64], contrast: f64| -> Option<Vec<f64>> {
+        let pose = pose_of(p);
+        let coin = coin_of(p);
         outline
             .iter()
             .map(|(phi, r, _)| {
                 model_radius(
-                    coin,
+                    &coin,
                     geometry,
                     &pose,
                     centre,
@@ -335,74 +359,80 @@ pub fn fit_marker(
             })
             .collect()
     };
-    let mut current = residuals(&params).ok_or_else(|| ImagingError::NoMarker {
-        reason: "the initial coin pose does not cover the outline's centre".into(),
-    })?;
-    let cost = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>();
     // Forward differences: the angle (rad) and the parallel scale by 1e-5, positions (m) by 1e-7.
-    let jacobian = |params: &[f64], current: &[f64]| {
-        let n = params.len();
-        let mut jac = DMatrix::zeros(current.len(), n);
-        for k in 0..n {
-            let step = match (k, geometry.projection) {
-                (0, _) | (3, Projection::Parallel) => 1e-5,
-                _ => 1e-7,
-            };
-            let mut p = params.to_vec();
-            p[k] += step;
-            let Some(r) = residuals(&p) else { continue };
-            for (row, (rk, r0)) in r.iter().zip(current).enumerate() {
-                jac[(row, k)] = (rk - r0) / step;
-            }
-        }
-        jac
+    let steps = match geometry.projection {
+        Projection::Perspective => [1e-5, 1e-7, 1e-7, 1e-7],
+        Projection::Parallel => [1e-5, 1e-7, 1e-7, 1e-5],
     };
-    // Gauss-Newton with step halving.
-    for _ in 0..25 {
-        let jac = jacobian(&params, &current);
-        let rhs = DVector::from_column_slice(&current);
-        let jt = jac.transpose();
-        let Some(delta) = (&jt * &jac).lu().solve(&(-(&jt * rhs))) else {
-            break;
-        };
-        let base_cost = cost(&current);
-        let mut scale = 1.0;
-        let mut improved = false;
-        for _ in 0..12 {
-            let trial: Vec<f64> = params
-                .iter()
-                .zip(delta.iter())
-                .map(|(p, d)| p + scale * d)
-                .collect();
-            if let Some(r) = residuals(&trial)
-                && cost(&r) < base_cost
-            {
-                params = trial;
-                current = r;
-                improved = true;
-                break;
-            }
-            scale *= 0.5;
-        }
-        if !improved || delta.norm() * scale < 1e-10 {
-            break;
-        }
+    // First the outline's crossings with the contrast read from the plateau and the
+    // background; then the edge profiles themselves, which also fit the coin's primary contrast
+    // and the blur, from that pose (see `coin_profile`).
+    let crossings = |p: &[f64]| residuals(p, measured_contrast);
+    let (params, current) = crate::gauss_newton::minimise(params, 25, &steps, &crossings)
+        .ok_or_else(|| ImagingError::NoMarker {
+            reason: "the initial coin pose does not cover the outline's centre".into(),
+        })?;
+    let fit_rms_px = (crate::gauss_newton::cost(&current) / current.len() as f64).sqrt();
+    if params[0].abs() >= std::f64::consts::FRAC_PI_2 {
+        return Err(ImagingError::Refused {
+            item: "coin".into(),
+            figure: format!(
+                "the outline fits no coin pose (fit RMS {fit_rms_px:.2} px at an angle of \
+                 {:.0} deg): it is not the coin's alone",
+                params[0].to_degrees()
+            ),
+        });
     }
-    // The angle's uncertainty: s^2 (J^T J)^-1 at the solution, s^2 the residuals' variance.
-    let dof = current.len().saturating_sub(params.len()).max(1) as f64;
-    let variance = cost(&current) / dof;
-    let theta_sigma = {
-        let jac = jacobian(&params, &current);
-        (jac.transpose() * &jac)
-            .try_inverse()
-            .map_or(f64::INFINITY, |inv| {
-                (variance * inv[(0, 0)]).max(0.0).sqrt()
-            })
+    // The edge profiles are taken where the crossings fit the coin (within a pixel: beyond it
+    // a crossing is on something else, a pin or the bone across the coin), at most
+    // `MAX_PROFILES` of them spread evenly along the outline.
+    let fitting: Vec<[f64; 2]> = outline
+        .iter()
+        .zip(&current)
+        .filter(|(_, residual)| residual.abs() <= OUTLIER_PX)
+        .map(|((phi, r, _), _)| [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()])
+        .collect();
+    let fitting_share = fitting.len() as f64 / RAYS as f64;
+    if fitting_share < MIN_ARC_COVERAGE {
+        return Err(ImagingError::Refused {
+            item: "coin".into(),
+            figure: format!(
+                "only {} of {RAYS} outline rays found an edge within {OUTLIER_PX} px of the \
+                 fitted coin (arc coverage {fitting_share:.2}, below {MIN_ARC_COVERAGE}; fit \
+                 RMS {fit_rms_px:.2} px): the coin is occluded or not a clean ellipse",
+                fitting.len()
+            ),
+        });
+    }
+    let stride = fitting.len().div_ceil(MAX_PROFILES);
+    let points: Vec<[f64; 2]> = fitting.iter().step_by(stride).copied().collect();
+    let profile_model = crate::coin_profile::PoseModel {
+        geometry,
+        pose_of: &pose_of,
+        coin_of: &coin_of,
+        fourth_is_scale: geometry.projection == Projection::Parallel,
     };
+    let profiles = crate::coin_profile::fit_profiles(
+        att,
+        &profile_model,
+        &ellipse,
+        &points,
+        &params,
+        measured_contrast,
+    )
+    .ok_or_else(|| ImagingError::Refused {
+        item: "coin".into(),
+        figure: "its edge profiles fit no coin pose (the coin is cut by the field's edge, or \
+                 the fit left the range of angles or blurs)"
+            .into(),
+    })?;
+    let theta_sigma = profiles.theta_sigma;
+    let params = profiles.params.clone();
     // The sidecar says which way the C-arm turned; the magnitude is the marker's.
     let theta = sign * params[0].abs();
     let magnitude_deg = params[0].abs().to_degrees();
-    if magnitude_deg > MAX_VIEW_DEG {
+    // A view at the limit may read a little beyond it: within the 1 % target it is answered.
+    if magnitude_deg > MAX_VIEW_DEG * (1.0 + READING_TOLERANCE) {
         return Err(ImagingError::Refused {
             item: "coin".into(),
             figure: format!(
@@ -421,7 +451,7 @@ pub fn fit_marker(
             format!(
                 "the outline does not fix the angle (fit RMS {:.3} px: occluded, nearly edge-on, \
                  or not a clean ellipse)",
-                (cost(&current) / current.len() as f64).sqrt()
+                fit_rms_px
             )
         };
         return Err(ImagingError::Refused {
@@ -437,7 +467,6 @@ pub fn fit_marker(
     }
     let c = Vector3::new(params[1], params[2], depth_of(&params));
     let pose = pose_from(theta, &c, geometry.projection);
-    let fit_rms_px = (cost(&current) / current.len() as f64).sqrt();
     Ok(MarkerDetection {
         outline_px: outline
             .iter()
@@ -450,7 +479,11 @@ pub fn fit_marker(
         coin_in_camera_m: [c.x, c.y, c.z],
         pose,
         fit_rms_px,
-        arc_coverage,
+        arc_coverage: fitting_share,
         theta_sigma_deg: theta_sigma.to_degrees(),
+        contrast_read: measured_contrast,
+        contrast_primary: profiles.contrast,
+        blur_px: profiles.blur_px,
+        profile_rms: profiles.rms,
     })
 }

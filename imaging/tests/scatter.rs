@@ -1,0 +1,97 @@
+//! The coin under a scatter background (issue 13, part 2): the angle within the 1 % target and
+//! the coin's primary contrast against first principles (its attenuation times the chord of the
+//! true pose), on the project's own renders of the cylinder phantom with noise and blur.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use imaging::{DetectOptions, MarkerDetection, Projection, RenderOptions, ViewPose};
+
+struct Reading {
+    marker: MarkerDetection,
+    /// The coin's attenuation times its chord along the true ray through the outline's centre.
+    true_contrast: f64,
+}
+
+fn read_coin(theta_deg: f64, scatter_to_primary: f64) -> Reading {
+    let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
+    let scene = common::phantom(&fracture).scene();
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), theta_deg.to_radians());
+    let options = RenderOptions {
+        scatter_to_primary,
+        seed: 41,
+        ..RenderOptions::default()
+    };
+    let image = imaging::render(&scene, &g, &pose, &options);
+    let marker = imaging::detect::survey(&image, &g, &DetectOptions::default())
+        .unwrap()
+        .marker
+        .unwrap_or_else(|e| panic!("{theta_deg} deg, SPR {scatter_to_primary}: {e}"));
+    let coin = scene.bodies.iter().find(|b| b.name == "coin").unwrap();
+    let [u, v] = marker.ellipse.centre_px;
+    let (o, d) = pose.ray(&g, u, v);
+    let true_contrast = coin.mu * coin.shape.chord_outer(&o, &d);
+    Reading {
+        marker,
+        true_contrast,
+    }
+}
+
+#[test]
+fn under_scatter_the_coin_reads_within_one_percent_and_its_primary_contrast_is_the_coins() {
+    for spr in [0.0, 0.2] {
+        for theta in [30.0, 60.0, 75.0] {
+            let r = read_coin(theta, spr);
+            let m = &r.marker;
+            let angle_error = (m.theta_deg - theta).abs() / theta;
+            let contrast_error = (m.contrast_primary - r.true_contrast).abs() / r.true_contrast;
+            eprintln!(
+                "SPR {spr} {theta} deg: read {:.3} ({:.3} %), contrast read {:.3} primary {:.3} \
+                 true {:.3} ({:.1} %), blur {:.2} px",
+                m.theta_deg,
+                100.0 * angle_error,
+                m.contrast_read,
+                m.contrast_primary,
+                r.true_contrast,
+                100.0 * contrast_error,
+                m.blur_px
+            );
+            assert!(
+                angle_error < 0.01,
+                "SPR {spr} {theta} deg read {}",
+                m.theta_deg
+            );
+            assert!(
+                contrast_error < 0.1,
+                "SPR {spr} {theta} deg: primary contrast {} against {}",
+                m.contrast_primary,
+                r.true_contrast
+            );
+            if spr > 0.0 {
+                // The scatter is there: the contrast read off the plateau is well below.
+                assert!(m.contrast_read < 0.8 * m.contrast_primary);
+            }
+        }
+    }
+}
+
+#[test]
+fn regression_scatter_at_spr_0_1_read_the_coin_1_5_percent_low() {
+    // The outline model took the contrast read off the plateau, which scatter lowers: at SPR
+    // 0.1 every angle from 30 to 60 degrees came out 1.4 to 1.5 % low.
+    for theta in [30.0, 45.0, 60.0] {
+        let m = read_coin(theta, 0.1).marker;
+        let error = (m.theta_deg - theta) / theta;
+        assert!(error.abs() < 0.005, "{theta} deg read {}", m.theta_deg);
+    }
+}
+
+#[test]
+fn regression_spr_0_2_found_no_coin_at_30_and_45_degrees() {
+    // The coin's residual attenuation fell below the metal threshold.
+    for theta in [30.0, 45.0] {
+        let m = read_coin(theta, 0.2).marker;
+        assert!((m.theta_deg - theta).abs() / theta < 0.01);
+    }
+}

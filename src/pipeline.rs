@@ -513,9 +513,28 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
         "views": views,
         "proximal_axis_error": proximal,
         "distal_axis_error": distal,
+        "axis_uncertainty": uncertainty_json(
+            [
+                (&acq.geometries[0], &est.detections[0]),
+                (&acq.geometries[1], &est.detections[1]),
+            ],
+            &est.triangulation,
+        ),
         "rotation_from": prep.scenario.plan.rotation_from,
         "shaft_half_width_px": est.detections.iter().map(|d| [d.proximal.half_width_px, d.distal.half_width_px]).collect::<Vec<_>>(),
     })
+}
+
+/// The axes' standard uncertainties propagated from the fits' residuals, or why they could not
+/// be (JSON `{"refused": reason}`).
+pub fn uncertainty_json(
+    views: [(&imaging::ViewGeometry, &imaging::Detection); 2],
+    triangulation: &Triangulation,
+) -> serde_json::Value {
+    match imaging::uncertainty::propagate(views, triangulation.method, triangulation) {
+        Ok(u) => json!(u),
+        Err(e) => json!({ "refused": e.to_string() }),
+    }
 }
 
 /// Each estimated shaft axis against the truth: (direction error deg, point distance from the

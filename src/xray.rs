@@ -109,7 +109,7 @@ fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
 }
 
 fn fragments_json(f: &imaging::detect::Fragments) -> serde_json::Value {
-    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
+    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "end_sigma_px": c.end_sigma_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "effective_samples": c.effective_samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
     json!({ "proximal": line(&f.proximal), "distal": line(&f.distal) })
 }
 
@@ -263,7 +263,8 @@ pub fn locate_command(
     // Views that cannot be triangulated (too close in angle) are degenerate input, as in `run`.
     let t = triangulate(pairs, method).bad_input("triangulation")?;
     let pins = imaging::pin_directions(pairs, &t);
-    let value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
+    let mut value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
+    value["uncertainty"] = crate::pipeline::uncertainty_json(pairs, &t);
     if let Some(path) = json_out {
         write_json(path, &value)?;
     }

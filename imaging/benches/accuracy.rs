@@ -4,7 +4,8 @@
 //!    noise, in perspective (a real C-arm) and parallel projection (the paper's assumption);
 //! 2. the coin's angle error under a scatter background (scatter-to-primary 0 to 0.5), coin only;
 //! 3. shaft-axis error over random fractures and view pairs, both triangulation methods:
-//!    direction (deg) and position at the fracture end (mm), median and 95th percentile;
+//!    direction (deg) and position at the fracture end (mm), median and 95th percentile, and the
+//!    propagated uncertainty against those errors;
 //! 4. render and detect time per 1024 x 1024 image (median).
 //!
 //! Run: `cargo bench -p imaging --bench accuracy` (`IMAGING_BENCH_TRIALS=N` sets the trials).
@@ -149,6 +150,9 @@ fn main() {
     let (mut dir, mut pos) = ([Vec::new(), Vec::new()], [Vec::new(), Vec::new()]);
     let mut failures = [0usize; 2];
     let mut detect_failures = 0;
+    // (point error mm, its propagated sigma, direction error deg, its sigma) per axis.
+    let mut calibration: Vec<(f64, f64, f64, f64)> = Vec::new();
+    let mut disagreement = Vec::new();
     for trial in 0..trials {
         let fracture = common::displacement(
             rng.random_range(0.0..0.03),
@@ -194,6 +198,27 @@ fn main() {
         for (m, method) in [Method::Paper, Method::Perspective].into_iter().enumerate() {
             match triangulate([(&views[0].0, d0), (&views[1].0, d1)], method) {
                 Ok(t) => {
+                    if method == Method::Perspective
+                        && let Ok(u) = imaging::uncertainty::propagate(
+                            [(&views[0].0, d0), (&views[1].0, d1)],
+                            method,
+                            &t,
+                        )
+                    {
+                        for (axis, truth, sigma) in
+                            [(t.proximal, mp, u.proximal), (t.distal, md, u.distal)]
+                        {
+                            let p = (axis.point_in_marker - Point3::from(truth.translation.vector))
+                                .norm()
+                                * 1e3;
+                            let d = axis
+                                .direction
+                                .angle(&(truth.rotation * Vector3::z()))
+                                .to_degrees();
+                            calibration.push((p, sigma.point_mm, d, sigma.direction_deg));
+                            disagreement.push(sigma.end_disagreement_mm);
+                        }
+                    }
                     for (axis, truth) in [(t.proximal, mp), (t.distal, md)] {
                         dir[m].push(
                             axis.direction
@@ -225,6 +250,34 @@ fn main() {
         );
     }
     println!("detection failed on {detect_failures} of {trials} view pairs");
+    println!();
+    println!(
+        "## Propagated uncertainty against the error (perspective, {} axes)",
+        calibration.len()
+    );
+    let column =
+        |f: fn(&(f64, f64, f64, f64)) -> f64| calibration.iter().map(f).collect::<Vec<f64>>();
+    println!("| figure | error median | sigma median | error / sigma median | within 2 sigma |");
+    println!("|---|---:|---:|---:|---:|");
+    for (name, error, sigma) in [
+        ("fracture-end point (mm)", column(|c| c.0), column(|c| c.1)),
+        ("direction (deg)", column(|c| c.2), column(|c| c.3)),
+    ] {
+        let mut ratio: Vec<f64> = error.iter().zip(&sigma).map(|(e, s)| e / s).collect();
+        let within = ratio.iter().filter(|r| **r <= 2.0).count();
+        println!(
+            "| {name} | {:.3} | {:.3} | {:.1} | {within} of {} |",
+            quantile(&mut error.clone(), 0.5),
+            quantile(&mut sigma.clone(), 0.5),
+            quantile(&mut ratio, 0.5),
+            error.len()
+        );
+    }
+    println!(
+        "two views' fracture ends apart along the axis: median {:.3} mm, 95th {:.3} mm",
+        quantile(&mut disagreement.clone(), 0.5),
+        quantile(&mut disagreement, 0.95)
+    );
     println!();
     println!(
         "## Time per 1024 x 1024 image (median, 2 cores): render {:.0} ms, detect {:.0} ms",

@@ -35,6 +35,9 @@ pub struct Attenuation {
     pub height: usize,
     /// `-ln(I / I0)`, row-major; 0 outside the field.
     pub values: Vec<f32>,
+    /// `I / I0` at the same pixels (`exp(-values)`: 1 outside the field), kept so that
+    /// transmission is sampled without a logarithm and an exponential per pixel.
+    pub transmission: Vec<f32>,
     /// The field.
     pub field: Circle,
 }
@@ -50,17 +53,25 @@ impl Attenuation {
                 (-i.ln()).min(MAX_ATTENUATION) as f32
             })
             .collect();
+        let transmission_table: Vec<f32> = table
+            .iter()
+            .map(|a| (-f64::from(*a)).exp() as f32)
+            .collect();
         let mut values = vec![0.0f32; w * h];
+        let mut transmission = vec![1.0f32; w * h];
         for (k, p) in image.pixels().enumerate() {
             let (x, y) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
             if field.contains(x, y, 0.0) {
-                values[k] = table[usize::from(p[0])];
+                let level = usize::from(p[0]);
+                values[k] = table[level];
+                transmission[k] = transmission_table[level];
             }
         }
         Self {
             width: w,
             height: h,
             values,
+            transmission,
             field,
         }
     }
@@ -91,7 +102,12 @@ impl Attenuation {
         let (i, j) = (fx.floor(), fy.floor());
         let (tx, ty) = (fx - i, fy - j);
         let (i, j) = (i as isize, j as isize);
-        let t = |a: isize, b: isize| (-self.at(a, b)).exp();
+        let t = |a: isize, b: isize| {
+            if a < 0 || b < 0 || a as usize >= self.width || b as usize >= self.height {
+                return 1.0;
+            }
+            f64::from(self.transmission[b as usize * self.width + a as usize])
+        };
         let top = t(i, j) * (1.0 - tx) + t(i + 1, j) * tx;
         let bottom = t(i, j + 1) * (1.0 - tx) + t(i + 1, j + 1) * tx;
         top * (1.0 - ty) + bottom * ty

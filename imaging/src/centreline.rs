@@ -23,6 +23,13 @@ pub struct Centreline {
     /// Half the shaft's width measured in this image, px: the median of the edge profiles' half-
     /// maximum widths over the fit (the bone mask's own estimate when there are none).
     pub half_width_px: f64,
+    /// Standard uncertainty of the fracture end along the centreline, px: the attenuation
+    /// profile's noise propagated through the fall's centroid.
+    pub end_sigma_px: f64,
+    /// The edge midpoints' worth as independent samples: `samples (1 - r) / (1 + r)`, `r` the
+    /// lag-one correlation of their residuals along the line (neighbours share blur and the
+    /// bone's own waviness), between 2 and `samples`.
+    pub effective_samples: f64,
 }
 
 /// Total-least-squares line through points: centroid and unit direction.
@@ -301,17 +308,42 @@ pub(crate) fn centreline(
     if drop < 0.05 {
         return None;
     }
-    // The half-way crossing between the levels before and after the fall.
-    let before = profile[k];
-    let after = profile[k + lag];
-    let level = 0.5 * (before + after);
-    let mut end_k = k as f64 + 0.5 * lag as f64;
-    for j in k..k + lag {
-        if profile[j] >= level && profile[j + 1] < level {
-            end_k = j as f64 + (profile[j] - level) / (profile[j] - profile[j + 1]);
-            break;
+    // The profile's noise: from its second differences on the shaft before the fall (a
+    // straight or gently curved profile has none), sigma = rms / sqrt(6).
+    let noise = {
+        let from = k.saturating_sub(4 * lag);
+        let second: Vec<f64> = (from + 1..k.max(from + 1))
+            .filter(|&j| j + 1 < profile.len() && !near_metal[j - 1] && !near_metal[j + 1])
+            .map(|j| profile[j + 1] - 2.0 * profile[j] + profile[j - 1])
+            .collect();
+        if second.is_empty() {
+            f64::NAN
+        } else {
+            (second.iter().map(|v| v * v).sum::<f64>() / second.len() as f64 / 6.0).sqrt()
         }
-    }
+    };
+    // The fracture end: the centroid of the fall, `sum s_j (p_j - p_j+1) / (p_a - p_b)`, over
+    // the steepest window widened by a window on each side. A blurred transverse end falls
+    // symmetrically about its place; an oblique cut, or an end seen at a slant, falls over
+    // several windows, where the half-way level between two single samples slides along the
+    // slow part of the fall as the window moves (on the project's renders the end then
+    // scattered by 3 px between noise seeds); the centroid takes the whole fall.
+    let (a, b) = (k.saturating_sub(lag), (k + 2 * lag).min(profile.len() - 1));
+    let total = profile[a] - profile[b];
+    let (end_k, end_sigma_px) = if total > 0.5 * drop {
+        let moment: f64 = (a..b)
+            .map(|j| (j as f64 + 0.5) * (profile[j] - profile[j + 1]))
+            .sum();
+        let centre = moment / total;
+        // First order in each sample's noise: interior samples weigh 1 / total, the two ends
+        // their distance from the centroid over it.
+        let weights = (b - a - 1) as f64
+            + (a as f64 + 0.5 - centre).powi(2)
+            + (b as f64 - 0.5 - centre).powi(2);
+        (centre, noise * weights.sqrt() / total * step)
+    } else {
+        (k as f64 + 0.5 * lag as f64, f64::NAN)
+    };
     let end = start_s + facing * end_k * step;
     let end_px = [c[0] + end * d[0], c[1] + end * d[1]];
     // The local axis: refit on the diaphysis within the stated length of the fracture end (a
@@ -376,6 +408,22 @@ pub(crate) fn centreline(
             / mids.len() as f64)
             .sqrt()
     };
+    let effective_samples = {
+        let mut ordered: Vec<(f64, f64)> = mids
+            .iter()
+            .map(|m| (along(*m), (m[0] - c[0]) * -d[1] + (m[1] - c[1]) * d[0]))
+            .collect();
+        ordered.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let power: f64 = ordered.iter().map(|(_, r)| r * r).sum();
+        let lagged: f64 = ordered.windows(2).map(|w| w[0].1 * w[1].1).sum();
+        let n = mids.len() as f64;
+        let r = if power > 0.0 {
+            (lagged / power).clamp(-0.9, 0.99)
+        } else {
+            0.0
+        };
+        (n * (1.0 - r) / (1.0 + r)).clamp(2.0_f64.min(n), n.max(2.0))
+    };
     let far = end - facing * span.max(half_width);
     Some(Centreline {
         end_px: [c[0] + end * d[0], c[1] + end * d[1]],
@@ -388,5 +436,7 @@ pub(crate) fn centreline(
         } else {
             half_width
         },
+        end_sigma_px,
+        effective_samples,
     })
 }

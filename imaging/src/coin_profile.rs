@@ -67,6 +67,9 @@ pub struct ProfileFit {
     pub rms: f64,
     /// Standard uncertainty of the angle, rad.
     pub theta_sigma: f64,
+    /// Covariance of the pose parameters (angle rad, position m, depth m or scale), from the
+    /// residuals.
+    pub pose_covariance: [[f64; 4]; 4],
 }
 
 /// One profile: where it runs and what was measured along it.
@@ -135,6 +138,8 @@ pub fn fit_profiles(
     let margin = (MARGIN_PX / FINE_STEP_PX) as usize;
     let fine_samples = (measured_samples - 1) * FINE_PER_SAMPLE + 1 + 2 * margin;
     let centre = ellipse.centre_px;
+    type Chords = Option<([f64; 4], Vec<Vec<f64>>)>;
+    let chord_cache: std::cell::RefCell<Chords> = std::cell::RefCell::new(None);
     let residuals = |p: &[f64]| -> Option<Vec<f64>> {
         let (mu, blur_px) = (p[4].exp(), p[5].exp());
         // The angle's magnitude between face-on and edge-on, and a blur the profiles can show.
@@ -143,24 +148,39 @@ pub fn fit_profiles(
         {
             return None;
         }
-        let pose = (model.pose_of)(p);
-        let coin = (model.coin_of)(p);
+        // The chords depend on the pose alone: the contrast's and the blur's Jacobian columns
+        // (taken first, see `gauss_newton::jacobian`) reuse the last pose's.
+        let key = [p[0], p[1], p[2], p[3]];
+        if chord_cache.borrow().as_ref().is_none_or(|(k, _)| *k != key) {
+            let pose = (model.pose_of)(p);
+            let coin = (model.coin_of)(p);
+            let chords: Vec<Vec<f64>> = profiles
+                .par_iter()
+                .map(|profile| {
+                    (0..fine_samples)
+                        .map(|n| {
+                            let t = (n as f64 - margin as f64) * FINE_STEP_PX - HALF_WINDOW_PX;
+                            let (o, d) = pose.ray(
+                                model.geometry,
+                                profile.origin[0] + t * profile.normal[0],
+                                profile.origin[1] + t * profile.normal[1],
+                            );
+                            coin.chord_outer(&o, &d)
+                        })
+                        .collect()
+                })
+                .collect();
+            *chord_cache.borrow_mut() = Some((key, chords));
+        }
+        let cache = chord_cache.borrow();
+        let chords = &cache.as_ref()?.1;
         let kernel = gaussian_kernel(blur_px / FINE_STEP_PX);
         // Profile by profile in parallel; the residuals keep the profiles' order.
         let per_profile: Vec<(bool, Vec<f64>)> = profiles
             .par_iter()
-            .map(|profile| {
-                let primary: Vec<f64> = (0..fine_samples)
-                    .map(|n| {
-                        let t = (n as f64 - margin as f64) * FINE_STEP_PX - HALF_WINDOW_PX;
-                        let (o, d) = pose.ray(
-                            model.geometry,
-                            profile.origin[0] + t * profile.normal[0],
-                            profile.origin[1] + t * profile.normal[1],
-                        );
-                        (-mu * coin.chord_outer(&o, &d)).exp()
-                    })
-                    .collect();
+            .zip(chords)
+            .map(|(profile, chord)| {
+                let primary: Vec<f64> = chord.iter().map(|c| (-mu * c).exp()).collect();
                 let mut blurred = vec![0.0; fine_samples];
                 convolve(&primary, &kernel, &mut blurred);
                 let at_samples: Vec<f64> = (0..measured_samples)
@@ -200,7 +220,20 @@ pub fn fit_profiles(
         LOG_STEP,
     ];
     let (params, current) = gauss_newton::minimise(params, MAX_ITERATIONS, &steps, &residuals)?;
-    let theta_sigma = gauss_newton::sigma(&params, &current, &steps, &residuals, 0);
+    let covariance = gauss_newton::covariance(&params, &current, &steps, &residuals);
+    let theta_sigma = covariance
+        .as_ref()
+        .map_or(f64::INFINITY, |c| c[(0, 0)].max(0.0).sqrt());
+    // The pose block (the first four parameters), zero when singular (then `theta_sigma` is
+    // infinite and the coin is refused).
+    let mut pose_covariance = [[0.0; 4]; 4];
+    if let Some(c) = &covariance {
+        for (i, row) in pose_covariance.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = c[(i, j)];
+            }
+        }
+    }
     let chord = {
         let (o, d) = (model.pose_of)(&params).ray(model.geometry, centre[0], centre[1]);
         (model.coin_of)(&params).chord_outer(&o, &d)
@@ -210,6 +243,7 @@ pub fn fit_profiles(
         blur_px: params[5].exp(),
         rms: (gauss_newton::cost(&current) / current.len().max(1) as f64).sqrt(),
         theta_sigma,
+        pose_covariance,
         params: params[..4].to_vec(),
     })
 }

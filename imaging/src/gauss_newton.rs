@@ -14,7 +14,9 @@ pub fn cost(r: &[f64]) -> f64 {
 }
 
 /// Forward-difference Jacobian of `residuals` at `params` (where they are `current`), with one
-/// step per parameter. A parameter whose step leaves the model's domain gets a zero column.
+/// step per parameter, last parameter first (a model that caches work on its leading
+/// parameters reuses it for the trailing ones right after the base evaluation). A parameter
+/// whose step leaves the model's domain gets a zero column.
 pub fn jacobian(
     params: &[f64],
     current: &[f64],
@@ -22,7 +24,7 @@ pub fn jacobian(
     residuals: &impl Fn(&[f64]) -> Option<Vec<f64>>,
 ) -> DMatrix<f64> {
     let mut jac = DMatrix::zeros(current.len(), params.len());
-    for (k, step) in steps.iter().enumerate().take(params.len()) {
+    for (k, step) in steps.iter().enumerate().take(params.len()).rev() {
         let mut p = params.to_vec();
         p[k] += step;
         let Some(r) = residuals(&p) else {
@@ -78,8 +80,24 @@ pub fn minimise(
     Some((params, current))
 }
 
-/// Standard uncertainty of parameter `index` at a solution: `s^2 (J^T J)^-1`, `s^2` the
-/// residuals' variance over the degrees of freedom (infinite when `J^T J` is singular).
+/// The parameters' covariance at a solution: `s^2 (J^T J)^-1`, `s^2` the residuals' variance
+/// over the degrees of freedom; `None` when `J^T J` is singular.
+pub fn covariance(
+    params: &[f64],
+    current: &[f64],
+    steps: &[f64],
+    residuals: &impl Fn(&[f64]) -> Option<Vec<f64>>,
+) -> Option<DMatrix<f64>> {
+    let dof = current.len().saturating_sub(params.len()).max(1) as f64;
+    let variance = cost(current) / dof;
+    let jac = jacobian(params, current, steps, residuals);
+    (jac.transpose() * &jac)
+        .try_inverse()
+        .map(|inv| inv * variance)
+}
+
+/// Standard uncertainty of parameter `index` at a solution (infinite when `J^T J` is
+/// singular).
 pub fn sigma(
     params: &[f64],
     current: &[f64],
@@ -87,12 +105,6 @@ pub fn sigma(
     residuals: &impl Fn(&[f64]) -> Option<Vec<f64>>,
     index: usize,
 ) -> f64 {
-    let dof = current.len().saturating_sub(params.len()).max(1) as f64;
-    let variance = cost(current) / dof;
-    let jac = jacobian(params, current, steps, residuals);
-    (jac.transpose() * &jac)
-        .try_inverse()
-        .map_or(f64::INFINITY, |inv| {
-            (variance * inv[(index, index)]).max(0.0).sqrt()
-        })
+    covariance(params, current, steps, residuals)
+        .map_or(f64::INFINITY, |c| c[(index, index)].max(0.0).sqrt())
 }

@@ -23,6 +23,7 @@ pub mod scene;
 pub mod scene_mesh;
 pub mod thinning;
 pub mod triangulate;
+pub mod uncertainty;
 
 pub use centreline::Centreline;
 pub use detect::{DetectOptions, Detection, detect, detect_with};

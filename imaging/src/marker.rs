@@ -18,6 +18,11 @@ use crate::scene::Cylinder;
 
 /// Number of outline rays.
 const RAYS: usize = 180;
+/// Gauss-Newton iterations of the crossings' fit: it only brings the pose within the edge
+/// profiles' reach (a pixel), which the profile fit then refines.
+const CROSSING_ITERATIONS: usize = 8;
+/// Bisections of the model's outline crossing: from the 0.5 px march to 5e-7 px.
+const BISECTIONS: usize = 20;
 /// The largest view angle from face-on that the marker is read at, deg.
 pub const MAX_VIEW_DEG: f64 = 80.0;
 /// The relative error of a view angle that the target allows (1 %).
@@ -78,6 +83,10 @@ pub struct MarkerDetection {
     /// Standard uncertainty of `theta_deg` from the edge-profile fit's residuals (the
     /// Gauss-Newton covariance), deg.
     pub theta_sigma_deg: f64,
+    /// Covariance of the coin's pose parameters from the edge-profile fit: the angle's
+    /// magnitude (rad, before the sidecar's sign), the coin centre along u and v (m) and its
+    /// depth along w (m; in parallel projection a scale of the coin instead).
+    pub pose_covariance: [[f64; 4]; 4],
     /// The coin's contrast read from its plateau and the background, `ln(outside / plateau)`
     /// (a scatter background lowers it).
     pub contrast_read: f64,
@@ -93,7 +102,7 @@ pub struct MarkerDetection {
 }
 
 /// The view pose of a coin at camera coordinates `c` (m) seen at C-arm angle `theta`.
-fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
+pub(crate) fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
     let (s, co) = theta.sin_cos();
     let u = Vector3::new(co, 0.0, -s);
     let v = -Vector3::y();
@@ -154,7 +163,7 @@ fn model_radius(
     while r <= max_r {
         if chord_at(r) < half {
             let mut outside = r;
-            for _ in 0..40 {
+            for _ in 0..BISECTIONS {
                 let mid = 0.5 * (inside + outside);
                 if chord_at(mid) >= half {
                     inside = mid;
@@ -368,10 +377,12 @@ pub fn fit_marker(
     // background; then the edge profiles themselves, which also fit the coin's primary contrast
     // and the blur, from that pose (see `coin_profile`).
     let crossings = |p: &[f64]| residuals(p, measured_contrast);
-    let (params, current) = crate::gauss_newton::minimise(params, 25, &steps, &crossings)
-        .ok_or_else(|| ImagingError::NoMarker {
-            reason: "the initial coin pose does not cover the outline's centre".into(),
-        })?;
+    let (params, current) =
+        crate::gauss_newton::minimise(params, CROSSING_ITERATIONS, &steps, &crossings).ok_or_else(
+            || ImagingError::NoMarker {
+                reason: "the initial coin pose does not cover the outline's centre".into(),
+            },
+        )?;
     let fit_rms_px = (crate::gauss_newton::cost(&current) / current.len() as f64).sqrt();
     if params[0].abs() >= std::f64::consts::FRAC_PI_2 {
         return Err(ImagingError::Refused {
@@ -481,6 +492,7 @@ pub fn fit_marker(
         fit_rms_px,
         arc_coverage: fitting_share,
         theta_sigma_deg: theta_sigma.to_degrees(),
+        pose_covariance: profiles.pose_covariance,
         contrast_read: measured_contrast,
         contrast_primary: profiles.contrast,
         blur_px: profiles.blur_px,

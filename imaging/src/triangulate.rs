@@ -64,7 +64,8 @@ impl Triangulation {
     }
 }
 
-fn closest_on_line_to_ray(
+/// The point of the line `p + s d` closest to the ray `o + t r`.
+pub(crate) fn closest_on_line_to_ray(
     p: &Point3<f64>,
     d: &Vector3<f64>,
     o: &Point3<f64>,

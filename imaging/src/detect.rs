@@ -279,13 +279,26 @@ pub fn survey(
     let coin: Option<&Component> = match coin_among(&metal_parts) {
         Some(k) => Some(&metal_parts[k]),
         None => {
-            lower_coin = (1..)
-                .map(|k| METAL_RESIDUAL * 0.5f32.powf(0.5 * k as f32))
-                .take_while(|t| *t > BONE_RESIDUAL)
-                .find_map(|t| {
-                    let mut parts = components(&metal_at(t), 6);
+            // A pin across the coin joins them into one blob that is not coin-shaped: opened by
+            // disks up to the coin's thinnest half-width (at MAX_VIEW_DEG, which the coin keeps
+            // at every angle) the thinner pin falls away.
+            let thinnest_half_width = coin_radius_low * thinnest;
+            let opened = (1..)
+                .map(|r| r as f64)
+                .take_while(|r| *r < thinnest_half_width)
+                .find_map(|r| {
+                    let mut parts = components(&open(&metal, Norm::L2, r as u8), 6);
                     coin_among(&parts).map(|k| parts.swap_remove(k))
                 });
+            lower_coin = opened.or_else(|| {
+                (1..)
+                    .map(|k| METAL_RESIDUAL * 0.5f32.powf(0.5 * k as f32))
+                    .take_while(|t| *t > BONE_RESIDUAL)
+                    .find_map(|t| {
+                        let mut parts = components(&metal_at(t), 6);
+                        coin_among(&parts).map(|k| parts.swap_remove(k))
+                    })
+            });
             lower_coin.as_ref()
         }
     };

@@ -82,3 +82,43 @@ fn from_face_on_to_88_degrees_the_angle_is_within_one_percent_or_refused() {
     // 28 to 80 degrees answer at least.
     assert!(answered >= 14, "answered {answered} of 23");
 }
+
+#[test]
+fn a_pin_across_the_coin_gives_the_angle_within_one_percent_or_a_refusal() {
+    // A 5 mm steel pin 30 mm in front of the coin, at three heights across it: every view from
+    // 30 to 75 degrees either reads within the target (the crossings over the pin are left out
+    // of the profile fit) or is refused; never a wrong angle.
+    let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
+    let mut answered = 0;
+    for height in [0.0, 0.004, 0.011] {
+        let mut phantom = common::phantom(&fracture);
+        phantom.pins.push((
+            nalgebra::Point3::new(-0.04, height, 0.03),
+            nalgebra::Point3::new(0.02, height, 0.03),
+            0.0025,
+        ));
+        let scene = phantom.scene();
+        for theta in [30.0, 45.0, 60.0, 75.0] {
+            let (g, image) = common::perspective_view(&scene, theta, 5);
+            match imaging::detect::survey(&image, &g, &DetectOptions::default())
+                .unwrap()
+                .marker
+            {
+                Ok(m) => {
+                    let error = relative_error(&m, theta);
+                    assert!(
+                        error < 0.01,
+                        "pin at {height} m, {theta} deg read {}",
+                        m.theta_deg
+                    );
+                    answered += 1;
+                }
+                Err(ImagingError::Refused { .. } | ImagingError::NoMarker { .. }) => {}
+                Err(e) => panic!("pin at {height} m, {theta} deg: {e}"),
+            }
+        }
+    }
+    // The pin is opened away from the coin's blob: 11 of the 12 are read (before the opening
+    // only the 6 at 60 and 75 degrees, where the pin clears the outline, were found).
+    assert!(answered >= 11, "answered {answered} of 12");
+}

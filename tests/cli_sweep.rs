@@ -378,3 +378,34 @@ fn every_shipped_sweep_file_loads() {
     }
     assert!(count >= 2);
 }
+
+#[test]
+fn regression_the_accuracy_sweep_lost_50_of_120_cases_to_the_obliquity_range() {
+    // The scenario ranges allowed fracture.obliquity_deg from 0 to 60 while the anatomy takes
+    // either tilt (|obliquity| <= 60) and the shipped reduction_accuracy sweep draws -30 to 30:
+    // 50 of its cases were refused only after the run. Negative obliquities are valid now, and
+    // the dry run warns of draws that leave a field's range (they still run, as rows with
+    // their reason).
+    let dir = tempfile::tempdir().unwrap();
+    let ok = sweep_file(
+        dir.path(),
+        "description = \"either tilt\"\nfidelity = \"quasi_static\"\n[random]\nsamples = 4\nseed = 1\n[[axis]]\nfield = \"fracture.obliquity_deg\"\ndistribution = { kind = \"uniform\", min = -30, max = 30 }\n",
+    );
+    let text = run_ok(&["sweep".as_ref(), ok.as_os_str(), "--dry-run".as_ref()]);
+    assert!(!text.contains("not valid scenarios"), "{text}");
+    let shipped = root().join("scenarios/sweeps/reduction_accuracy.toml");
+    let text = run_ok(&["sweep".as_ref(), shipped.as_os_str(), "--dry-run".as_ref()]);
+    assert!(!text.contains("not valid scenarios"), "{text}");
+    let bad = sweep_file(
+        dir.path(),
+        "description = \"too steep\"\nfidelity = \"quasi_static\"\n[random]\nsamples = 4\nseed = 1\n[[axis]]\nfield = \"fracture.obliquity_deg\"\ndistribution = { kind = \"uniform\", min = 61, max = 70 }\n",
+    );
+    let text = run_ok(&["sweep".as_ref(), bad.as_os_str(), "--dry-run".as_ref()]);
+    for needle in [
+        "4 of 4 cases are not valid scenarios",
+        "fracture.obliquity_deg",
+        "allowed is -60 to 60",
+    ] {
+        assert!(text.contains(needle), "missing {needle:?} in: {text}");
+    }
+}

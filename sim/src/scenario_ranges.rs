@@ -75,9 +75,9 @@ pub const RANGES: &[FieldRange] = &[
     ),
     range(
         "fracture.obliquity_deg",
-        0.0,
+        -60.0,
         60.0,
-        "transverse (0) to long oblique",
+        "transverse (0) to long oblique, the cut tilted either way (the anatomy's own limit)",
     ),
     range("femur.length_mm", 300.0, 600.0, "adult femora"),
     range(

@@ -165,6 +165,21 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
     s
 }
 
+/// The cases that are not valid scenarios (a distribution or a value outside a field's range),
+/// each with its reason: they become rows with that reason when the sweep runs.
+fn invalid_cases(sweep: &Sweep, cases: &[spec::Case]) -> Vec<String> {
+    cases
+        .iter()
+        .filter_map(|case| {
+            let why = match sweep.scenario(case) {
+                Ok(scenario) => scenario.out_of_range()?.to_string(),
+                Err(e) => e,
+            };
+            Some(format!("case {}: {why}", case.index))
+        })
+        .collect()
+}
+
 /// `robossis sweep SWEEP.toml --dry-run`: the cases a sweep expands to.
 pub fn dry_run(path: &Path) -> Result<String> {
     let sweep = Sweep::load(path)?;
@@ -190,7 +205,17 @@ pub fn dry_run(path: &Path) -> Result<String> {
         let _ = writeln!(s, "  case {}: {}", case.index, values.join(", "));
     }
     if cases.len() > 10 {
-        let _ = write!(s, "  ... and {} more", cases.len() - 10);
+        let _ = writeln!(s, "  ... and {} more", cases.len() - 10);
+    }
+    let invalid = invalid_cases(&sweep, &cases);
+    if let Some(first) = invalid.first() {
+        let _ = writeln!(
+            s,
+            "warning: {} of {} cases are not valid scenarios and will be rows with the reason \
+             (first: {first}); narrow the distributions to the fields' ranges to run them",
+            invalid.len(),
+            cases.len()
+        );
     }
     Ok(s.trim_end().to_string())
 }

@@ -27,8 +27,11 @@ use crate::scene::Cylinder;
 const FINE_STEP_PX: f64 = 0.25;
 /// Measured samples per pixel of profile: one, so that the residuals are nearly independent.
 const FINE_PER_SAMPLE: usize = 4;
-/// Half-length of the measured profile about the outline point, px.
+/// Least half-length of the measured profile about the outline point, px.
 const HALF_WINDOW_PX: f64 = 8.0;
+/// Plain plateau or background kept beyond each end of the coin's widest ramp, px (some
+/// three blur sigmas).
+const RAMP_CONTEXT_PX: f64 = 3.0;
 /// Model samples beyond each end of the measured profile, for the blur, px.
 const MARGIN_PX: f64 = 3.0;
 /// The least blur fitted, px: below it the model's 0.25 px sampling cannot show it.
@@ -106,12 +109,23 @@ pub fn fit_profiles(
     start: &[f64],
     contrast: f64,
 ) -> Option<ProfileFit> {
-    let measured_samples = (2.0 * HALF_WINDOW_PX) as usize + 1;
+    // The window holds the coin's edge ramp at its widest (the coin seen at MAX_VIEW_DEG: its
+    // thickness across the view, magnified, in pixels), with plain levels either side; at
+    // least HALF_WINDOW_PX.
+    let geometry = model.geometry;
+    let widest_ramp_px = geometry.marker.thickness_mm
+        * crate::marker::MAX_VIEW_DEG.to_radians().sin()
+        * geometry.magnification()
+        / geometry.pixel_pitch_mm;
+    let half_window_px = HALF_WINDOW_PX
+        .max(0.5 * widest_ramp_px + RAMP_CONTEXT_PX)
+        .ceil();
+    let measured_samples = (2.0 * half_window_px) as usize + 1;
     let profiles: Vec<Profile> = points
         .iter()
         .filter_map(|&origin| {
             let normal = normal_at(ellipse, origin);
-            let reach = HALF_WINDOW_PX + MARGIN_PX;
+            let reach = half_window_px + MARGIN_PX;
             let inside = |t: f64| {
                 att.field
                     .contains(origin[0] + t * normal[0], origin[1] + t * normal[1], 1.0)
@@ -121,7 +135,7 @@ pub fn fit_profiles(
             }
             let measured = (0..measured_samples)
                 .map(|n| {
-                    let t = n as f64 - HALF_WINDOW_PX;
+                    let t = n as f64 - half_window_px;
                     att.sample_transmission(origin[0] + t * normal[0], origin[1] + t * normal[1])
                 })
                 .collect();
@@ -144,7 +158,7 @@ pub fn fit_profiles(
         let (mu, blur_px) = (p[4].exp(), p[5].exp());
         // The angle's magnitude between face-on and edge-on, and a blur the profiles can show.
         if p[0].abs() >= std::f64::consts::FRAC_PI_2
-            || !(MIN_BLUR_PX..=HALF_WINDOW_PX / 2.0).contains(&blur_px)
+            || !(MIN_BLUR_PX..=half_window_px / 2.0).contains(&blur_px)
         {
             return None;
         }
@@ -159,7 +173,7 @@ pub fn fit_profiles(
                 .map(|profile| {
                     (0..fine_samples)
                         .map(|n| {
-                            let t = (n as f64 - margin as f64) * FINE_STEP_PX - HALF_WINDOW_PX;
+                            let t = (n as f64 - margin as f64) * FINE_STEP_PX - half_window_px;
                             let (o, d) = pose.ray(
                                 model.geometry,
                                 profile.origin[0] + t * profile.normal[0],

@@ -122,3 +122,36 @@ fn a_pin_across_the_coin_gives_the_angle_within_one_percent_or_a_refusal() {
     // only the 6 at 60 and 75 degrees, where the pin clears the outline, were found).
     assert!(answered >= 11, "answered {answered} of 12");
 }
+
+#[test]
+fn a_4_mm_coin_reads_within_one_percent_at_75_and_80_degrees() {
+    // The coin's thickness is the sidecar's, not the default's: a 4 mm coin's edge ramp at 80
+    // degrees is some 20 px wide at 0.3 mm pixels, and the profiles' window follows it (with the
+    // least window of 8 px it read 80.119 deg, within the target too: this test checks the
+    // thick coin, not the window).
+    let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
+    let mut phantom = common::phantom(&fracture);
+    let thick = imaging::MarkerSize {
+        diameter_mm: 24.26,
+        thickness_mm: 4.0,
+    };
+    phantom.marker = thick;
+    let scene = phantom.scene();
+    for theta in [75.0, 80.0] {
+        let mut g = common::geometry(imaging::Projection::Perspective, 1);
+        g.marker = thick;
+        let pose = imaging::ViewPose::from_angle(&g, &common::isocenter(), f64::to_radians(theta));
+        let image = imaging::render(&scene, &g, &pose, &imaging::RenderOptions::default());
+        let m = imaging::detect::survey(&image, &g, &DetectOptions::default())
+            .unwrap()
+            .marker
+            .unwrap_or_else(|e| panic!("{theta} deg: {e}"));
+        let error = relative_error(&m, theta);
+        eprintln!(
+            "4 mm coin at {theta} deg: read {:.3} ({:.3} %)",
+            m.theta_deg,
+            100.0 * error
+        );
+        assert!(error < 0.01, "{theta} deg read {}", m.theta_deg);
+    }
+}

@@ -272,9 +272,10 @@ pub fn survey(
             })
             .map(|(k, _)| k)
     };
-    // A scatter background lowers every residual attenuation (the coin's by 40 % at a
-    // scatter-to-primary ratio of 0.2): when no coin passes the metal threshold, it is looked
-    // for at lower ones, halving it in two steps down to the bone's.
+    // When no blob at the metal threshold is coin-shaped: first a pin may be joined to the coin
+    // (opened away below); then a scatter background may have lowered every residual
+    // attenuation (the coin's by 40 % at a scatter-to-primary ratio of 0.2), so the coin is
+    // looked for at lower thresholds, halving it in two steps down to the bone's.
     let lower_coin: Option<Component>;
     let coin: Option<&Component> = match coin_among(&metal_parts) {
         Some(k) => Some(&metal_parts[k]),

@@ -215,6 +215,17 @@ pub struct Acquired {
     pub marker_from_distal: Isometry3<f64>,
 }
 
+/// The beam of the scenario's `[carm]`.
+pub fn spectrum(c: &sim::scenario::CarmSection) -> imaging::Spectrum {
+    match c.spectrum {
+        sim::scenario::SpectrumChoice::Monochromatic => imaging::Spectrum::Monochromatic,
+        sim::scenario::SpectrumChoice::Tube => imaging::Spectrum::Tube {
+            kvp: c.tube_voltage_kvp,
+            filtration_mm_al: c.filtration_mm_al,
+        },
+    }
+}
+
 /// Stage 2: render both views.
 pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
@@ -235,6 +246,7 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
             blur_sigma_px: c.blur_px,
             scatter_to_primary: c.scatter_to_primary,
             scatter_sigma_mm: c.scatter_sigma_mm,
+            spectrum: spectrum(c),
             seed: c.seed.wrapping_add(k as u64),
             ..RenderOptions::default()
         };

@@ -61,9 +61,20 @@ pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
     ))
 }
 
+/// An attenuator's materials and their signed shares, by name.
+fn materials(attenuation: &imaging::Attenuator) -> serde_json::Value {
+    attenuation
+        .parts()
+        .into_iter()
+        .map(|(m, share)| (m.name().to_string(), serde_json::json!(share)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
 /// `robossis export xray-scene [SCENARIO] --out DIR`: every body the renderer traces as a closed
 /// STL mesh in the marker frame (mm), and `DIR/scene.json` with each body's attenuation (net of
-/// what it displaces, 1/m) and each view's rig (source, detector centre, detector axes, pixels),
+/// what it displaces, 1/m, at the reference energy, and as signed shares of materials), the
+/// beam's energy bins with each material's attenuation at them, and each view's rig (source, detector centre, detector axes, pixels),
 /// the same as `robossis xray render` uses.
 pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let (prep, name) = crate::run::load(scenario)?;
@@ -77,7 +88,8 @@ pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
             .environment("cannot write the STL")?;
         write(&out.join(&file), &bytes)?;
         bodies.push(serde_json::json!({
-            "name": body.name, "file": file, "mu_per_m": body.mu_per_m,
+            "name": body.name, "file": file, "mu_per_m": body.attenuation.mu_per_m(),
+            "materials": materials(&body.attenuation),
         }));
     }
     let mut views = Vec::new();
@@ -102,10 +114,28 @@ pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
             "field_of_view_diameter_mm": g.field_of_view_diameter_mm,
         }));
     }
+    let bins = crate::acquisition::spectrum(&prep.scenario.carm).bins();
     let scene = serde_json::json!({
         "scenario": name,
         "frame": "marker (mm); u runs along image columns, v along rows (row 0 first)",
         "attenuation": "mu_per_m adds over what the body displaces; transmission = exp(-sum mu L)",
+        "materials_note": "each body's materials and signed volume shares; a material's mu(E) \
+                           is its reference_mu_per_m (60 keV) times its energy dependence",
+        "reference_mu_per_m": imaging::Material::ALL
+            .iter()
+            .map(|m| (m.name().to_string(), serde_json::json!(m.reference_mu_per_m())))
+            .collect::<serde_json::Map<_, _>>(),
+        "spectrum": bins
+            .iter()
+            .map(|b| [f64::from(b.energy_kev), b.weight])
+            .collect::<Vec<_>>(),
+        "mu_per_m_at_bins": imaging::Material::ALL
+            .iter()
+            .map(|m| {
+                let mu: Vec<f64> = bins.iter().map(|b| m.mu_per_m(b.energy_kev)).collect();
+                (m.name().to_string(), serde_json::json!(mu))
+            })
+            .collect::<serde_json::Map<_, _>>(),
         "bodies": bodies,
         "views": views,
     });

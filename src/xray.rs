@@ -103,6 +103,7 @@ fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
         "contrast_read": m.contrast_read,
         "contrast_primary": m.contrast_primary,
         "blur_px": m.blur_px,
+        "beam_hardening": m.beam_hardening,
         "profile_rms": m.profile_rms,
         "outline_px": m.outline_px,
     })

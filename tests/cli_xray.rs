@@ -414,8 +414,8 @@ fn coin_only_view(dir: &Path) -> std::path::PathBuf {
                 inner_radius: 0.0,
                 cuts: Vec::new(),
             },
-            mu: imaging::scene::mu::CUPRONICKEL,
-            inner_mu: 0.0,
+            attenuation: imaging::Attenuator::material(imaging::Material::Cupronickel),
+            inner_attenuation: imaging::Attenuator::NONE,
         }],
         meshes: Vec::new(),
     };

@@ -7,11 +7,12 @@
 //! low, and the outline model of [`crate::marker`] uses that contrast to say which chord through
 //! the coin the half level belongs to: at SPR 0.1 the angle came out 1.5 % low. Here the
 //! transmission across the edge, along the outline's normal at every outline point, is
-//! modelled as `S + P (1 + g x) [G * exp(-mu c)](x)`: `c` the chord through the coin of the
-//! pose, `mu` the coin's attenuation, `G` a Gaussian blur, and per profile a scatter level `S`,
+//! modelled as `S + P (1 + g x) [G * exp(-A(c))](x)`: `c` the chord through the coin of the
+//! pose, `A(c) = mu c / (1 + b mu c)` the coin's attenuation (`b` the beam's hardening in the
+//! metal, 0 for a single energy), `G` a Gaussian blur, and per profile a scatter level `S`,
 //! a primary level `P` and its slope `g` with the thigh's thickness. Where the coin is tilted
 //! its edge is a ramp several pixels wide whose curvature fixes `mu` whatever `S` and `P` are.
-//! The pose, `mu` and the blur are fitted by Gauss-Newton on the transmission residuals, with
+//! The pose, `mu`, `b` and the blur are fitted by Gauss-Newton on the transmission residuals, with
 //! the per-profile linear levels solved inside each evaluation (variable projection). Written
 //! here because it is one small separable least-squares problem over a model no crate has.
 
@@ -43,6 +44,14 @@ const ANGLE_STEP: f64 = 1e-5;
 const POSITION_STEP: f64 = 1e-7;
 const SCALE_STEP: f64 = 1e-5;
 const LOG_STEP: f64 = 1e-4;
+const HARDENING_STEP: f64 = 1e-4;
+/// Chi-square's 99.9 % point for one degree of freedom: the score above which the profiles
+/// show a hardening beam.
+const HARDENING_SCORE: f64 = 10.83;
+/// The hardening the fit may take: from a single energy (0; slightly below, so that noise about
+/// 0 does not stop the fit at its bound) to a beam far harder-hit than any diagnostic one
+/// (0.1 to 0.2 at 80 kVp).
+const HARDENING_RANGE: std::ops::RangeInclusive<f64> = -0.05..=2.0;
 
 /// The coin's pose parameters (`[angle rad, x m, y m, depth m or scale]`, as in
 /// [`crate::marker`]) and how they become a view pose and a coin.
@@ -62,10 +71,13 @@ pub struct PoseModel<'a> {
 pub struct ProfileFit {
     /// The pose parameters.
     pub params: Vec<f64>,
-    /// The coin's attenuation at the outline's centre in the primary beam, `mu * chord`.
+    /// The coin's attenuation at the outline's centre in the primary beam (`mu * chord` for a
+    /// single energy).
     pub contrast: f64,
     /// The blur that fits the profiles (detector and sampling together), Gaussian sigma, px.
     pub blur_px: f64,
+    /// The beam's hardening in the coin, `b` in `a / (1 + b a)` (0: a single energy).
+    pub hardening: f64,
     /// RMS transmission residual (transmission is 0 to 1).
     pub rms: f64,
     /// Standard uncertainty of the angle, rad.
@@ -155,10 +167,12 @@ pub fn fit_profiles(
     type Chords = Option<([f64; 4], Vec<Vec<f64>>)>;
     let chord_cache: std::cell::RefCell<Chords> = std::cell::RefCell::new(None);
     let residuals = |p: &[f64]| -> Option<Vec<f64>> {
-        let (mu, blur_px) = (p[4].exp(), p[5].exp());
-        // The angle's magnitude between face-on and edge-on, and a blur the profiles can show.
+        let (mu, blur_px, hardening) = (p[4].exp(), p[5].exp(), p[6]);
+        // The angle's magnitude between face-on and edge-on, a blur the profiles can show, and
+        // a hardening a beam can have.
         if p[0].abs() >= std::f64::consts::FRAC_PI_2
             || !(MIN_BLUR_PX..=half_window_px / 2.0).contains(&blur_px)
+            || !HARDENING_RANGE.contains(&hardening)
         {
             return None;
         }
@@ -194,7 +208,10 @@ pub fn fit_profiles(
             .par_iter()
             .zip(chords)
             .map(|(profile, chord)| {
-                let primary: Vec<f64> = chord.iter().map(|c| (-mu * c).exp()).collect();
+                let primary: Vec<f64> = chord
+                    .iter()
+                    .map(|&c| (-attenuation(mu, hardening, c)).exp())
+                    .collect();
                 let mut blurred = vec![0.0; fine_samples];
                 convolve(&primary, &kernel, &mut blurred);
                 let at_samples: Vec<f64> = (0..measured_samples)
@@ -232,9 +249,33 @@ pub fn fit_profiles(
         fourth_step,
         LOG_STEP,
         LOG_STEP,
+        HARDENING_STEP,
     ];
-    let (params, current) = gauss_newton::minimise(params, MAX_ITERATIONS, &steps, &residuals)?;
-    let covariance = gauss_newton::covariance(&params, &current, &steps, &residuals);
+    // First with a single energy's attenuation (no hardening); then, only if the profiles ask
+    // for it (the score statistic for freeing the hardening beyond chi-square's 99.9 % point,
+    // one degree of freedom), with the hardening fitted too. A free hardening the profiles do
+    // not need would only blur the angle (it trades against the pose where an occluded arc
+    // leaves few profiles).
+    let held = |p: &[f64]| {
+        let mut q = p.to_vec();
+        q.push(0.0);
+        residuals(&q)
+    };
+    let (mut params, mut current) =
+        gauss_newton::minimise(params, MAX_ITERATIONS, &steps[..6], &held)?;
+    params.push(0.0);
+    let (score, held_covariance) =
+        gauss_newton::score_for_last(&params, &current, &steps, &residuals);
+    // The residuals along a profile are correlated (the blur spreads each pixel's noise over
+    // its neighbours), so they hold fewer independent samples than they number; the score is
+    // deflated by the variance inflation their autocorrelation gives.
+    let score = score / variance_inflation(&current, measured_samples);
+    let covariance = if score > HARDENING_SCORE {
+        (params, current) = gauss_newton::minimise(params, MAX_ITERATIONS, &steps, &residuals)?;
+        gauss_newton::covariance(&params, &current, &steps, &residuals)
+    } else {
+        held_covariance
+    };
     let theta_sigma = covariance
         .as_ref()
         .map_or(f64::INFINITY, |c| c[(0, 0)].max(0.0).sqrt());
@@ -253,13 +294,52 @@ pub fn fit_profiles(
         (model.coin_of)(&params).chord_outer(&o, &d)
     };
     Some(ProfileFit {
-        contrast: params[4].exp() * chord,
+        contrast: attenuation(params[4].exp(), params[6], chord),
         blur_px: params[5].exp(),
+        hardening: params[6],
         rms: (gauss_newton::cost(&current) / current.len().max(1) as f64).sqrt(),
         theta_sigma,
         pose_covariance,
         params: params[..4].to_vec(),
     })
+}
+
+/// The coin's attenuation along a chord `c` (m): `a = mu c` for a single energy. Under a
+/// polychromatic beam the soft photons go in the first tenths of a millimetre of metal and the
+/// attenuation grows slower than the chord: `a / (1 + b a)`, `b` >= 0 the beam's hardening in
+/// the coin (0 for a single energy). At 80 kVp through 2.5 mm Al, cupronickel's attenuation
+/// follows it within 0.2 (of 5.3) over chords of 0 to 3.5 mm, with a finite slope at the edge;
+/// a power of the chord fits the curve closer (0.07) but its infinite slope at the edge
+/// misplaced the outline at 75 to 80 deg (0.4 to 0.7 % against 0.08 to 0.11 % here).
+fn attenuation(mu: f64, hardening: f64, chord: f64) -> f64 {
+    let a = mu * chord;
+    a / (1.0 + hardening * a)
+}
+
+/// How many times the variance of a mean of the residuals exceeds that of as many independent
+/// ones: `1 + 2 sum_k rho_k` over the lags at which the pooled autocorrelation within profiles
+/// (of `per_profile` residuals each) stays positive, up to a quarter of a profile.
+fn variance_inflation(residuals: &[f64], per_profile: usize) -> f64 {
+    let variance = gauss_newton::cost(residuals) / residuals.len().max(1) as f64;
+    if variance <= 0.0 || per_profile < 4 {
+        return 1.0;
+    }
+    let mut inflation = 1.0;
+    for lag in 1..per_profile / 4 {
+        let (mut sum, mut count) = (0.0, 0usize);
+        for profile in residuals.chunks(per_profile) {
+            for pair in profile.windows(lag + 1) {
+                sum += pair[0] * pair[lag];
+                count += 1;
+            }
+        }
+        let rho = sum / count.max(1) as f64 / variance;
+        if rho <= 0.0 {
+            break;
+        }
+        inflation += 2.0 * rho;
+    }
+    inflation
 }
 
 /// A normalised Gaussian of standard deviation `sigma` samples, truncated at 3 sigma.

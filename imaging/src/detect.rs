@@ -83,6 +83,7 @@ pub struct Detection {
     pub pins: Vec<crate::pins::PinImage>,
 }
 
+#[derive(Clone)]
 struct Component {
     pixels: Vec<(usize, usize)>,
 }
@@ -240,17 +241,24 @@ pub fn survey(
     let metal = metal_at(METAL_RESIDUAL);
     let expected_area = std::f64::consts::PI * coin_radius_low * coin_radius_low;
     let metal_parts = components(&metal, 6);
-    // The coin: among the dense blobs shaped like it, the one holding the most attenuating
-    // material. Its major semi-axis is its radius at every angle (within the magnification of a
-    // coin off the isocentre), it is no thinner than at MAX_VIEW_DEG (a margin for the
-    // threshold and the 4x downsampling), and the sum of its residual is its volume times its
-    // attenuation, whatever the angle: far more than where cortices overlap in projection.
+    // The coin's candidates: the dense blobs shaped like it, the ones holding the most
+    // attenuating material first. Its major semi-axis is its radius at every angle (within the
+    // magnification of a coin off the isocentre), it is no thinner than at MAX_VIEW_DEG (a
+    // margin for the threshold and the 4x downsampling), and the sum of its residual is its
+    // volume times its attenuation, whatever the angle: far more than where cortices overlap in
+    // projection. A pin's stub can pass all of this (under a hard beam its steel outweighs the
+    // coin), so each candidate is fitted in turn and the first that fits as a coin is the coin.
     let thinnest = crate::marker::thinnest_axis_ratio(&geometry.marker);
-    let coin_among = |parts: &[Component]| -> Option<usize> {
-        parts
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| {
+    let coin_candidates = |parts: Vec<Component>| -> Vec<Component> {
+        let material = |c: &Component| {
+            c.pixels
+                .iter()
+                .map(|&(x, y)| residual[y * w + x])
+                .sum::<f32>()
+        };
+        let mut shaped: Vec<(f32, Component)> = parts
+            .into_iter()
+            .filter(|c| {
                 let (major, minor) = c.spread();
                 // A uniform ellipse of semi-axis s has a second moment of s^2 / 4 along it.
                 let semi_major = 2.0 * major.sqrt();
@@ -261,84 +269,84 @@ pub fn survey(
                     && area > 0.1 * expected_area
                     && area < 2.0 * expected_area
             })
-            .max_by(|(_, a), (_, b)| {
-                let material = |c: &Component| {
-                    c.pixels
-                        .iter()
-                        .map(|&(x, y)| residual[y * w + x])
-                        .sum::<f32>()
-                };
-                material(a).total_cmp(&material(b))
-            })
-            .map(|(k, _)| k)
+            .map(|c| (material(&c), c))
+            .collect();
+        shaped.sort_by(|a, b| b.0.total_cmp(&a.0));
+        shaped.into_iter().map(|(_, c)| c).collect()
     };
-    // When no blob at the metal threshold is coin-shaped: first a pin may be joined to the coin
-    // (opened away below); then a scatter background may have lowered every residual
-    // attenuation (the coin's by 40 % at a scatter-to-primary ratio of 0.2), so the coin is
-    // looked for at lower thresholds, halving it in two steps down to the bone's.
-    let lower_coin: Option<Component>;
-    let coin: Option<&Component> = match coin_among(&metal_parts) {
-        Some(k) => Some(&metal_parts[k]),
-        None => {
-            // A pin across the coin joins them into one blob that is not coin-shaped: opened by
-            // disks up to the coin's thinnest half-width (at MAX_VIEW_DEG, which the coin keeps
-            // at every angle) the thinner pin falls away.
-            let thinnest_half_width = coin_radius_low * thinnest;
-            let opened = (1..)
-                .map(|r| r as f64)
-                .take_while(|r| *r < thinnest_half_width)
-                .find_map(|r| {
-                    let mut parts = components(&open(&metal, Norm::L2, r as u8), 6);
-                    coin_among(&parts).map(|k| parts.swap_remove(k))
-                });
-            lower_coin = opened.or_else(|| {
+    let fit_candidate = |coin: &Component| {
+        let c = coin.centroid();
+        // A uniform ellipse of semi-axis s has a second moment of s^2 / 4 along it.
+        let (_, minor) = coin.spread();
+        let seed = CoinSeed {
+            centre_px: to_full(c[0], c[1]),
+            radius_px: coin_radius_low * FACTOR as f64,
+            minor_radius_px: 2.0 * minor.sqrt() * FACTOR as f64,
+        };
+        fit_marker(&att, geometry, &seed)
+    };
+    let first_guess = coin_candidates(metal_parts.clone()).into_iter().next();
+    // The candidates in the order they are tried: at the metal threshold; then, should none
+    // fit, opened by disks up to the coin's thinnest half-width (a pin across the coin joins
+    // them into one blob that is not coin-shaped; at MAX_VIEW_DEG the coin keeps that width at
+    // every angle, the thinner pin falls away); then at lower thresholds, halving in two steps
+    // down to the bone's, as a scatter background lowers every residual attenuation (the
+    // coin's by 40 % at a scatter-to-primary ratio of 0.2). A blob already tried (the same
+    // centre within a low-resolution pixel) is not fitted again.
+    let marker = || -> (Result<MarkerDetection, ImagingError>, Option<Component>) {
+        let thinnest_half_width = coin_radius_low * thinnest;
+        let stages = std::iter::once(metal_parts.clone())
+            .chain(
+                (1..)
+                    .map(|r| r as f64)
+                    .take_while(move |r| *r < thinnest_half_width)
+                    .map(|r| components(&open(&metal, Norm::L2, r as u8), 6)),
+            )
+            .chain(
                 (1..)
                     .map(|k| METAL_RESIDUAL * 0.5f32.powf(0.5 * k as f32))
                     .take_while(|t| *t > BONE_RESIDUAL)
-                    .find_map(|t| {
-                        let mut parts = components(&metal_at(t), 6);
-                        coin_among(&parts).map(|k| parts.swap_remove(k))
-                    })
-            });
-            lower_coin.as_ref()
+                    .map(|t| components(&metal_at(t), 6)),
+            );
+        let mut tried: Vec<[f64; 2]> = Vec::new();
+        let mut first_error = None;
+        for parts in stages {
+            for candidate in coin_candidates(parts) {
+                let c = candidate.centroid();
+                if tried.iter().any(|t| (t[0] - c[0]).hypot(t[1] - c[1]) < 1.0) {
+                    continue;
+                }
+                tried.push(c);
+                match fit_candidate(&candidate) {
+                    Ok(m) => return (Ok(m), Some(candidate)),
+                    Err(e) => {
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
         }
-    };
-    // Every other dense part is a pin (seen end-on, a short blob); the elongated ones give
-    // segments between the extremes of their pixels along their principal axis.
-    // (Overlapping cortices seen edge-on can pass the metal threshold; steel across a pin adds
-    // several times more.)
-    let pin_parts: Vec<&Component> = metal_parts
-        .iter()
-        .filter(|c| {
-            // Not the coin, nor a denser core of a coin found at a lower threshold.
-            coin.is_none_or(|coin| {
-                !std::ptr::eq(*c, coin) && c.pixels.first().is_none_or(|p| !coin.pixels.contains(p))
-            })
-        })
-        .filter(|c| {
-            c.pixels
-                .iter()
-                .any(|&(x, y)| residual[y * w + x] > PIN_RESIDUAL)
-        })
-        .collect();
-    // The coin and the fragments are found independently, on two threads.
-    let marker = || match coin {
-        None => Err(ImagingError::NoMarker {
+        let error = first_error.unwrap_or_else(|| ImagingError::NoMarker {
             reason: "no compact dense blob of the coin's size in the field".into(),
-        }),
-        Some(coin) => {
-            let c = coin.centroid();
-            // A uniform ellipse of semi-axis s has a second moment of s^2 / 4 along it.
-            let (_, minor) = coin.spread();
-            let seed = CoinSeed {
-                centre_px: to_full(c[0], c[1]),
-                radius_px: coin_radius_low * FACTOR as f64,
-                minor_radius_px: 2.0 * minor.sqrt() * FACTOR as f64,
-            };
-            fit_marker(&att, geometry, &seed)
-        }
+        });
+        (Err(error), None)
     };
-    let fragments = || -> Result<Fragments, ImagingError> {
+    let fragments = |coin: Option<&Component>| -> Result<Fragments, ImagingError> {
+        // Every other dense part is a pin (seen end-on, a short blob); the elongated ones give
+        // segments between the extremes of their pixels along their principal axis.
+        // (Overlapping cortices seen edge-on can pass the metal threshold; steel across a pin
+        // adds several times more.)
+        let pin_parts: Vec<&Component> = metal_parts
+            .iter()
+            .filter(|c| {
+                // Not the coin, nor a denser core of a coin found at a lower threshold.
+                coin.is_none_or(|coin| c.pixels.first().is_none_or(|p| !coin.pixels.contains(p)))
+            })
+            .filter(|c| {
+                c.pixels
+                    .iter()
+                    .any(|&(x, y)| residual[y * w + x] > PIN_RESIDUAL)
+            })
+            .collect();
         // Bone: above the background, not metal (with a margin), cleaned up. Pins are kept in
         // (cutting them out would cut the shaft at every pin) and their parts outside the bone
         // opened away: they are far thinner than a shaft.
@@ -547,7 +555,20 @@ pub fn survey(
             pins,
         })
     };
-    let (marker, fragments) = rayon::join(marker, fragments);
+    // The coin and the fragments are found on two threads, the fragments with the first
+    // candidate taken for the coin; should another candidate be the coin, they are found again
+    // with it (its pins would otherwise be lost to the wrong coin).
+    let ((marker, coin), guessed) = rayon::join(marker, || fragments(first_guess.as_ref()));
+    let same = match (&coin, &first_guess) {
+        (Some(a), Some(b)) => a.pixels == b.pixels,
+        (None, None) => true,
+        _ => false,
+    };
+    let fragments = if same {
+        guessed
+    } else {
+        fragments(coin.as_ref())
+    };
     Ok(Survey {
         field,
         marker,

@@ -88,12 +88,40 @@ pub fn covariance(
     steps: &[f64],
     residuals: &impl Fn(&[f64]) -> Option<Vec<f64>>,
 ) -> Option<DMatrix<f64>> {
-    let dof = current.len().saturating_sub(params.len()).max(1) as f64;
-    let variance = cost(current) / dof;
     let jac = jacobian(params, current, steps, residuals);
-    (jac.transpose() * &jac)
+    covariance_of(&jac, current)
+}
+
+/// `s^2 (J^T J)^-1` from a Jacobian and the residuals it was taken at.
+fn covariance_of(jac: &DMatrix<f64>, current: &[f64]) -> Option<DMatrix<f64>> {
+    let dof = current.len().saturating_sub(jac.ncols()).max(1) as f64;
+    let variance = cost(current) / dof;
+    (jac.transpose() * jac)
         .try_inverse()
         .map(|inv| inv * variance)
+}
+
+/// At a solution with its last parameter held fixed (`params` holds all of them, the last at
+/// its held value): the score (Lagrange multiplier) statistic for freeing it, `g^T (J^T J)^-1
+/// g / s^2` with `g = J^T r` and `s^2` the held fit's residual variance, which is chi-square
+/// with one degree of freedom when the held value is right; and the held fit's covariance (of
+/// the other parameters), from the same Jacobian.
+pub fn score_for_last(
+    params: &[f64],
+    current: &[f64],
+    steps: &[f64],
+    residuals: &impl Fn(&[f64]) -> Option<Vec<f64>>,
+) -> (f64, Option<DMatrix<f64>>) {
+    let jac = jacobian(params, current, steps, residuals);
+    let held = jac.columns(0, jac.ncols().saturating_sub(1)).into_owned();
+    let held_covariance = covariance_of(&held, current);
+    let dof = current.len().saturating_sub(held.ncols()).max(1) as f64;
+    let variance = cost(current) / dof;
+    let g = jac.transpose() * DVector::from_column_slice(current);
+    let score = (jac.transpose() * &jac).try_inverse().map_or(0.0, |inv| {
+        (g.transpose() * inv * &g)[(0, 0)] / variance.max(1e-300)
+    });
+    (score, held_covariance)
 }
 
 /// Standard uncertainty of parameter `index` at a solution (infinite when `J^T J` is

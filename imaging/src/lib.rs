@@ -3,7 +3,9 @@
 //! triangulation of the shaft axes in the marker frame. No physics here.
 
 pub mod attenuation;
+pub mod attenuation_data;
 pub mod centreline;
+pub mod channels;
 pub mod coin_profile;
 pub mod detect;
 pub mod dicom;
@@ -13,6 +15,7 @@ pub mod gauss_newton;
 pub mod geometry;
 pub mod io;
 pub mod marker;
+pub mod materials;
 pub mod mesh;
 pub mod mesh_ops;
 pub mod overlay;
@@ -21,6 +24,7 @@ pub mod pins;
 pub mod render;
 pub mod scene;
 pub mod scene_mesh;
+pub mod spectrum;
 pub mod thinning;
 pub mod triangulate;
 pub mod uncertainty;
@@ -30,9 +34,11 @@ pub use detect::{DetectOptions, Detection, detect, detect_with};
 pub use error::ImagingError;
 pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};
 pub use marker::MarkerDetection;
+pub use materials::{Attenuator, Material};
 pub use mesh::{MeshBody, TriangleMesh};
 pub use mesh_ops::CutFailure;
 pub use phantom::{FragmentShape, MeshFragment, Phantom};
 pub use pins::{Holder, PinImage, fragment_frame, pin_directions};
 pub use render::{Image16, RenderOptions, render};
+pub use spectrum::Spectrum;
 pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};

@@ -97,6 +97,10 @@ pub struct MarkerDetection {
     pub contrast_primary: f64,
     /// The blur of the edge profiles (detector and sampling together), Gaussian sigma, px.
     pub blur_px: f64,
+    /// The beam's hardening in the coin from the edge-profile fit: `b` in `a / (1 + b a)`, the
+    /// coin's attenuation against the single-energy one `a = mu c` (0 for a single energy; 0.1
+    /// to 0.2 at 80 kVp).
+    pub beam_hardening: f64,
     /// RMS residual of the edge-profile fit, in transmission (0 to 1).
     pub profile_rms: f64,
 }
@@ -496,6 +500,7 @@ pub fn fit_marker(
         contrast_read: measured_contrast,
         contrast_primary: profiles.contrast,
         blur_px: profiles.blur_px,
+        beam_hardening: profiles.hardening,
         profile_rms: profiles.rms,
     })
 }

@@ -38,8 +38,8 @@ pub struct MeshBody {
     pub marker_from_mesh: Isometry3<f64>,
     /// Half-spaces (marker frame) the body is cut to, each keeping its inside.
     pub cuts: Vec<HalfSpace>,
-    /// Attenuation, 1/m, net of the displaced medium.
-    pub mu: f64,
+    /// What it adds over the displaced medium.
+    pub attenuation: crate::materials::Attenuator,
 }
 
 impl TriangleMesh {
@@ -242,10 +242,12 @@ fn edge(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
 }
 
-/// Sum of `mu x length inside` of every mesh body, for every ray of the view's sample grid
-/// (`samples` rays per pixel along each axis; row-major, `width * samples` per row).
+/// Sum of `weight x length inside` (weight per body, 1/m; a zero weight skips the body) of the
+/// mesh bodies, for every ray of the view's sample grid (`samples` rays per pixel along each
+/// axis; row-major, `width * samples` per row).
 pub fn mesh_line_integrals(
     bodies: &[MeshBody],
+    weights: &[f64],
     geometry: &ViewGeometry,
     pose: &ViewPose,
     samples: u32,
@@ -270,6 +272,9 @@ pub fn mesh_line_integrals(
     }
     let mut projected = Vec::new();
     for (b, body) in bodies.iter().enumerate() {
+        if weights.get(b).copied().unwrap_or(0.0) == 0.0 {
+            continue;
+        }
         for t in &body.mesh.triangles {
             let v = t.map(|i| body.marker_from_mesh * body.mesh.vertices[i]);
             let Some(p0) = pose.project(geometry, &v[0]) else {
@@ -353,7 +358,7 @@ pub fn mesh_line_integrals(
                     continue;
                 };
                 let hit = t.normal.dot(&(t.a - o)) / dn;
-                *value += body.mu * dn.signum() * hit.clamp(lo, hi);
+                *value += weights[t.body] * dn.signum() * hit.clamp(lo, hi);
             }
         }
     });

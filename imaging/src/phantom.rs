@@ -5,8 +5,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 
 use crate::geometry::MarkerSize;
+use crate::materials::{Attenuator, Material};
 use crate::mesh::{MeshBody, TriangleMesh};
-use crate::scene::{Body, Cylinder, HalfSpace, Scene, mu};
+use crate::scene::{Body, Cylinder, HalfSpace, Scene};
 
 /// One fragment: its axis from the fracture end, and the fracture plane.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -71,8 +72,8 @@ impl Phantom {
                 inner_radius: 0.0,
                 cuts: Vec::new(),
             },
-            mu: mu::MUSCLE,
-            inner_mu: 0.0,
+            attenuation: Attenuator::material(Material::Muscle),
+            inner_attenuation: Attenuator::NONE,
         });
         let mut meshes = Vec::new();
         for (k, (name, f)) in ["proximal", "distal"]
@@ -97,8 +98,8 @@ impl Phantom {
                         inner_radius: self.canal_radius_m,
                         cuts: vec![cut],
                     },
-                    mu: mu::CORTICAL_BONE - mu::MUSCLE,
-                    inner_mu: mu::MARROW - mu::MUSCLE,
+                    attenuation: Attenuator::displacing(Material::CorticalBone, Material::Muscle),
+                    inner_attenuation: Attenuator::displacing(Material::Marrow, Material::Muscle),
                 }),
                 Some(m) => {
                     let m = &m[k];
@@ -107,7 +108,10 @@ impl Phantom {
                         mesh: m.bone.clone(),
                         marker_from_mesh: m.marker_from_fragment,
                         cuts: Vec::new(),
-                        mu: mu::CORTICAL_BONE - mu::MUSCLE,
+                        attenuation: Attenuator::displacing(
+                            Material::CorticalBone,
+                            Material::Muscle,
+                        ),
                     });
                     if !m.canal.triangles.is_empty() {
                         // The canal, marrow in place of bone.
@@ -116,7 +120,10 @@ impl Phantom {
                             mesh: m.canal.clone(),
                             marker_from_mesh: m.marker_from_fragment,
                             cuts: Vec::new(),
-                            mu: mu::MARROW - mu::CORTICAL_BONE,
+                            attenuation: Attenuator::displacing(
+                                Material::Marrow,
+                                Material::CorticalBone,
+                            ),
                         });
                     }
                 }
@@ -133,8 +140,8 @@ impl Phantom {
                 inner_radius: 0.0,
                 cuts: Vec::new(),
             },
-            mu: mu::CUPRONICKEL,
-            inner_mu: 0.0,
+            attenuation: Attenuator::material(Material::Cupronickel),
+            inner_attenuation: Attenuator::NONE,
         });
         for (k, (a, b, r)) in self.pins.iter().enumerate() {
             let span = b - a;
@@ -148,8 +155,8 @@ impl Phantom {
                     inner_radius: 0.0,
                     cuts: Vec::new(),
                 },
-                mu: mu::STEEL - mu::MUSCLE,
-                inner_mu: 0.0,
+                attenuation: Attenuator::displacing(Material::Steel, Material::Muscle),
+                inner_attenuation: Attenuator::NONE,
             });
         }
         Scene { bodies, meshes }

@@ -1,5 +1,6 @@
 //! Synthetic radiographs: Beer-Lambert line integrals through the scene for every pixel
-//! (supersampled), the circular field of view, an optional scatter background (a share of the
+//! (supersampled), at one energy or over a tube's spectrum (beam hardening), the circular field
+//! of view, an optional scatter background (a share of the
 //! primary through a broad kernel), Poisson noise at a photon count, and detector blur;
 //! 16-bit transmission images (pixel = round(65535 I / I0)).
 
@@ -9,8 +10,10 @@ use rand_distr::{Distribution, Poisson};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::channels::Channels;
 use crate::geometry::{ViewGeometry, ViewPose};
 use crate::scene::Scene;
+use crate::spectrum::Spectrum;
 
 /// A 16-bit grayscale image.
 pub type Image16 = ImageBuffer<Luma<u16>, Vec<u16>>;
@@ -31,6 +34,8 @@ pub struct RenderOptions {
     pub supersample: u32,
     /// Seed of the noise; the image depends on nothing else random.
     pub seed: u64,
+    /// The beam's spectrum.
+    pub spectrum: Spectrum,
 }
 
 impl Default for RenderOptions {
@@ -43,6 +48,7 @@ impl Default for RenderOptions {
             scatter_sigma_mm: 40.0,
             supersample: 2,
             seed: 1,
+            spectrum: Spectrum::Monochromatic,
         }
     }
 }
@@ -71,19 +77,23 @@ pub fn render(
     let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
     let n = options.supersample.max(1);
     let offsets: Vec<f64> = (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect();
-    let mesh = crate::mesh::mesh_line_integrals(&scene.meshes, geometry, pose, n);
-    let mesh_at = |i: usize, j: usize, kx: usize, ky: usize| {
-        if scene.meshes.is_empty() {
-            0.0
-        } else {
-            mesh[(j * n as usize + ky) * w * n as usize + i * n as usize + kx]
-        }
-    };
+    let channels = Channels::new(scene, &options.spectrum.bins());
+    let meshes: Vec<(usize, Vec<f64>)> = channels
+        .mesh_channels()
+        .into_iter()
+        .map(|(c, weights)| {
+            let lengths =
+                crate::mesh::mesh_line_integrals(&scene.meshes, &weights, geometry, pose, n);
+            (c, lengths)
+        })
+        .collect();
+    let row_len = w * n as usize;
     let mut transmission = vec![0.0f64; w * h];
     transmission
         .par_chunks_mut(w)
         .enumerate()
         .for_each(|(j, row)| {
+            let mut lengths = vec![0.0f64; channels.count];
             for (i, out) in row.iter_mut().enumerate() {
                 let (xc, yc) = (i as f64 + 0.5, j as f64 + 0.5);
                 if !in_field(geometry, xc, yc) {
@@ -94,8 +104,21 @@ pub fn render(
                 for (ky, oy) in offsets.iter().enumerate() {
                     for (kx, ox) in offsets.iter().enumerate() {
                         let (o, d) = pose.ray(geometry, i as f64 + ox, j as f64 + oy);
-                        let integral = scene.line_integral(&o, &d) + mesh_at(i, j, kx, ky);
-                        sum += (-integral).exp();
+                        lengths.iter_mut().for_each(|l| *l = 0.0);
+                        scene.for_each_chord(&o, &d, |b, shell, hollow| {
+                            let [(co, wo), (ci, wi)] = channels.body[b];
+                            if co == ci {
+                                lengths[co] += wo * shell + wi * hollow;
+                            } else {
+                                lengths[co] += wo * shell;
+                                lengths[ci] += wi * hollow;
+                            }
+                        });
+                        let sample = (j * n as usize + ky) * row_len + i * n as usize + kx;
+                        for (c, buffer) in &meshes {
+                            lengths[*c] += buffer[sample];
+                        }
+                        sum += channels.transmission(&lengths);
                     }
                 }
                 *out = sum / (n * n) as f64;
@@ -191,6 +214,7 @@ fn scatter_background(primary: &[f64], w: usize, h: usize, spr: f64, sigma_px: f
 mod tests {
     use super::*;
     use crate::geometry::{MarkerSize, Projection, ProximalSide, ViewPose};
+    use crate::materials::Attenuator;
     use crate::scene::{Body, Cylinder};
     use nalgebra::{Point3, Vector3};
 
@@ -226,8 +250,8 @@ mod tests {
                 inner_radius: 0.0,
                 cuts: Vec::new(),
             },
-            mu: 10.0,
-            inner_mu: 0.0,
+            attenuation: Attenuator::flat(10.0),
+            inner_attenuation: Attenuator::NONE,
         };
         let scene = Scene {
             bodies: vec![slab],

@@ -1,8 +1,10 @@
 //! What the X-rays pass through: analytic bodies (capped, optionally hollow and plane-cut
-//! cylinders) with linear attenuation coefficients, and their exact line integrals.
+//! cylinders) with their attenuators, and their exact line integrals.
 
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
+
+use crate::materials::Attenuator;
 
 /// Linear attenuation coefficients at an effective 60 keV (DESIGN §5), 1/m.
 pub mod mu {
@@ -52,10 +54,10 @@ pub struct Body {
     pub name: String,
     /// Shape.
     pub shape: Cylinder,
-    /// Attenuation of the outer shell (or the whole solid), 1/m, net of the displaced medium.
-    pub mu: f64,
-    /// Attenuation of the hollow's filling, 1/m, net of the displaced medium.
-    pub inner_mu: f64,
+    /// What the outer shell (or the whole solid) adds over the displaced medium.
+    pub attenuation: Attenuator,
+    /// What the hollow's filling adds over the displaced medium.
+    pub inner_attenuation: Attenuator,
 }
 
 /// The bodies of one scene.
@@ -161,10 +163,27 @@ impl Cylinder {
 }
 
 impl Scene {
-    /// The line integral of attenuation along a ray (unit direction), dimensionless.
+    /// The line integral of attenuation at the reference energy along a ray (unit direction),
+    /// dimensionless.
     pub fn line_integral(&self, o: &Point3<f64>, d: &Vector3<f64>) -> f64 {
         let mut total = 0.0;
-        for body in &self.bodies {
+        self.for_each_chord(o, d, |k, shell, hollow| {
+            let body = &self.bodies[k];
+            total +=
+                body.attenuation.mu_per_m() * shell + body.inner_attenuation.mu_per_m() * hollow;
+        });
+        total
+    }
+
+    /// Calls `f(body, shell, hollow)` for every body the ray (unit direction) crosses, with the
+    /// lengths inside its shell (or solid) and inside its hollow, m.
+    pub fn for_each_chord(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        mut f: impl FnMut(usize, f64, f64),
+    ) {
+        for (k, body) in self.bodies.iter().enumerate() {
             let shape = &body.shape;
             if !shape.may_hit(o, d) {
                 continue;
@@ -174,8 +193,7 @@ impl Scene {
                 continue;
             }
             let inner = shape.chord(o, d, shape.inner_radius);
-            total += body.mu * (outer - inner) + body.inner_mu * inner;
+            f(k, outer - inner, inner);
         }
-        total
     }
 }

@@ -5,6 +5,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::ImagingError;
+use crate::materials::Attenuator;
 use crate::mesh::TriangleMesh;
 use crate::scene::{Cylinder, Scene};
 
@@ -19,9 +20,8 @@ pub struct SceneMesh {
     pub name: String,
     /// The closed, outward-wound mesh in the marker frame, m.
     pub mesh_in_marker: TriangleMesh,
-    /// Attenuation it adds over what it displaces, 1/m (negative for a canal, which holds
-    /// marrow in place of bone).
-    pub mu_per_m: f64,
+    /// What it adds over what it displaces (a canal holds marrow in place of bone).
+    pub attenuation: Attenuator,
 }
 
 /// The solid cylinder of `radius` along the shape's axis, in the marker frame.
@@ -53,13 +53,13 @@ pub fn scene_meshes(scene: &Scene) -> Result<Vec<SceneMesh>, ImagingError> {
         out.push(SceneMesh {
             name: body.name.clone(),
             mesh_in_marker: tessellate(&body.shape, body.shape.radius),
-            mu_per_m: body.mu,
+            attenuation: body.attenuation,
         });
         if body.shape.inner_radius > 0.0 {
             out.push(SceneMesh {
                 name: format!("{} hollow", body.name),
                 mesh_in_marker: tessellate(&body.shape, body.shape.inner_radius),
-                mu_per_m: body.inner_mu - body.mu,
+                attenuation: body.inner_attenuation - body.attenuation,
             });
         }
     }
@@ -70,7 +70,7 @@ pub fn scene_meshes(scene: &Scene) -> Result<Vec<SceneMesh>, ImagingError> {
         out.push(SceneMesh {
             name: body.name.clone(),
             mesh_in_marker: body.mesh.transformed(&body.marker_from_mesh),
-            mu_per_m: body.mu,
+            attenuation: body.attenuation,
         });
     }
     Ok(out)
@@ -108,6 +108,7 @@ pub fn stl_bytes_mm(mesh: &TriangleMesh) -> Result<Vec<u8>, ImagingError> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::materials::Material;
     use crate::scene::{Body, mu};
     use nalgebra::Point3;
 
@@ -125,8 +126,8 @@ mod tests {
             bodies: vec![Body {
                 name: "shell".into(),
                 shape: shape.clone(),
-                mu: mu::CORTICAL_BONE,
-                inner_mu: mu::MARROW,
+                attenuation: Attenuator::material(Material::CorticalBone),
+                inner_attenuation: Attenuator::material(Material::Marrow),
             }],
             meshes: Vec::new(),
         };
@@ -141,7 +142,10 @@ mod tests {
         let (lo, hi) = meshes[0].mesh_in_marker.extent_along(&shape.axis);
         let base = shape.base.coords.dot(&shape.axis);
         assert!((lo - base).abs() < 1e-12 && (hi - base - 0.1).abs() < 1e-12);
-        assert_eq!(meshes[1].mu_per_m, mu::MARROW - mu::CORTICAL_BONE);
+        assert_eq!(
+            meshes[1].attenuation.mu_per_m(),
+            mu::MARROW - mu::CORTICAL_BONE
+        );
         let stl = stl_bytes_mm(&meshes[0].mesh_in_marker).unwrap();
         let back = TriangleMesh::from_stl(&stl, "round trip").unwrap();
         let v = back.volume_m3() * 1e-9; // read as metres, written in mm
@@ -166,8 +170,8 @@ mod tests {
             bodies: vec![Body {
                 name: "proximal fragment".into(),
                 shape,
-                mu: 1.0,
-                inner_mu: 0.0,
+                attenuation: Attenuator::flat(1.0),
+                inner_attenuation: Attenuator::NONE,
             }],
             meshes: Vec::new(),
         };

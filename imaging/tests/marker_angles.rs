@@ -113,7 +113,9 @@ fn a_pin_across_the_coin_gives_the_angle_within_one_percent_or_a_refusal() {
                     );
                     answered += 1;
                 }
-                Err(ImagingError::Refused { .. } | ImagingError::NoMarker { .. }) => {}
+                Err(e @ (ImagingError::Refused { .. } | ImagingError::NoMarker { .. })) => {
+                    eprintln!("pin at {height} m, {theta} deg: {e}");
+                }
                 Err(e) => panic!("pin at {height} m, {theta} deg: {e}"),
             }
         }

@@ -65,7 +65,7 @@ fn a_faceted_cut_cylinder_renders_as_the_exact_one() {
         mesh,
         marker_from_mesh: pose_in_marker,
         cuts: vec![cut],
-        mu: 1.0,
+        attenuation: imaging::Attenuator::flat(1.0),
     };
     let exact = Scene {
         bodies: vec![Body {
@@ -78,8 +78,8 @@ fn a_faceted_cut_cylinder_renders_as_the_exact_one() {
                 inner_radius: 0.0,
                 cuts: vec![cut],
             },
-            mu: 1.0,
-            inner_mu: 0.0,
+            attenuation: imaging::Attenuator::flat(1.0),
+            inner_attenuation: imaging::Attenuator::NONE,
         }],
         meshes: Vec::new(),
     };
@@ -90,7 +90,13 @@ fn a_faceted_cut_cylinder_renders_as_the_exact_one() {
         geometry.principal_point_px = [128.0, 128.0];
         geometry.pixel_pitch_mm = 1.2;
         let pose = ViewPose::from_angle(&geometry, &common::isocenter(), 0.5);
-        let splat = mesh_line_integrals(std::slice::from_ref(&mesh_body), &geometry, &pose, 2);
+        let splat = mesh_line_integrals(
+            std::slice::from_ref(&mesh_body),
+            &[1.0],
+            &geometry,
+            &pose,
+            2,
+        );
         let (mut worst, mut covered) = (0.0f64, 0);
         for gy in 0..512 {
             for gx in 0..512 {

@@ -176,6 +176,20 @@ pub enum ProjectionChoice {
     Parallel,
 }
 
+/// The X-ray beam's spectrum.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum SpectrumChoice {
+    /// One effective energy, 60 keV (default; DESIGN §5): no beam hardening.
+    #[default]
+    Monochromatic,
+    /// A tungsten tube's bremsstrahlung at `carm.tube_voltage_kvp` through
+    /// `carm.filtration_mm_al`: beam hardening.
+    Tube,
+}
+
 /// Where the axial rotation of the fragments comes from.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -471,6 +485,13 @@ pub struct CarmSection {
     pub scatter_to_primary: f64,
     /// Width of the scatter kernel, Gaussian sigma at the detector, mm (default 40).
     pub scatter_sigma_mm: f64,
+    /// `"monochromatic"` (default, 60 keV) or `"tube"` (a polychromatic beam).
+    pub spectrum: SpectrumChoice,
+    /// The tube's peak voltage, kV (default 80; used when `spectrum = "tube"`).
+    pub tube_voltage_kvp: f64,
+    /// The tube's total filtration, mm of aluminium (default 2.5; used when
+    /// `spectrum = "tube"`).
+    pub filtration_mm_al: f64,
     /// Noise seed (default 1).
     pub seed: u64,
 }
@@ -489,6 +510,9 @@ impl Default for CarmSection {
             blur_px: 0.7,
             scatter_to_primary: 0.0,
             scatter_sigma_mm: 40.0,
+            spectrum: SpectrumChoice::default(),
+            tube_voltage_kvp: 80.0,
+            filtration_mm_al: 2.5,
             seed: 1,
         }
     }

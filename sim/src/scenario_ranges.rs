@@ -178,6 +178,18 @@ pub const RANGES: &[FieldRange] = &[
         300.0,
         "scatter kernels, a few mm to the field's size",
     ),
+    range(
+        "carm.tube_voltage_kvp",
+        40.0,
+        150.0,
+        "diagnostic tubes; the attenuation tables end at 150 keV",
+    ),
+    range(
+        "carm.filtration_mm_al",
+        0.0,
+        20.0,
+        "none to a heavily filtered beam",
+    ),
     range("carm.seed", 0.0, u64::MAX as f64, "any 64-bit seed"),
     range(
         "marker.diameter_mm",
@@ -456,6 +468,8 @@ impl Scenario {
         one("carm.blur_px", c.blur_px);
         one("carm.scatter_to_primary", c.scatter_to_primary);
         one("carm.scatter_sigma_mm", c.scatter_sigma_mm);
+        one("carm.tube_voltage_kvp", c.tube_voltage_kvp);
+        one("carm.filtration_mm_al", c.filtration_mm_al);
         one("carm.seed", c.seed as f64);
         let k = &self.marker;
         one("marker.diameter_mm", k.diameter_mm);

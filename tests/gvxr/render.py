@@ -104,8 +104,9 @@ def _render(gvxr, folder, scene, view_index, lengths_of, energy_kev):
     def pixels(a):
         return a.reshape(h, n, w, n).mean(axis=(1, 3))
 
+    # gVXR's L-buffers are in cm (a 1.75 mm coin at 45 deg reads 0.26): to mm.
     lengths = {
-        name: pixels(np.asarray(gvxr.computeLBuffer(labels[name]), dtype=np.float64))
+        name: 10.0 * pixels(np.asarray(gvxr.computeLBuffer(labels[name]), dtype=np.float64))
         for name in lengths_of
     }
     return pixels(image / white), lengths

@@ -64,15 +64,20 @@ def load_scene(folder):
     return folder, scene
 
 
-def render_view(folder, scene, view_index, lengths_of=(), energy_kev=60.0):
+def render_view(folder, scene, view_index, lengths_of=(), energy_kev=60.0, beam=None):
     """One view of the exported scene: the transmission I / I0 (rows x columns, the project's
-    pixel grid) and, for each body named in `lengths_of`, gVXR's path length through it, mm."""
+    pixel grid) and, for each body named in `lengths_of`, gVXR's path length through it, mm.
+
+    By default every body with its exported attenuation at one energy. With `beam`, a pair
+    (bins, materials): gVXR's own polychromatic image of the bodies named in `materials`
+    alone, each {name: (element symbols, weight fractions, density g/cm^3)}, under the
+    spectrum `bins` [(keV, photons)], with gVXR's attenuation data and detector."""
     gvxr = context()
     with quiet():
-        return _render(gvxr, folder, scene, view_index, lengths_of, energy_kev)
+        return _render(gvxr, folder, scene, view_index, lengths_of, energy_kev, beam)
 
 
-def _render(gvxr, folder, scene, view_index, lengths_of, energy_kev):
+def _render(gvxr, folder, scene, view_index, lengths_of, energy_kev, beam):
     view = scene["views"][view_index]
     if view["projection"] != "perspective":
         raise ValueError("only the perspective C-arm is set up here")
@@ -82,7 +87,12 @@ def _render(gvxr, folder, scene, view_index, lengths_of, energy_kev):
     gvxr.removePolygonMeshesFromSceneGraph()
     gvxr.setSourcePosition(*view["source_mm"], "mm")
     gvxr.usePointSource()
-    gvxr.setMonoChromaticPerPixelAtSDD(energy_kev, "keV", 1000)
+    if beam is None:
+        gvxr.setMonoChromaticPerPixelAtSDD(energy_kev, "keV", 1000)
+    else:
+        gvxr.resetBeamSpectrum()
+        for energy, photons in beam[0]:
+            gvxr.addEnergyBinToSpectrum(float(energy), "keV", float(photons))
     gvxr.setDetectorPosition(*view["detector_centre_mm"], "mm")
     # gVXR's image columns run along its right vector and its rows along its up vector, and it
     # needs right = beam x up (else the detector faces away and sees nothing): the project's u
@@ -93,11 +103,18 @@ def _render(gvxr, folder, scene, view_index, lengths_of, energy_kev):
     gvxr.setDetectorPixelSize(pitch, pitch, "mm")
     labels = {}
     for k, body in enumerate(scene["bodies"]):
+        if beam is not None and body["name"] not in beam[1]:
+            continue
         label = f"b{k}"
         labels[body["name"]] = label
         gvxr.loadMeshFile(label, str(folder / body["file"]), "mm")
-        # gVXR takes mu in 1/cm.
-        gvxr.setLinearAttenuationCoefficient(label, body["mu_per_m"] / 100.0, "cm-1")
+        if beam is None:
+            # gVXR takes mu in 1/cm.
+            gvxr.setLinearAttenuationCoefficient(label, body["mu_per_m"] / 100.0, "cm-1")
+        else:
+            symbols, weights, density = beam[1][body["name"]]
+            gvxr.setMixture(label, list(symbols), list(weights))
+            gvxr.setDensity(label, float(density), "g/cm3")
     image = np.asarray(gvxr.computeXRayImage(), dtype=np.float64)
     white = np.asarray(gvxr.getWhiteImage(), dtype=np.float64)
 

@@ -10,6 +10,9 @@
 - The render: `robossis xray render` with `spectrum = "tube"` against the same beam computed
   from gVXR's path lengths (its L-buffers) through every exported body, with gVXR's attenuation
   data, bin by bin: the log-attenuation inside the bone and the coin within 2 %.
+- The detector: gVXR's own polychromatic image (its energy integration) of the coin and a bone
+  fragment against that bin sum, which weights each photon by its energy: within 2 % (weighting
+  photons alike instead is 9 % off in the coin).
 
 The scene is the default one at 512 x 512 px of 0.6 mm (the same field), to keep the gVXR
 path lengths small. The figures are printed (pytest -s).
@@ -179,3 +182,42 @@ def test_the_polychromatic_render_agrees_with_gvxr_path_lengths_and_attenuation(
                   f"{100 * p95:.3f} %")
             assert mask.sum() > 100, f"the {item} covers pixels in view {view + 1}"
             assert p95 < LOG_ATTENUATION_SHARE, f"view {view + 1} {item}: {100 * p95:.2f} %"
+
+
+def test_gvxrs_own_polychromatic_image_is_the_renderers_sum_over_the_bins(tube_scene):
+    """gVXR's own polychromatic image (its energy integration and detector) of the coin and a
+    bone fragment in air, against the renderer's formula `sum_k w_k exp(-mu(E_k) L)`, `w_k` the
+    bins' shares of an energy-integrating detector's signal, on gVXR's path lengths and data:
+    this checks the detector's weighting (each photon by its energy), which the path-length
+    check above takes as given."""
+    folder, exported = tube_scene
+    gvxr = render.context()
+    comp = compositions()
+    bodies = {"coin": "cupronickel", FRAGMENTS[0]: "cortical_bone"}
+    materials = {name: (list(comp[m][1].keys()), list(comp[m][1].values()), comp[m][0])
+                 for name, m in bodies.items()}
+    # Photons per bin: the signal share over the energy.
+    bins = [(e, w / e) for e, w in exported["spectrum"]]
+    weights = np.array([w for _, w in exported["spectrum"]])
+    energies = [e for e, _ in exported["spectrum"]]
+    with render.quiet():
+        mu = {m: np.array([gvxr_mu_per_m(gvxr, comp[m][0], comp[m][1], e) for e in energies])
+              for m in bodies.values()}
+    image, lengths = render.render_view(
+        folder, exported, 0, lengths_of=list(bodies), beam=(bins, materials)
+    )
+    # gVXR traces 2 x 2 rays per pixel and the L-buffers are pixel means: compare away from
+    # edges, where the path length is smooth.
+    formula = np.zeros(image.shape)
+    for k, w in enumerate(weights):
+        formula += w * np.exp(-sum(mu[m][k] * lengths[n] * 1e-3 for n, m in bodies.items()))
+    for name in bodies:
+        mask = erode(lengths[name] > 0.0, 2)
+        share = np.abs(log_attenuation(image[mask]) - log_attenuation(formula[mask])) / (
+            log_attenuation(formula[mask]))
+        p95 = np.percentile(share, 95)
+        print(f"\n[spectrum] gVXR's polychromatic {name}: {mask.sum()} px, log-attenuation "
+              f"differs from the bin sum by median {100 * np.median(share):.3f} %, p95 "
+              f"{100 * p95:.3f} %")
+        assert mask.sum() > 100
+        assert p95 < LOG_ATTENUATION_SHARE, f"{name}: {100 * p95:.2f} %"

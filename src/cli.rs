@@ -440,6 +440,7 @@ fn detect_options(axis_fit_mm: f64) -> Result<imaging::DetectOptions> {
     }
     Ok(imaging::DetectOptions {
         axis_fit_length_mm: axis_fit_mm,
+        ..imaging::DetectOptions::default()
     })
 }
 

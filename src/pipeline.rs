@@ -169,6 +169,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                 geometry,
                 &imaging::DetectOptions {
                     axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
+                    ..imaging::DetectOptions::default()
                 },
             )
             .check_failed(format!("view {}", k + 1))?,

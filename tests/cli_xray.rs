@@ -503,8 +503,10 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
 #[test]
 fn regression_scatter_gave_a_fracture_end_28_mm_off_with_exit_0() {
     // At a scatter-to-primary ratio of 0.1 the distal centreline of view 1 was fitted to a
-    // ribbon 29 px wide where this image shows an 80 px shaft, and `locate` put the distal end 28 mm
-    // off with exit 0. It is now refused, naming the view, the fragment and the figure.
+    // ribbon 29 px wide where this image shows an 80 px shaft, and `locate` put the distal end 28
+    // mm off with exit 0; then it was refused. With the scatter estimate subtracted before the
+    // fragments are segmented it is answered, and within the gross-failure limits
+    // (5 deg, 10 mm) of the truth; an answer beyond them would fail here.
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("scatter.toml");
     std::fs::write(&scenario, "[carm]\nscatter_to_primary = 0.1\n").unwrap();
@@ -527,11 +529,36 @@ fn regression_scatter_gave_a_fracture_end_28_mm_off_with_exit_0() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("view1.png")
-            && stderr.contains("distal fragment refused")
-            && stderr.contains("px apart"),
-        "{stderr}"
-    );
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let located: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("view1.json")).unwrap())
+            .unwrap();
+    let vector = |v: &serde_json::Value| {
+        nalgebra::Vector3::new(
+            v[0].as_f64().unwrap(),
+            v[1].as_f64().unwrap(),
+            v[2].as_f64().unwrap(),
+        )
+    };
+    for fragment in ["proximal", "distal"] {
+        let (d, p) = (
+            vector(&located[fragment]["direction"]),
+            vector(&located[fragment]["point_mm"]),
+        );
+        let truth = &sidecar["truth"][fragment];
+        let (td, tp) = (vector(&truth["direction"]), vector(&truth["point_mm"]));
+        let angle = d
+            .normalize()
+            .dot(&td.normalize())
+            .abs()
+            .min(1.0)
+            .acos()
+            .to_degrees();
+        let off = (p - tp).norm();
+        assert!(
+            angle < 5.0 && off < 10.0,
+            "{fragment}: {angle:.2} deg, {off:.2} mm from the truth"
+        );
+    }
 }

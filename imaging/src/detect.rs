@@ -35,12 +35,17 @@ pub struct DetectOptions {
     /// Length of diaphysis from each fracture end over which the shaft axis is fitted, mm at
     /// the isocentre (default 60, as the twin's anatomical frames).
     pub axis_fit_length_mm: f64,
+    /// Width of the scatter kernel assumed when a scatter estimate is subtracted before the
+    /// fragments are segmented, Gaussian sigma at the detector, mm (default 40, the renderer's
+    /// default; 0: never subtracted). See [`crate::scatter`].
+    pub scatter_kernel_sigma_mm: f64,
 }
 
 impl Default for DetectOptions {
     fn default() -> Self {
         Self {
             axis_fit_length_mm: 60.0,
+            scatter_kernel_sigma_mm: 40.0,
         }
     }
 }
@@ -568,6 +573,36 @@ pub fn survey(
         guessed
     } else {
         fragments(coin.as_ref())
+    };
+    // Under scatter (measured under the coin) the fragments are found again on the view with
+    // the scatter estimate subtracted.
+    let fragments = match &marker {
+        Ok(m) if options.scatter_kernel_sigma_mm > 0.0 => {
+            let share = crate::scatter::share_under_coin(m);
+            let corrected = crate::scatter::worth_subtracting(share, f64::from(BONE_RESIDUAL))
+                .then(|| {
+                    crate::scatter::subtract(
+                        image,
+                        &att,
+                        geometry,
+                        m,
+                        share,
+                        options.scatter_kernel_sigma_mm,
+                    )
+                })
+                .flatten();
+            match corrected {
+                Some(corrected) => {
+                    let plain = DetectOptions {
+                        scatter_kernel_sigma_mm: 0.0,
+                        ..*options
+                    };
+                    survey(&corrected, geometry, &plain)?.fragments
+                }
+                None => fragments,
+            }
+        }
+        _ => fragments,
     };
     Ok(Survey {
         field,

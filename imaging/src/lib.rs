@@ -22,6 +22,7 @@ pub mod overlay;
 pub mod phantom;
 pub mod pins;
 pub mod render;
+pub mod scatter;
 pub mod scene;
 pub mod scene_mesh;
 pub mod spectrum;

@@ -170,7 +170,13 @@ pub fn render(
 /// field) blurred by a Gaussian of `sigma_px`. The kernel is tens of pixels wide, so the
 /// blur runs on 8 x 8 block means and is interpolated back (bilinear): its error is far below
 /// the noise.
-fn scatter_background(primary: &[f64], w: usize, h: usize, spr: f64, sigma_px: f64) -> Vec<f32> {
+pub(crate) fn scatter_background(
+    primary: &[f64],
+    w: usize,
+    h: usize,
+    spr: f64,
+    sigma_px: f64,
+) -> Vec<f32> {
     const BLOCK: usize = 8;
     let (bw, bh) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
     let mut coarse = ImageBuffer::<Luma<f32>, Vec<f32>>::new(bw as u32, bh as u32);

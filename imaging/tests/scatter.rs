@@ -106,3 +106,83 @@ fn regression_spr_0_2_found_no_coin_at_30_and_45_degrees() {
         assert!((m.theta_deg - theta).abs() / theta < 0.01);
     }
 }
+
+/// The fragments and pins of one 45 deg view of the cylinder phantom with two half-pins in each
+/// fragment, at a scatter-to-primary ratio, with the scatter estimate subtracted or not.
+fn fragments_at(spr: f64, kernel_sigma_mm: f64) -> Result<imaging::detect::Fragments, String> {
+    let fracture = common::displacement(0.015, [0.0, 0.03], [0.05, 0.0], 0.1);
+    let mut phantom = common::phantom(&fracture);
+    let [proximal, distal] = phantom.fragments;
+    for (f, at) in [(proximal, [0.03, 0.09]), (distal, [0.03, 0.08])] {
+        for s in at {
+            let on_axis = f.end_in_marker + f.into_fragment * s;
+            phantom.pins.push((
+                on_axis,
+                on_axis + nalgebra::Vector3::new(0.0, 0.0, 0.12),
+                0.0025,
+            ));
+        }
+    }
+    let scene = phantom.scene();
+    let g = common::geometry(Projection::Perspective, 1);
+    let pose = ViewPose::from_angle(&g, &common::isocenter(), 45f64.to_radians());
+    let options = RenderOptions {
+        scatter_to_primary: spr,
+        seed: 47,
+        ..RenderOptions::default()
+    };
+    let image = imaging::render(&scene, &g, &pose, &options);
+    let detect = DetectOptions {
+        scatter_kernel_sigma_mm: kernel_sigma_mm,
+        ..DetectOptions::default()
+    };
+    imaging::detect::survey(&image, &g, &detect)
+        .unwrap()
+        .fragments
+        .map_err(|e| e.to_string())
+}
+
+#[test]
+fn with_the_scatter_subtracted_the_fragments_and_pins_are_found_as_without_scatter() {
+    // The scatter under the coin, as a share of the primary, scales a broad blur of the image;
+    // subtracted, the fragments' centrelines and the pins come out as in the scatter-free view.
+    let clean = fragments_at(0.0, 40.0).unwrap();
+    for spr in [0.1, 0.2] {
+        let f = fragments_at(spr, 40.0).unwrap_or_else(|e| panic!("SPR {spr}: {e}"));
+        let direction =
+            |c: &imaging::Centreline| (c.far_px[1] - c.end_px[1]).atan2(c.far_px[0] - c.end_px[0]);
+        for (name, a, b) in [
+            ("proximal", &f.proximal, &clean.proximal),
+            ("distal", &f.distal, &clean.distal),
+        ] {
+            let end = (a.end_px[0] - b.end_px[0]).hypot(a.end_px[1] - b.end_px[1]);
+            let turn = (direction(a) - direction(b)).abs().to_degrees();
+            eprintln!(
+                "SPR {spr} {name}: end {end:.2} px and direction {turn:.3} deg from the \
+                 scatter-free view's; {} pins against {}",
+                f.pins.len(),
+                clean.pins.len()
+            );
+            assert!(
+                end < 2.0 && turn < 0.3,
+                "SPR {spr} {name}: {end} px, {turn} deg"
+            );
+        }
+        assert_eq!(f.pins.len(), clean.pins.len(), "SPR {spr}");
+    }
+    // Two of the four pins show their tips in this view (the others run out of the field).
+    assert!(clean.pins.len() >= 2, "{} pins", clean.pins.len());
+}
+
+#[test]
+fn regression_spr_0_1_lost_the_pins_and_a_fragment_without_the_scatter_subtracted() {
+    // Scatter capped the pins' attenuation below the pin threshold and thinned a shaft below
+    // half its width: without the subtraction the view loses its pins or a fragment.
+    let clean = fragments_at(0.0, 40.0).unwrap().pins.len();
+    let plain = fragments_at(0.2, 0.0);
+    eprintln!(
+        "SPR 0.2, nothing subtracted: {:?} (pins; {clean} without scatter)",
+        plain.as_ref().map(|f| f.pins.len())
+    );
+    assert!(plain.is_err() || plain.is_ok_and(|f| f.pins.len() < clean));
+}

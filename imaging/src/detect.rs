@@ -28,6 +28,10 @@ const BONE_RESIDUAL: f32 = 0.15;
 pub(crate) const PIN_RESIDUAL: f32 = 3.0;
 /// The least share of the image's shaft width a fragment's centreline must show.
 const MIN_WIDTH_SHARE: f64 = 0.5;
+/// Most scatter estimates subtracted in turn, each adding the scatter still measured under the
+/// coin of the view corrected by the last (under a single energy the second pass measures
+/// almost none).
+const SCATTER_PASSES: usize = 3;
 
 /// Settings of the detection that are not in the view's sidecar.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -575,32 +579,43 @@ pub fn survey(
         fragments(coin.as_ref())
     };
     // Under scatter (measured under the coin) the fragments are found again on the view with
-    // the scatter estimate subtracted.
+    // the scatter estimate subtracted. Where the beam also hardens, the coin's fit shares the
+    // plateau's brightness between the hardening and the scatter and measures too little
+    // scatter: the scatter left in the corrected view is measured again under its coin and
+    // added, for at most `SCATTER_PASSES` passes.
     let fragments = match &marker {
         Ok(m) if options.scatter_kernel_sigma_mm > 0.0 => {
-            let share = crate::scatter::share_under_coin(m);
-            let corrected = crate::scatter::worth_subtracting(share, f64::from(BONE_RESIDUAL))
-                .then(|| {
-                    crate::scatter::subtract(
-                        image,
-                        &att,
-                        geometry,
-                        m,
-                        share,
-                        options.scatter_kernel_sigma_mm,
-                    )
-                })
-                .flatten();
-            match corrected {
-                Some(corrected) => {
-                    let plain = DetectOptions {
-                        scatter_kernel_sigma_mm: 0.0,
-                        ..*options
-                    };
-                    survey(&corrected, geometry, &plain)?.fragments
+            let plain = DetectOptions {
+                scatter_kernel_sigma_mm: 0.0,
+                ..*options
+            };
+            let bone_threshold = f64::from(BONE_RESIDUAL);
+            let mut share = crate::scatter::share_under_coin(m);
+            let mut residual = share;
+            let mut best = None;
+            for _ in 0..SCATTER_PASSES {
+                if !crate::scatter::worth_subtracting(residual, bone_threshold) {
+                    break;
                 }
-                None => fragments,
+                let Some(corrected) = crate::scatter::subtract(
+                    image,
+                    &att,
+                    geometry,
+                    m,
+                    share,
+                    options.scatter_kernel_sigma_mm,
+                ) else {
+                    break;
+                };
+                let again = survey(&corrected, geometry, &plain)?;
+                best = Some(again.fragments);
+                residual = match &again.marker {
+                    Ok(m) => crate::scatter::share_under_coin(m),
+                    Err(_) => break,
+                };
+                share += residual;
             }
+            best.unwrap_or(fragments)
         }
         _ => fragments,
     };

@@ -50,7 +50,7 @@ const HARDENING_STEP: f64 = 1e-4;
 const HARDENING_SCORE: f64 = 10.83;
 /// The hardening the fit may take: from a single energy (0; slightly below, so that noise about
 /// 0 does not stop the fit at its bound) to a beam far harder-hit than any diagnostic one
-/// (0.1 to 0.2 at 80 kVp).
+/// (0.1 to 0.5 at 80 kVp: 0.47 in view 1 of `realistic_imaging.toml`, with scatter).
 const HARDENING_RANGE: std::ops::RangeInclusive<f64> = -0.05..=2.0;
 
 /// The coin's pose parameters (`[angle rad, x m, y m, depth m or scale]`, as in

@@ -573,10 +573,14 @@ pub fn survey(
         (None, None) => true,
         _ => false,
     };
-    let fragments = if same {
-        guessed
-    } else {
-        fragments(coin.as_ref())
+    // (Found again only when the uncorrected view's fragments are the answer: a view whose
+    // scatter is subtracted below is segmented on the corrected image instead.)
+    let uncorrected = || {
+        if same {
+            guessed
+        } else {
+            fragments(coin.as_ref())
+        }
     };
     // Under scatter (measured under the coin) the fragments are found again on the view with
     // the scatter estimate subtracted. Where the beam also hardens, the coin's fit shares the
@@ -615,9 +619,9 @@ pub fn survey(
                 };
                 share += residual;
             }
-            best.unwrap_or(fragments)
+            best.unwrap_or_else(uncorrected)
         }
-        _ => fragments,
+        _ => uncorrected(),
     };
     Ok(Survey {
         field,

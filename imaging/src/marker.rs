@@ -99,7 +99,7 @@ pub struct MarkerDetection {
     pub blur_px: f64,
     /// The beam's hardening in the coin from the edge-profile fit: `b` in `a / (1 + b a)`, the
     /// coin's attenuation against the single-energy one `a = mu c` (0 for a single energy; 0.1
-    /// to 0.2 at 80 kVp).
+    /// to 0.5 at 80 kVp).
     pub beam_hardening: f64,
     /// RMS residual of the edge-profile fit, in transmission (0 to 1).
     pub profile_rms: f64,

@@ -207,7 +207,8 @@ enum XrayCommand {
         #[arg(long, value_name = "MM", default_value_t = 60.0)]
         axis_fit_mm: f64,
         /// What must be found for exit 0 (the report lists whatever is found either way):
-        /// `coin` for a calibration shot, `fragments`, or `all`.
+        /// `coin` for a calibration shot, `fragments` (both), `all`, or one fragment
+        /// (`proximal`, `distal`), which may be alone in the field.
         #[arg(long, value_enum, default_value = "all")]
         need: NeedArg,
     },
@@ -252,6 +253,10 @@ enum NeedArg {
     Fragments,
     /// The coin and both fragments.
     All,
+    /// The proximal fragment's centreline (with the distal one, or alone in the field).
+    Proximal,
+    /// The distal fragment's centreline (with the proximal one, or alone in the field).
+    Distal,
 }
 
 /// Triangulation methods on the command line.
@@ -473,6 +478,8 @@ fn xray(command: XrayCommand) -> Result<()> {
                 NeedArg::Coin => robossis::xray::Need::Coin,
                 NeedArg::Fragments => robossis::xray::Need::Fragments,
                 NeedArg::All => robossis::xray::Need::All,
+                NeedArg::Proximal => robossis::xray::Need::Fragment(imaging::Holder::Proximal),
+                NeedArg::Distal => robossis::xray::Need::Fragment(imaging::Holder::Distal),
             };
             let (value, unmet) = robossis::xray::detect_command(
                 &image,

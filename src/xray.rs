@@ -89,6 +89,8 @@ pub enum Need {
     Fragments,
     /// The coin and both fragments (what `locate` needs).
     All,
+    /// One fragment's centreline, found with the other or alone in the field.
+    Fragment(imaging::Holder),
 }
 
 fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
@@ -109,9 +111,12 @@ fn marker_json(m: &imaging::MarkerDetection) -> serde_json::Value {
     })
 }
 
+fn centreline_json(c: &imaging::Centreline) -> serde_json::Value {
+    json!({ "end_px": c.end_px, "end_sigma_px": c.end_sigma_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "effective_samples": c.effective_samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px })
+}
+
 fn fragments_json(f: &imaging::detect::Fragments) -> serde_json::Value {
-    let line = |c: &imaging::Centreline| json!({ "end_px": c.end_px, "end_sigma_px": c.end_sigma_px, "far_px": c.far_px, "rms_px": c.rms_px, "samples": c.samples, "effective_samples": c.effective_samples, "fit_length_px": c.fit_length_px, "half_width_px": c.half_width_px });
-    json!({ "proximal": line(&f.proximal), "distal": line(&f.distal) })
+    json!({ "proximal": centreline_json(&f.proximal), "distal": centreline_json(&f.distal) })
 }
 
 /// What one view shows, as JSON: each item found with its quality figures, and each item not
@@ -137,6 +142,12 @@ pub fn survey_json(path: &Path, survey: &imaging::detect::Survey) -> serde_json:
             value["pins"] = json!(f.pins);
         }
         Err(e) => refusals.push(json!({ "item": "fragments", "reason": e.to_string() })),
+    }
+    if let Some(lone) = &survey.lone_fragment {
+        let mut line = centreline_json(&lone.centreline);
+        line["fragment"] = json!(lone.holder);
+        value["lone_fragment"] = line;
+        value["pins"] = json!(lone.pins);
     }
     value["refusals"] = json!(refusals);
     value
@@ -199,8 +210,11 @@ pub fn detect_command(
     if let Some(path) = json_out {
         write_json(path, &value)?;
     }
-    let (coin, fragments) = (need != Need::Fragments, need != Need::Coin);
-    let missing = [
+    let (coin, fragments) = (
+        matches!(need, Need::Coin | Need::All),
+        matches!(need, Need::Fragments | Need::All),
+    );
+    let mut missing = [
         (coin, survey.marker.as_ref().err()),
         (fragments, survey.fragments.as_ref().err()),
     ]
@@ -208,6 +222,19 @@ pub fn detect_command(
     .filter_map(|(needed, e)| e.filter(|_| needed))
     .map(ToString::to_string)
     .collect::<Vec<_>>();
+    if let (Need::Fragment(holder), Err(e)) = (need, &survey.fragments) {
+        let alone = survey.lone_fragment.as_ref().map(|l| l.holder);
+        if alone != Some(holder) {
+            let name = match holder {
+                imaging::Holder::Proximal => "proximal",
+                imaging::Holder::Distal => "distal",
+            };
+            missing.push(match alone {
+                Some(_) => format!("{e}; the fragment alone in the field is not the {name} one"),
+                None => e.to_string(),
+            });
+        }
+    }
     let unmet = (!missing.is_empty())
         .then(|| Error::check_failed(format!("{}: {}", image.display(), missing.join("; "))));
     Ok((value, unmet))

@@ -11,14 +11,20 @@ fn robossis() -> Command {
 
 /// Render a shipped scenario's two views (`None`: the built-in default) into `dir`.
 fn render_scenario(scenario: Option<&str>, dir: &Path) {
+    let path = scenario.map(|name| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenarios")
+            .join(name)
+    });
+    render_file(path.as_deref(), dir);
+}
+
+/// Render a scenario file's two views (`None`: the built-in default) into `dir`.
+fn render_file(scenario: Option<&Path>, dir: &Path) {
     let mut c = robossis();
     c.args(["xray", "render"]);
-    if let Some(name) = scenario {
-        c.arg(
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("scenarios")
-                .join(name),
-        );
+    if let Some(path) = scenario {
+        c.arg(path);
     }
     let out = c.arg("--out").arg(dir).output().unwrap();
     assert!(
@@ -287,19 +293,7 @@ fn every_shipped_scenario_loads() {
 #[test]
 fn locate_measures_the_axial_rotation_when_the_pins_are_in_view() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default.toml");
-    let render = robossis()
-        .args(["xray", "render"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        render.status.success(),
-        "{}",
-        String::from_utf8_lossy(&render.stderr)
-    );
+    render_scenario(Some("default.toml"), dir.path());
     let out = robossis()
         .args(["xray", "locate"])
         .arg(dir.path().join("view1.png"))
@@ -389,7 +383,8 @@ fn bad_femur_meshes_and_templates_exit_2_naming_the_file() {
 }
 
 /// A calibration shot: the coin alone in air, at the rendered view's geometry and pose.
-fn coin_only_view(dir: &Path) -> std::path::PathBuf {
+/// The default view 2's sidecar (rendered into `dir`) and its pose.
+fn view2_pose(dir: &Path) -> (imaging::io::Sidecar, imaging::ViewPose) {
     render(dir);
     let (_, sidecar) = imaging::io::read_view(&dir.join("view2.png")).unwrap();
     let truth = sidecar.truth.clone().unwrap();
@@ -402,21 +397,61 @@ fn coin_only_view(dir: &Path) -> std::path::PathBuf {
         v: -nalgebra::Vector3::y(),
         w: nalgebra::Vector3::new(s, 0.0, c),
     };
+    (sidecar, pose)
+}
+
+/// A tube (or a solid cylinder) of one material, m.
+fn tube(
+    name: &str,
+    base: nalgebra::Point3<f64>,
+    axis: nalgebra::Vector3<f64>,
+    length_radius_inner: [f64; 3],
+    material: imaging::Material,
+) -> imaging::scene::Body {
+    let [length, radius, inner_radius] = length_radius_inner;
+    imaging::scene::Body {
+        name: name.into(),
+        shape: imaging::scene::Cylinder {
+            base,
+            axis,
+            length,
+            radius,
+            inner_radius,
+            cuts: Vec::new(),
+        },
+        attenuation: imaging::Attenuator::material(material),
+        inner_attenuation: imaging::Attenuator::NONE,
+    }
+}
+
+/// The default view 2 with the coin and, when asked, the proximal fragment alone (a bone tube
+/// from its fracture end out of the field), written to `dir/NAME`; the image's proximal end,
+/// px.
+fn synthetic_view2(dir: &Path, name: &str, with_proximal: bool) -> (std::path::PathBuf, [f64; 2]) {
+    let (sidecar, pose) = view2_pose(dir);
+    let truth = sidecar.truth.clone().unwrap();
+    let end = numbers(&truth["proximal"]["point_mm"]);
+    let distally = numbers(&truth["proximal"]["direction"]);
+    let end = nalgebra::Point3::new(end[0], end[1], end[2]) * 1e-3;
     let marker = sidecar.geometry.marker;
+    let mut bodies = vec![tube(
+        "coin",
+        nalgebra::Point3::new(0.0, 0.0, -0.5e-3 * marker.thickness_mm),
+        nalgebra::Vector3::z(),
+        [1e-3 * marker.thickness_mm, 0.5e-3 * marker.diameter_mm, 0.0],
+        imaging::Material::Cupronickel,
+    )];
+    if with_proximal {
+        bodies.push(tube(
+            "proximal",
+            end,
+            -nalgebra::Vector3::new(distally[0], distally[1], distally[2]),
+            [0.4, 0.0135, 0.0055],
+            imaging::Material::CorticalBone,
+        ));
+    }
     let scene = imaging::scene::Scene {
-        bodies: vec![imaging::scene::Body {
-            name: "coin".into(),
-            shape: imaging::scene::Cylinder {
-                base: nalgebra::Point3::new(0.0, 0.0, -0.5e-3 * marker.thickness_mm),
-                axis: nalgebra::Vector3::z(),
-                length: 1e-3 * marker.thickness_mm,
-                radius: 0.5e-3 * marker.diameter_mm,
-                inner_radius: 0.0,
-                cuts: Vec::new(),
-            },
-            attenuation: imaging::Attenuator::material(imaging::Material::Cupronickel),
-            inner_attenuation: imaging::Attenuator::NONE,
-        }],
+        bodies,
         meshes: Vec::new(),
     };
     let image = imaging::render(
@@ -425,9 +460,80 @@ fn coin_only_view(dir: &Path) -> std::path::PathBuf {
         &pose,
         &imaging::RenderOptions::default(),
     );
-    let path = dir.join("coin.png");
+    let path = dir.join(name);
     imaging::io::write_view(&path, &image, &sidecar).unwrap();
-    path
+    (path, pose.project(&sidecar.geometry, &end).unwrap())
+}
+
+fn coin_only_view(dir: &Path) -> std::path::PathBuf {
+    synthetic_view2(dir, "coin.png", false).0
+}
+
+#[test]
+fn detect_reports_a_lone_fragment_and_exits_by_the_side_needed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (lone, end_px) = synthetic_view2(dir.path(), "lone.png", true);
+    let detect = |need: &str| {
+        robossis()
+            .args(["xray", "detect", "--need", need])
+            .arg(&lone)
+            .output()
+            .unwrap()
+    };
+    let out = detect("proximal");
+    let report = json_of(&out);
+    let found = &report["lone_fragment"];
+    assert_eq!(found["fragment"], "proximal", "{report}");
+    let end = numbers(&found["end_px"]);
+    let off = (end[0] - end_px[0]).hypot(end[1] - end_px[1]);
+    assert!(off < 3.0, "the end {off:.2} px off");
+    assert!(report.get("fragments").is_none());
+    // Both fragments, or the distal one, are not there: exit 1, naming what is missing.
+    for need in ["fragments", "distal", "all"] {
+        let out = detect(need);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "--need {need}: {stderr}");
+        assert!(stderr.contains("found 1 bone fragment"), "{stderr}");
+    }
+    assert!(String::from_utf8_lossy(&detect("distal").stderr).contains("not the distal one"),);
+}
+
+#[test]
+fn regression_overlapping_fragments_were_refused_as_found_1_bone_fragment() {
+    // The mesh femur's fragments 30 mm side by side with 30 mm of overlap: in view 2 they are
+    // one shape that is not separated. The refusal names the fragment and why.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("overlap.toml");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default.toml"),
+    )
+    .unwrap()
+    .replace("overlap_mm = 20.0", "overlap_mm = 30.0")
+    .replace(
+        "translation_mm = [10.0, 28.0]",
+        "translation_mm = [30.0, 0.0]",
+    );
+    std::fs::write(&scenario, text).unwrap();
+    render_file(Some(&scenario), dir.path());
+    let out = robossis()
+        .args(["xray", "detect"])
+        .arg(dir.path().join("view2.png"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("view2.png")
+            && stderr.contains("fracture end was not found")
+            && stderr.contains("cannot be separated"),
+        "{stderr}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(report.get("lone_fragment").is_none(), "{report}");
+    assert!(
+        report["theta_deg"].as_f64().is_some(),
+        "the coin is still reported"
+    );
 }
 
 #[test]
@@ -476,9 +582,15 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
+    let out = robossis()
+        .args(["xray", "detect", "--need", "proximal"])
+        .arg(&coin)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
     // A full view meets every need, with every quality figure reported.
     let full = dir.path().join("view2.png");
-    for need in ["coin", "fragments", "all"] {
+    for need in ["coin", "fragments", "all", "proximal", "distal"] {
         let out = robossis()
             .args(["xray", "detect", "--need", need])
             .arg(&full)

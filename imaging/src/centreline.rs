@@ -7,6 +7,12 @@ use serde::Serialize;
 use crate::attenuation::Attenuation;
 use crate::detect::PIN_RESIDUAL;
 
+/// The least fall of the mean attenuation across the shaft that is taken for a fracture end.
+pub(crate) const MIN_END_FALL: f64 = 0.05;
+/// How far a sample across the shaft must rise above the profile's median to be metal (a pin):
+/// steel across a 5 mm pin adds some 4.5, two cortices seen together well under 1.
+pub(crate) const METAL_ABOVE_PROFILE: f64 = 1.5;
+
 /// One fragment's centreline in the image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Centreline {
@@ -254,7 +260,7 @@ pub(crate) fn centreline(
     let guard = (0.35 * half_width / step) as usize;
     let mut near_metal = vec![false; profile.len()];
     for (k, v) in peaks.iter().enumerate() {
-        if *v > median + 1.5 {
+        if *v > median + METAL_ABOVE_PROFILE {
             let lo = k.saturating_sub(guard);
             let hi = (k + guard).min(profile.len() - 1);
             near_metal[lo..=hi].iter_mut().for_each(|m| *m = true);
@@ -305,7 +311,7 @@ pub(crate) fn centreline(
         }
     }
     let (k, drop) = best?;
-    if drop < 0.05 {
+    if drop < MIN_END_FALL {
         return None;
     }
     // The profile's noise: from its second differences on the shaft before the fall (a

@@ -12,6 +12,7 @@ use crate::attenuation::{Attenuation, Circle, find_field};
 use crate::centreline::{Centreline, centreline, fit_line};
 use crate::error::ImagingError;
 use crate::geometry::{ProximalSide, ViewGeometry};
+use crate::lone_fragment::LoneFragment;
 use crate::marker::{CoinSeed, MarkerDetection, fit_marker};
 use crate::render::Image16;
 use crate::thinning::{Binary, thin};
@@ -75,6 +76,47 @@ pub struct Survey {
     pub marker: Result<MarkerDetection, ImagingError>,
     /// The two fragments, or why they were not.
     pub fragments: Result<Fragments, ImagingError>,
+    /// When the two were not found: the one fragment that was, alone in the field (the other
+    /// out of it). `None` whenever `fragments` is `Ok`.
+    pub lone_fragment: Option<LoneFragment>,
+}
+
+/// The shafts' segmentation in one view, with one candidate taken for the coin.
+struct Segmented {
+    /// The dense parts that are pins (not the coin).
+    pin_parts: Vec<Component>,
+    /// Half the shafts' width in this image, px.
+    half_width_px: f64,
+    /// The bone's shaft-shaped components, largest first.
+    shafts: Vec<Component>,
+}
+
+/// A pin's image segment: its two ends and its half-width, px.
+type PinSegment = ([f64; 2], [f64; 2], f64);
+
+/// The fragments found with one candidate taken for the coin.
+struct Findings {
+    pair: Result<Fragments, ImagingError>,
+    lone: Option<LoneFragment>,
+}
+
+/// Both fragments are the one femur's shaft: a centreline whose edges are less than half the
+/// shaft's width apart (the width this image shows, `half_width_px`) was fitted to something
+/// else.
+fn check_width(name: &str, c: &Centreline, half_width_px: f64) -> Result<(), ImagingError> {
+    if c.half_width_px < MIN_WIDTH_SHARE * half_width_px {
+        return Err(ImagingError::Refused {
+            item: format!("{name} fragment"),
+            figure: format!(
+                "its edges are {:.1} px apart, less than {MIN_WIDTH_SHARE} of the shaft's \
+                 {:.1} px in this image: the fit is not on the shaft (low contrast, scatter or \
+                 an overlap)",
+                2.0 * c.half_width_px,
+                2.0 * half_width_px
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Everything detected in one view.
@@ -339,12 +381,13 @@ pub fn survey(
         });
         (Err(error), None)
     };
-    let fragments = |coin: Option<&Component>| -> Result<Fragments, ImagingError> {
+    // The fragments' segmentation, with `coin` taken for the coin.
+    let segment = |coin: Option<&Component>| -> Result<Segmented, ImagingError> {
         // Every other dense part is a pin (seen end-on, a short blob); the elongated ones give
         // segments between the extremes of their pixels along their principal axis.
         // (Overlapping cortices seen edge-on can pass the metal threshold; steel across a pin
         // adds several times more.)
-        let pin_parts: Vec<&Component> = metal_parts
+        let pin_parts: Vec<Component> = metal_parts
             .iter()
             .filter(|c| {
                 // Not the coin, nor a denser core of a coin found at a lower threshold.
@@ -355,6 +398,7 @@ pub fn survey(
                     .iter()
                     .any(|&(x, y)| residual[y * w + x] > PIN_RESIDUAL)
             })
+            .cloned()
             .collect();
         // Bone: above the background, not metal (with a margin), cleaned up. Pins are kept in
         // (cutting them out would cut the shaft at every pin) and their parts outside the bone
@@ -424,21 +468,81 @@ pub fn survey(
         };
         let bone = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
         let min_area = (half_width_px / FACTOR as f64).powi(2) * 8.0;
-        let mut fragments = components(&bone, min_area as usize);
-        fragments.retain(|c| {
+        let mut shafts = components(&bone, min_area as usize);
+        shafts.retain(|c| {
             let (major, minor) = c.spread();
             major > 4.0 * minor.max(1e-9)
         });
+        Ok(Segmented {
+            pin_parts,
+            half_width_px,
+            shafts,
+        })
+    };
+    // The pins' image segments: every elongated pin part, between the extremes of its pixels
+    // along its principal axis, with its half-width.
+    let pin_segments = |seg: &Segmented| -> Vec<PinSegment> {
+        seg.pin_parts
+            .iter()
+            .filter(|c| {
+                let (major, minor) = c.spread();
+                major > 0.0 && (minor / major).sqrt() < 0.6
+            })
+            .filter_map(|c| {
+                let points: Vec<[f64; 2]> = c
+                    .pixels
+                    .iter()
+                    .map(|&(x, y)| to_full(x as f64, y as f64))
+                    .collect();
+                let (centre, d) = fit_line(&points)?;
+                let along = |p: &[f64; 2]| (p[0] - centre[0]) * d[0] + (p[1] - centre[1]) * d[1];
+                let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+                    (lo.min(along(p)), hi.max(along(p)))
+                });
+                let at = |s: f64| [centre[0] + s * d[0], centre[1] + s * d[1]];
+                let (a, b) = (at(lo), at(hi));
+                // A pin cut by the field's edge has no visible tip.
+                let margin = 2.0 * FACTOR as f64;
+                // A uniform bar of width w has a spread of w^2 / 12 across it.
+                let (_, minor) = c.spread();
+                let half_width = 0.5 * (12.0 * minor).sqrt() * FACTOR as f64;
+                (field.contains(a[0], a[1], margin) && field.contains(b[0], b[1], margin))
+                    .then_some((a, b, half_width))
+            })
+            .collect()
+    };
+    // Both fragments from the shaft-shaped components: two of them, or one merged component
+    // (the fragments overlap in projection).
+    let pair = |seg: &Segmented, segments: &[PinSegment]| -> Result<Fragments, ImagingError> {
+        let half_width_px = seg.half_width_px;
+        let merged = seg.shafts.len() == 1;
+        let no_end = |fragment: &str, why: &str| ImagingError::NoFractureEnd {
+            fragment: fragment.into(),
+            reason: if merged {
+                format!(
+                    "the bone is one shape across the field (the fragments overlap in \
+                     projection, or the femur is intact) and {why} along this fragment's part \
+                     of it: the fragments cannot be separated in this view"
+                )
+            } else {
+                format!("{why} along its shaft towards the other fragment")
+            },
+        };
+        let too_short = "its skeleton has fewer than 5 points clear of its ends (too short)";
+        let no_fall = format!(
+            "no fall of a bone's attenuation (at least {}) was found",
+            crate::centreline::MIN_END_FALL
+        );
         // Skeleton points of each fragment alone: two components, or one merged component (the
         // fragments overlap in projection) split into its top and bottom thirds.
-        let (mut top, mut bottom): (Vec<[f64; 2]>, Vec<[f64; 2]>) = match fragments.len() {
+        let (mut top, mut bottom): (Vec<[f64; 2]>, Vec<[f64; 2]>) = match seg.shafts.len() {
             0 => return Err(ImagingError::Fragments { found: 0 }),
             1 => {
-                let mut points = skeleton_points(&att, &fragments[0]);
+                let mut points = skeleton_points(&att, &seg.shafts[0]);
                 points.sort_by(|a, b| a[1].total_cmp(&b[1]));
                 let third = points.len() * 35 / 100;
                 if third < 5 {
-                    return Err(ImagingError::Fragments { found: 1 });
+                    return Err(no_end("proximal", too_short));
                 }
                 (
                     points[..third].to_vec(),
@@ -446,8 +550,8 @@ pub fn survey(
                 )
             }
             _ => {
-                let a = skeleton_points(&att, &fragments[0]);
-                let b = skeleton_points(&att, &fragments[1]);
+                let a = skeleton_points(&att, &seg.shafts[0]);
+                let b = skeleton_points(&att, &seg.shafts[1]);
                 let mean_row =
                     |p: &[[f64; 2]]| p.iter().map(|q| q[1]).sum::<f64>() / p.len().max(1) as f64;
                 if mean_row(&a) <= mean_row(&b) {
@@ -458,7 +562,11 @@ pub fn survey(
             }
         };
         // Drop the skeleton's end spurs: a fragment's points within a shaft width of its ends.
-        for points in [&mut top, &mut bottom] {
+        let names = match geometry.proximal_side {
+            ProximalSide::Top => ["proximal", "distal"],
+            ProximalSide::Bottom => ["distal", "proximal"],
+        };
+        for (points, name) in [&mut top, &mut bottom].into_iter().zip(names) {
             points.sort_by(|a, b| a[1].total_cmp(&b[1]));
             let (first, last) = (
                 points.first().map_or(0.0, |p| p[1]),
@@ -466,7 +574,7 @@ pub fn survey(
             );
             points.retain(|p| p[1] > first + half_width_px && p[1] < last - half_width_px);
             if points.len() < 5 {
-                return Err(ImagingError::Fragments { found: 1 });
+                return Err(no_end(name, too_short));
             }
         }
         let (prox_points, dist_points) = match geometry.proximal_side {
@@ -498,7 +606,7 @@ pub fn survey(
             fit_px,
             others.map(|o| into(o.1)),
         )
-        .ok_or(ImagingError::Fragments { found: 1 })?;
+        .ok_or_else(|| no_end("proximal", &no_fall))?;
         let distal = centreline(
             &att,
             &dist_points,
@@ -508,61 +616,120 @@ pub fn survey(
             fit_px,
             others.map(|o| into(o.0)),
         )
-        .ok_or(ImagingError::Fragments { found: 1 })?;
+        .ok_or_else(|| no_end("distal", &no_fall))?;
         Ok((proximal, distal))
     };
         let (first_proximal, first_distal) = pass(None)?;
         let (proximal, distal) = pass(Some((&first_proximal, &first_distal)))?;
-        // Both fragments are the one femur's shaft: a centreline whose edges are less than half
-        // the shaft's width apart (the width this image shows) was fitted to something else.
-        for (name, c) in [("proximal", &proximal), ("distal", &distal)] {
-            if c.half_width_px < MIN_WIDTH_SHARE * half_width_px {
-                return Err(ImagingError::Refused {
-                    item: format!("{name} fragment"),
-                    figure: format!(
-                        "its edges are {:.1} px apart, less than {MIN_WIDTH_SHARE} of the \
-                         shaft's {:.1} px in this image: the fit is not on the shaft (low \
-                         contrast, scatter or an overlap)",
-                        2.0 * c.half_width_px,
-                        2.0 * half_width_px
-                    ),
-                });
-            }
-        }
-        let segments: Vec<([f64; 2], [f64; 2], f64)> = pin_parts
-            .iter()
-            .filter(|c| {
-                let (major, minor) = c.spread();
-                major > 0.0 && (minor / major).sqrt() < 0.6
-            })
-            .filter_map(|c| {
-                let points: Vec<[f64; 2]> = c
-                    .pixels
-                    .iter()
-                    .map(|&(x, y)| to_full(x as f64, y as f64))
-                    .collect();
-                let (centre, d) = fit_line(&points)?;
-                let along = |p: &[f64; 2]| (p[0] - centre[0]) * d[0] + (p[1] - centre[1]) * d[1];
-                let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-                    (lo.min(along(p)), hi.max(along(p)))
-                });
-                let at = |s: f64| [centre[0] + s * d[0], centre[1] + s * d[1]];
-                let (a, b) = (at(lo), at(hi));
-                // A pin cut by the field's edge has no visible tip.
-                let margin = 2.0 * FACTOR as f64;
-                // A uniform bar of width w has a spread of w^2 / 12 across it.
-                let (_, minor) = c.spread();
-                let half_width = 0.5 * (12.0 * minor).sqrt() * FACTOR as f64;
-                (field.contains(a[0], a[1], margin) && field.contains(b[0], b[1], margin))
-                    .then_some((a, b, half_width))
-            })
-            .collect();
-        let pins = crate::pins::assign(&segments, &proximal, &distal, 1.5 * half_width_px);
+        check_width("proximal", &proximal, half_width_px)?;
+        check_width("distal", &distal, half_width_px)?;
+        let pins = crate::pins::assign(
+            segments,
+            &[
+                (&proximal, crate::pins::Holder::Proximal),
+                (&distal, crate::pins::Holder::Distal),
+            ],
+            1.5 * half_width_px,
+        );
         Ok(Fragments {
             proximal,
             distal,
             pins,
         })
+    };
+    // One fragment alone (the other out of the field): a single shaft with one end cut by the
+    // field's edge; the other end is its fracture end.
+    let lone = |seg: &Segmented, segments: &[PinSegment]| -> Option<LoneFragment> {
+        let [shaft] = seg.shafts.as_slice() else {
+            return None;
+        };
+        let half_width_px = seg.half_width_px;
+        let (c, d) = fit_line(
+            &shaft
+                .pixels
+                .iter()
+                .map(|&(x, y)| to_full(x as f64, y as f64))
+                .collect::<Vec<_>>(),
+        )?;
+        let along = |p: &[f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
+        let (lo, hi) = shaft
+            .pixels
+            .iter()
+            .map(|&(x, y)| along(&to_full(x as f64, y as f64)))
+            .fold((f64::MAX, f64::MIN), |(lo, hi), s| (lo.min(s), hi.max(s)));
+        let at = |s: f64| [c[0] + s * d[0], c[1] + s * d[1]];
+        // A cut end reaches the bone mask's edge: the field less its margin and the closing's
+        // reach, within a low-resolution pixel.
+        let cut_margin = (3.0 + 3.0 + 1.0) * FACTOR as f64;
+        let (free, cut) = crate::lone_fragment::free_and_cut([at(lo), at(hi)], &field, cut_margin)?;
+        let into = {
+            let v = [free[0] - cut[0], free[1] - cut[1]];
+            let n = v[0].hypot(v[1]).max(1e-9);
+            [v[0] / n, v[1] / n]
+        };
+        // The skeleton less its end spurs (within a shaft width of either end).
+        let mut points = skeleton_points(&att, shaft);
+        let depth = |p: &[f64; 2]| (p[0] - cut[0]) * into[0] + (p[1] - cut[1]) * into[1];
+        let length = depth(&free);
+        points.retain(|p| depth(p) > half_width_px && depth(p) < length - half_width_px);
+        if points.len() < 5 {
+            return None;
+        }
+        let beyond = [
+            free[0] + 2.0 * half_width_px * into[0],
+            free[1] + 2.0 * half_width_px * into[1],
+        ];
+        let fit_px = options.axis_fit_length_mm / magnified_mm_per_px;
+        let line = centreline(
+            &att,
+            &points,
+            half_width_px,
+            beyond,
+            2.0 * field.radius_px,
+            fit_px,
+            None,
+        )?;
+        check_width("lone", &line, half_width_px).ok()?;
+        // Its end is where the shaft ends: a fall well short of the free extreme (more than a
+        // shaft width; an oblique end slants over about one) is another bone's end seen across
+        // it (an overlap in projection), not this fragment's.
+        let end_depth = depth(&line.end_px);
+        if (length - end_depth).abs() > 2.0 * half_width_px {
+            return None;
+        }
+        if !crate::lone_fragment::holds_one_bone(&att, &line, cut, half_width_px) {
+            return None;
+        }
+        let holder = crate::lone_fragment::holder(free, cut, geometry.proximal_side);
+        let pins = crate::pins::assign(segments, &[(&line, holder)], 1.5 * half_width_px);
+        Some(LoneFragment {
+            holder,
+            centreline: line,
+            pins,
+        })
+    };
+    let fragments = |coin: Option<&Component>| -> Findings {
+        match segment(coin) {
+            Err(e) => Findings {
+                pair: Err(e),
+                lone: None,
+            },
+            Ok(seg) => {
+                let segments = pin_segments(&seg);
+                let pair = pair(&seg, &segments);
+                let lone = if pair.is_err() {
+                    lone(&seg, &segments)
+                } else {
+                    None
+                };
+                // One fragment alone is one fragment found, not an overlap left unseparated.
+                let pair = match (pair, &lone) {
+                    (Err(_), Some(_)) => Err(ImagingError::Fragments { found: 1 }),
+                    (pair, _) => pair,
+                };
+                Findings { pair, lone }
+            }
+        }
     };
     // The coin and the fragments are found on two threads, the fragments with the first
     // candidate taken for the coin; should another candidate be the coin, they are found again
@@ -612,7 +779,10 @@ pub fn survey(
                     break;
                 };
                 let again = survey(&corrected, geometry, &plain)?;
-                best = Some(again.fragments);
+                best = Some(Findings {
+                    pair: again.fragments,
+                    lone: again.lone_fragment,
+                });
                 residual = match &again.marker {
                     Ok(m) => crate::scatter::share_under_coin(m),
                     Err(_) => break,
@@ -626,6 +796,7 @@ pub fn survey(
     Ok(Survey {
         field,
         marker,
-        fragments,
+        fragments: fragments.pair,
+        lone_fragment: fragments.lone,
     })
 }

@@ -77,6 +77,14 @@ pub enum ImagingError {
         /// How many.
         found: usize,
     },
+    /// Bone was found but a fragment's fracture end was not.
+    #[error("the {fragment} fragment's fracture end was not found: {reason}")]
+    NoFractureEnd {
+        /// Which fragment (`proximal`, `distal`).
+        fragment: String,
+        /// Why, in the image's terms.
+        reason: String,
+    },
     /// The two views cannot be triangulated.
     #[error("cannot triangulate: {reason}")]
     Degenerate {

@@ -8,6 +8,7 @@ use imageproc::drawing::{draw_cross_mut, draw_hollow_circle_mut, draw_line_segme
 
 use crate::centreline::Centreline;
 use crate::detect::{Detection, Survey};
+use crate::pins::Holder;
 use crate::render::Image16;
 
 /// A radiograph in the clinical convention, bone bright: the log attenuation `-ln(I / I0)`
@@ -48,19 +49,31 @@ pub fn overlay(image: &Image16, detection: &Detection) -> RgbImage {
         image,
         &detection.field,
         Some(&detection.marker),
-        Some((&detection.proximal, &detection.distal, &detection.pins)),
+        &[
+            (&detection.proximal, Holder::Proximal),
+            (&detection.distal, Holder::Distal),
+        ],
+        &detection.pins,
     )
 }
 
 /// The radiograph with whatever a survey found drawn on it: the field, the coin if found, the
-/// centrelines and pins if found.
+/// centrelines and pins if found (both fragments, or the one alone in the field).
 pub fn overlay_survey(image: &Image16, survey: &Survey) -> RgbImage {
-    let fragments = survey.fragments.as_ref().ok();
+    let (shafts, pins) = match (&survey.fragments, &survey.lone_fragment) {
+        (Ok(f), _) => (
+            vec![(&f.proximal, Holder::Proximal), (&f.distal, Holder::Distal)],
+            f.pins.as_slice(),
+        ),
+        (Err(_), Some(lone)) => (vec![(&lone.centreline, lone.holder)], lone.pins.as_slice()),
+        (Err(_), None) => (Vec::new(), &[][..]),
+    };
     overlay_found(
         image,
         &survey.field,
         survey.marker.as_ref().ok(),
-        fragments.map(|f| (&f.proximal, &f.distal, f.pins.as_slice())),
+        &shafts,
+        pins,
     )
 }
 
@@ -68,7 +81,8 @@ fn overlay_found(
     image: &Image16,
     field: &crate::attenuation::Circle,
     marker: Option<&crate::marker::MarkerDetection>,
-    fragments: Option<(&Centreline, &Centreline, &[crate::pins::PinImage])>,
+    shafts: &[(&Centreline, Holder)],
+    pins: &[crate::pins::PinImage],
 ) -> RgbImage {
     let gray = clinical_view(image, false);
     let width = image.width() as usize;
@@ -86,9 +100,6 @@ fn overlay_found(
     if let Some(marker) = marker {
         draw_marker(&mut out, marker);
     }
-    let Some((proximal_line, distal_line, pins)) = fragments else {
-        return out;
-    };
     let mut line = |c: &Centreline, colour: Rgb<u8>| {
         draw_line_segment_mut(
             &mut out,
@@ -104,14 +115,15 @@ fn overlay_found(
             colour,
         );
     };
-    let (proximal, distal) = (Rgb([60, 255, 60]), Rgb([255, 60, 255]));
-    line(proximal_line, proximal);
-    line(distal_line, distal);
+    let colour_of = |holder: Holder| match holder {
+        Holder::Proximal => Rgb([60, 255, 60]),
+        Holder::Distal => Rgb([255, 60, 255]),
+    };
+    for &(c, holder) in shafts {
+        line(c, colour_of(holder));
+    }
     for pin in pins {
-        let colour = match pin.holder {
-            crate::pins::Holder::Proximal => proximal,
-            crate::pins::Holder::Distal => distal,
-        };
+        let colour = colour_of(pin.holder);
         draw_line_segment_mut(
             &mut out,
             (pin.base_px[0] as f32, pin.base_px[1] as f32),

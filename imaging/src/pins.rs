@@ -59,18 +59,18 @@ fn along(line: &Centreline, p: [f64; 2]) -> f64 {
 }
 
 /// Pins from their image segments (two ends each, either order): the end nearer a centreline
-/// is the base, and that centreline's fragment holds the pin. Segments that meet neither
+/// is the base, and that centreline's fragment holds the pin (`shafts`: the centrelines seen,
+/// each with its fragment). Segments that meet neither
 /// shaft (within `reach` px) are not pins of the frame and are dropped.
 pub fn assign(
     segments: &[([f64; 2], [f64; 2], f64)],
-    proximal: &Centreline,
-    distal: &Centreline,
+    shafts: &[(&Centreline, Holder)],
     reach: f64,
 ) -> Vec<PinImage> {
     let mut out = Vec::new();
     for &(a, b, half_width_px) in segments {
         let mut best: Option<(f64, PinImage)> = None;
-        for (line, holder) in [(proximal, Holder::Proximal), (distal, Holder::Distal)] {
+        for &(line, holder) in shafts {
             for (base, tip) in [(a, b), (b, a)] {
                 let d = distance_to(line, base);
                 // The base must sit on the fragment's own side of its fracture end.

@@ -220,7 +220,98 @@ fn no_coin_and_one_fragment_are_errors() {
         &g,
     )
     .unwrap_err();
-    assert!(matches!(err, ImagingError::Fragments { .. }), "{err}");
+    assert!(matches!(err, ImagingError::Fragments { found: 1 }), "{err}");
+}
+
+/// The fracture end's distance from its projected truth, mm at the isocentre.
+fn end_error_mm(g: &imaging::ViewGeometry, found: [f64; 2], truth: [f64; 2]) -> f64 {
+    (found[0] - truth[0]).hypot(found[1] - truth[1]) * g.pixel_pitch_mm / g.magnification()
+}
+
+#[test]
+fn a_lone_fragment_is_reported_with_its_side_and_end() {
+    // The other fragment moved far out of the field: the survey refuses the pair and reports
+    // the one seen, which fragment it is from the side of the field it comes from, its end
+    // within the p95 target for fracture-end points (1.5 mm).
+    for theta_deg in [-45.0, -30.0, 45.0] {
+        for (alone, holder) in [(0, imaging::Holder::Proximal), (1, imaging::Holder::Distal)] {
+            let mut ph = common::phantom(&default_fracture());
+            ph.fragments[1 - alone].end_in_marker = Point3::new(5.0, 5.0, 5.0);
+            let (g, image) = common::perspective_view(&ph.scene(), theta_deg, 3);
+            let pose = ViewPose::from_angle(&g, &common::isocenter(), f64::to_radians(theta_deg));
+            let survey =
+                imaging::detect::survey(&image, &g, &imaging::DetectOptions::default()).unwrap();
+            let err = survey.fragments.as_ref().unwrap_err();
+            assert!(matches!(err, ImagingError::Fragments { found: 1 }), "{err}");
+            let lone = survey
+                .lone_fragment
+                .as_ref()
+                .unwrap_or_else(|| panic!("{theta_deg} deg: no lone fragment reported"));
+            assert_eq!(lone.holder, holder, "{theta_deg} deg");
+            let truth = pose
+                .project(&g, &ph.fragments[alone].end_in_marker)
+                .unwrap();
+            let error = end_error_mm(&g, lone.centreline.end_px, truth);
+            assert!(
+                error < 1.5,
+                "{theta_deg} deg, {holder:?}: end {error:.2} mm off"
+            );
+        }
+    }
+}
+
+#[test]
+fn an_intact_femur_is_neither_two_fragments_nor_one() {
+    // One shape across the field: no fracture end, and no lone fragment either; the refusal says
+    // the bone is one shape.
+    let intact = common::displacement(0.0, [0.0, 0.0], [0.0, 0.0], 0.0);
+    for theta_deg in [-45.0, 45.0] {
+        let (g, image) = common::perspective_view(&common::phantom(&intact).scene(), theta_deg, 3);
+        let survey =
+            imaging::detect::survey(&image, &g, &imaging::DetectOptions::default()).unwrap();
+        assert!(
+            survey.marker.is_ok(),
+            "{theta_deg} deg: the coin is still found"
+        );
+        assert!(survey.lone_fragment.is_none(), "{theta_deg} deg");
+        let err = survey.fragments.unwrap_err();
+        assert!(
+            matches!(err, ImagingError::NoFractureEnd { .. })
+                && err.to_string().contains("one shape"),
+            "{theta_deg} deg: {err}"
+        );
+    }
+}
+
+#[test]
+fn fragments_overlapping_in_projection_are_separated() {
+    // The fragments 30 mm side by side with 30 mm of overlap, the offset turned in 30 degree
+    // steps: at some angle of each view they lie on top of each other in projection and merge
+    // into one shape. Both ends within the p95 target (1.5 mm).
+    let mut worst: f64 = 0.0;
+    for theta_deg in [-30.0, 45.0] {
+        for step in 0..6 {
+            let a = f64::to_radians(30.0 * step as f64);
+            let offset =
+                common::displacement(0.03, [0.03 * a.cos(), 0.03 * a.sin()], [0.0; 2], 0.0);
+            let ph = common::phantom(&offset);
+            let (g, image) = common::perspective_view(&ph.scene(), theta_deg, 3);
+            let pose = ViewPose::from_angle(&g, &common::isocenter(), f64::to_radians(theta_deg));
+            let found = detect(&image, &g)
+                .unwrap_or_else(|e| panic!("{theta_deg} deg, offset at {} deg: {e}", 30 * step));
+            for (k, line) in [found.proximal, found.distal].iter().enumerate() {
+                let truth = pose.project(&g, &ph.fragments[k].end_in_marker).unwrap();
+                let error = end_error_mm(&g, line.end_px, truth);
+                worst = worst.max(error);
+                assert!(
+                    error < 1.5,
+                    "{theta_deg} deg, offset at {} deg: end {error:.2} mm off",
+                    30 * step
+                );
+            }
+        }
+    }
+    eprintln!("overlapping fragments: worst end error {worst:.2} mm");
 }
 
 #[test]

@@ -228,7 +228,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                     imaging::Holder::Distal => "distal",
                 };
                 Error::check_failed(format!(
-                    "plan.rotation_from = \"pins\": the {name} fragment's pins are not seen alike in both views ({} and {} of them)",
+                    "plan.rotation_from = \"pins\": no pin of the {name} fragment is seen in both views ({} and {} seen, none in the same place along the shaft)",
                     seen(0),
                     seen(1)
                 ))

@@ -521,3 +521,31 @@ fn every_number_of_every_shipped_scenario_mutated_out_of_range_is_refused_at_its
     }
     assert!(tried >= 45, "{tried} mutations");
 }
+
+#[test]
+fn regression_a_pin_seen_end_on_in_one_view_refused_the_run() {
+    // The default fracture at -30 / +30 deg: view 1 sees one proximal pin nearly end-on, too
+    // round to give a segment, and the run was refused ("the proximal fragment's pins are not
+    // seen alike in both views (1 and 2 of them)"). Pins are now paired by their place along
+    // the shaft, and the pin seen in both views gives the rotation.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("thirty.toml");
+    let text = std::fs::read_to_string(scenario("default.toml"))
+        .unwrap()
+        .replace(
+            "view_angles_deg = [-45.0, 45.0]",
+            "view_angles_deg = [-30.0, 30.0]",
+        );
+    assert!(text.contains("[-30.0, 30.0]"));
+    std::fs::write(&path, text).unwrap();
+    let out = run_in(&path, dir.path());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("rotation_from"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let rotation = report["final_error"]["rotation_deg"].as_f64().unwrap();
+    assert!(
+        rotation.abs() < 2.0,
+        "rotation {rotation} deg, the target 2 deg"
+    );
+}

@@ -329,12 +329,46 @@ pub(crate) fn centreline(
         }
     };
     // The fracture end: the centroid of the fall, `sum s_j (p_j - p_j+1) / (p_a - p_b)`, over
-    // the steepest window widened by a window on each side. A blurred transverse end falls
-    // symmetrically about its place; an oblique cut, or an end seen at a slant, falls over
-    // several windows, where the half-way level between two single samples slides along the
-    // slow part of the fall as the window moves (on the project's renders the end then
-    // scattered by 3 px between noise seeds); the centroid takes the whole fall.
-    let (a, b) = (k.saturating_sub(lag), (k + 2 * lag).min(profile.len() - 1));
+    // the whole fall. A blurred transverse end falls symmetrically about its place; an oblique
+    // cut, or an end seen at a slant, falls over several windows, where the half-way level
+    // between two single samples slides along the slow part of the fall as the window moves (on
+    // the project's renders the end then scattered by 3 px between noise seeds); the centroid
+    // takes the whole fall. The fall's extent: every window within reach of the steepest that falls by more than a
+    // tenth as much, in runs joined across gaps narrower than a shaft half-width, then widened
+    // by a window each side for the blur. A transverse end falls over its blur alone; an
+    // oblique cut over its whole length along the axis (up to 3.5 half-widths at the anatomy's
+    // 60 deg limit), in steps where the band crosses the marrow canal (whose shadow is under a
+    // half-width wide), and the centroid of that whole fall is where the cut plane meets the
+    // shaft's axis whatever the view (the band is symmetric about the axis, and so is the
+    // bone). The soft tissue's slow trends fall by far less than a tenth of an end per window.
+    let falls = |j: usize| {
+        j + lag < profile.len()
+            && !near_metal[j]
+            && !near_metal[j + lag]
+            && profile[j] - profile[j + lag] > 0.1 * drop
+    };
+    let within = (3.5 * half_width / step) as usize;
+    let gap = (half_width / step) as usize;
+    let mut first = k;
+    for j in (k.saturating_sub(within)..k).rev() {
+        if falls(j) {
+            first = j;
+        } else if first - j > gap {
+            break;
+        }
+    }
+    let mut last = k;
+    for j in k + 1..(k + within).min(profile.len()) {
+        if falls(j) {
+            last = j;
+        } else if j - last > gap {
+            break;
+        }
+    }
+    let (a, b) = (
+        first.saturating_sub(lag),
+        (last + 2 * lag).min(profile.len() - 1),
+    );
     let total = profile[a] - profile[b];
     let (end_k, end_sigma_px) = if total > 0.5 * drop {
         let moment: f64 = (a..b)

@@ -115,32 +115,81 @@ fn meet(
     ))
 }
 
+/// Where along `axis` (m from its point, marker frame) the ray through image point `px` of a
+/// view passes closest to it; `None` for a ray along the axis.
+fn along_axis(view: (&ViewGeometry, &Detection), axis: &ShaftAxis, px: [f64; 2]) -> Option<f64> {
+    let (g, det) = view;
+    let (o, d) = det.marker.pose.ray(g, px[0], px[1]);
+    let (p, a) = (axis.point_in_marker, axis.direction);
+    let w = o - p;
+    let (dd, da, aa) = (d.dot(&d), d.dot(&a), a.dot(&a));
+    let denom = dd * aa - da * da;
+    if denom.abs() < 1e-12 * dd * aa {
+        return None;
+    }
+    Some((dd * a.dot(&w) - da * d.dot(&w)) / denom)
+}
+
+/// The pins of one fragment seen in both views, paired: each pin's base is placed along the
+/// shaft's 3D axis, and two pins pair when each is the other's nearest and they lie within
+/// their two widths of each other (m along the axis). A pin seen in one view alone (seen
+/// end-on in the other, its image too round to give a segment) is left out, not paired with a
+/// neighbour.
+fn paired<'a>(
+    views: [(&ViewGeometry, &'a Detection); 2],
+    axis: &ShaftAxis,
+    holder: Holder,
+) -> Vec<[&'a PinImage; 2]> {
+    let placed: Vec<Vec<(f64, f64, &PinImage)>> = views
+        .iter()
+        .map(|&(g, det)| {
+            let m_per_px = 1e-3 * g.pixel_pitch_mm / g.magnification();
+            det.pins
+                .iter()
+                .filter(|p| p.holder == holder)
+                .filter_map(|p| {
+                    let t = along_axis((g, det), axis, p.base_px)?;
+                    Some((t, 2.0 * p.half_width_px * m_per_px, p))
+                })
+                .collect()
+        })
+        .collect();
+    let nearest = |t: f64, among: &[(f64, f64, &PinImage)]| {
+        among
+            .iter()
+            .enumerate()
+            .min_by(|a, b| (a.1.0 - t).abs().total_cmp(&(b.1.0 - t).abs()))
+            .map(|(k, _)| k)
+    };
+    let mut out = Vec::new();
+    for (i, a) in placed[0].iter().enumerate() {
+        let Some(j) = nearest(a.0, &placed[1]) else {
+            continue;
+        };
+        let b = &placed[1][j];
+        if nearest(b.0, &placed[0]) == Some(i) && (a.0 - b.0).abs() < a.1 + b.1 {
+            out.push([a.2, b.2]);
+        }
+    }
+    out
+}
+
 /// For one fragment: the mean unit direction (marker frame), perpendicular to its axis, from
-/// the axis to its pins' tips, triangulated from two views; pins are matched between the views in their order
-/// along the shaft. `None` when a view shows none of its pins or the views show different
-/// numbers of them.
+/// the axis to its pins' tips, triangulated from two views; pins are paired between the views
+/// by their place along the shaft ([`paired`]). `None` when no pin is seen in both views.
 pub fn pin_direction(
     views: [(&ViewGeometry, &Detection); 2],
     axis: &ShaftAxis,
     holder: Holder,
 ) -> Option<Vector3<f64>> {
-    let mut per_view = Vec::new();
-    for (_, det) in &views {
-        let line = match holder {
-            Holder::Proximal => &det.proximal,
-            Holder::Distal => &det.distal,
-        };
-        let mut pins: Vec<&PinImage> = det.pins.iter().filter(|p| p.holder == holder).collect();
-        pins.sort_by(|a, b| along(line, a.base_px).total_cmp(&along(line, b.base_px)));
-        per_view.push(pins);
-    }
-    if per_view[0].is_empty() || per_view[0].len() != per_view[1].len() {
+    let pairs = paired(views, axis, holder);
+    if pairs.is_empty() {
         return None;
     }
     let a = axis.direction;
     let mut sum = Vector3::zeros();
-    for (p1, p2) in per_view[0].iter().zip(&per_view[1]) {
-        let pair = [(views[0], *p1), (views[1], *p2)];
+    for [p1, p2] in pairs {
+        let pair = [(views[0], p1), (views[1], p2)];
         // The image's far end is the silhouette of the pin's end cap, a disk across the pin:
         // it reaches past the pin's axis by the pin's radius times the sine of the angle between
         // the pin and the image plane. Triangulate once, take that angle, pull each image tip

@@ -485,3 +485,43 @@ fn detection_holds_for_shaft_diameters_of_18_27_and_36_mm() {
         }
     }
 }
+
+#[test]
+fn an_oblique_end_is_where_the_cut_meets_the_axis_in_every_view() {
+    // A 30 deg oblique cut, tilted about either axis across the shaft (in the image plane in
+    // some views, along the beam in others): each view's end is the projection of the point
+    // where the cut plane meets the axis. The median target for fracture-end points
+    // (0.5 mm at the isocentre) holds, and no end is a gross failure (10 mm). Its p95 target
+    // (1.5 mm) is not met: one end of the 16 is 1.73 mm off (see the README). Before the whole
+    // fall was taken, the median was 3.6 mm.
+    let mut errors = Vec::new();
+    for tilt_about in [Vector3::x(), Vector3::y()] {
+        let mut ph = common::phantom(&default_fracture());
+        for f in &mut ph.fragments {
+            let across = (f.into_fragment.cross(&tilt_about)).normalize();
+            let turn = nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(across),
+                f64::to_radians(30.0),
+            );
+            f.cut_normal = turn * f.cut_normal;
+        }
+        for theta_deg in [-45.0, -30.0, 45.0, 60.0] {
+            let (g, image) = common::perspective_view(&ph.scene(), theta_deg, 3);
+            let pose = ViewPose::from_angle(&g, &common::isocenter(), f64::to_radians(theta_deg));
+            let found = detect(&image, &g).unwrap_or_else(|e| panic!("{theta_deg} deg: {e}"));
+            for (k, line) in [found.proximal, found.distal].iter().enumerate() {
+                let truth = pose.project(&g, &ph.fragments[k].end_in_marker).unwrap();
+                let error = end_error_mm(&g, line.end_px, truth);
+                assert!(
+                    error < 10.0,
+                    "{theta_deg} deg, fragment {k}: end {error:.2} mm off"
+                );
+                errors.push(error);
+            }
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let median = 0.5 * (errors[errors.len() / 2 - 1] + errors[errors.len() / 2]);
+    eprintln!("oblique ends, mm: median {median:.2}, all {errors:.2?}");
+    assert!(median < 0.5, "median {median:.2} mm: {errors:.2?}");
+}

@@ -223,10 +223,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
         ] {
             let pin = pin.ok_or_else(|| {
                 let seen = |k: usize| detections[k].pins.iter().filter(|q| q.holder == holder).count();
-                let name = match holder {
-                    imaging::Holder::Proximal => "proximal",
-                    imaging::Holder::Distal => "distal",
-                };
+                let name = holder.name();
                 Error::check_failed(format!(
                     "plan.rotation_from = \"pins\": no pin of the {name} fragment is seen in both views ({} and {} seen, none in the same place along the shaft)",
                     seen(0),

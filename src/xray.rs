@@ -225,10 +225,7 @@ pub fn detect_command(
     if let (Need::Fragment(holder), Err(e)) = (need, &survey.fragments) {
         let alone = survey.lone_fragment.as_ref().map(|l| l.holder);
         if alone != Some(holder) {
-            let name = match holder {
-                imaging::Holder::Proximal => "proximal",
-                imaging::Holder::Distal => "distal",
-            };
+            let name = holder.name();
             missing.push(match alone {
                 Some(_) => format!("{e}; the fragment alone in the field is not the {name} one"),
                 None => e.to_string(),

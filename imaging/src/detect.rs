@@ -27,6 +27,10 @@ const METAL_RESIDUAL: f32 = 1.5;
 const BONE_RESIDUAL: f32 = 0.15;
 /// Residual attenuation somewhere along a pin (steel across a 5 mm pin adds about 4.5).
 pub(crate) const PIN_RESIDUAL: f32 = 3.0;
+/// How far inside the field's edge the segmentation looks, low-resolution pixels.
+const FIELD_MARGIN_LOW: f64 = 3.0;
+/// Radius of the closing that cleans the bone mask, low-resolution pixels.
+const BONE_CLOSING_LOW: u8 = 3;
 /// The least share of the image's shaft width a fragment's centreline must show.
 const MIN_WIDTH_SHARE: f64 = 0.5;
 /// Most scatter estimates subtracted in turn, each adding the scatter still measured under the
@@ -92,7 +96,7 @@ struct Segmented {
 }
 
 /// A pin's image segment: its two ends and its half-width, px.
-type PinSegment = ([f64; 2], [f64; 2], f64);
+pub(crate) type PinSegment = ([f64; 2], [f64; 2], f64);
 
 /// The fragments found with one candidate taken for the coin.
 struct Findings {
@@ -103,7 +107,11 @@ struct Findings {
 /// Both fragments are the one femur's shaft: a centreline whose edges are less than half the
 /// shaft's width apart (the width this image shows, `half_width_px`) was fitted to something
 /// else.
-fn check_width(name: &str, c: &Centreline, half_width_px: f64) -> Result<(), ImagingError> {
+pub(crate) fn check_width(
+    name: &str,
+    c: &Centreline,
+    half_width_px: f64,
+) -> Result<(), ImagingError> {
     if c.half_width_px < MIN_WIDTH_SHARE * half_width_px {
         return Err(ImagingError::Refused {
             item: format!("{name} fragment"),
@@ -140,6 +148,22 @@ struct Component {
 }
 
 impl Component {
+    /// The extremes of its pixels along their principal axis, full-resolution px.
+    fn axis_extremes(&self) -> Option<([f64; 2], [f64; 2])> {
+        let points: Vec<[f64; 2]> = self
+            .pixels
+            .iter()
+            .map(|&(x, y)| to_full(x as f64, y as f64))
+            .collect();
+        let (centre, d) = fit_line(&points)?;
+        let along = |p: &[f64; 2]| (p[0] - centre[0]) * d[0] + (p[1] - centre[1]) * d[1];
+        let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+            (lo.min(along(p)), hi.max(along(p)))
+        });
+        let at = |s: f64| [centre[0] + s * d[0], centre[1] + s * d[1]];
+        Some((at(lo), at(hi)))
+    }
+
     fn centroid(&self) -> [f64; 2] {
         let n = self.pixels.len() as f64;
         let sx: f64 = self.pixels.iter().map(|p| p.0 as f64).sum();
@@ -273,7 +297,7 @@ pub fn survey(
         field.contains(
             (x * FACTOR) as f64 + 2.0,
             (y * FACTOR) as f64 + 2.0,
-            3.0 * FACTOR as f64,
+            FIELD_MARGIN_LOW * FACTOR as f64,
         )
     };
     // Metal: the coin is the compact one among the dense blobs.
@@ -424,7 +448,7 @@ pub fn survey(
         // than wide; the shafts are the thickest of them (the soft tissue's edges leave thin
         // ribbons; an overlap in projection or a pin moves a shaft's median little).
         let half_width_px = {
-            let cleaned = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
+            let cleaned = close(&open(&bone, Norm::LInf, 1), Norm::L2, BONE_CLOSING_LOW);
             let outside = GrayImage::from_fn(w as u32, h as u32, |x, y| {
                 Luma([255 - cleaned.get_pixel(x, y)[0]])
             });
@@ -466,7 +490,7 @@ pub fn survey(
                 .clamp(2.0, 30.0) as u8;
             open(&bone, Norm::L2, radius)
         };
-        let bone = close(&open(&bone, Norm::LInf, 1), Norm::L2, 3);
+        let bone = close(&open(&bone, Norm::LInf, 1), Norm::L2, BONE_CLOSING_LOW);
         let min_area = (half_width_px / FACTOR as f64).powi(2) * 8.0;
         let mut shafts = components(&bone, min_area as usize);
         shafts.retain(|c| {
@@ -489,18 +513,7 @@ pub fn survey(
                 major > 0.0 && (minor / major).sqrt() < 0.6
             })
             .filter_map(|c| {
-                let points: Vec<[f64; 2]> = c
-                    .pixels
-                    .iter()
-                    .map(|&(x, y)| to_full(x as f64, y as f64))
-                    .collect();
-                let (centre, d) = fit_line(&points)?;
-                let along = |p: &[f64; 2]| (p[0] - centre[0]) * d[0] + (p[1] - centre[1]) * d[1];
-                let (lo, hi) = points.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-                    (lo.min(along(p)), hi.max(along(p)))
-                });
-                let at = |s: f64| [centre[0] + s * d[0], centre[1] + s * d[1]];
-                let (a, b) = (at(lo), at(hi));
+                let (a, b) = c.axis_extremes()?;
                 // A pin cut by the field's edge has no visible tip.
                 let margin = 2.0 * FACTOR as f64;
                 // A uniform bar of width w has a spread of w^2 / 12 across it.
@@ -643,69 +656,17 @@ pub fn survey(
         let [shaft] = seg.shafts.as_slice() else {
             return None;
         };
-        let half_width_px = seg.half_width_px;
-        let (c, d) = fit_line(
-            &shaft
-                .pixels
-                .iter()
-                .map(|&(x, y)| to_full(x as f64, y as f64))
-                .collect::<Vec<_>>(),
-        )?;
-        let along = |p: &[f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
-        let (lo, hi) = shaft
-            .pixels
-            .iter()
-            .map(|&(x, y)| along(&to_full(x as f64, y as f64)))
-            .fold((f64::MAX, f64::MIN), |(lo, hi), s| (lo.min(s), hi.max(s)));
-        let at = |s: f64| [c[0] + s * d[0], c[1] + s * d[1]];
-        // A cut end reaches the bone mask's edge: the field less its margin and the closing's
-        // reach, within a low-resolution pixel.
-        let cut_margin = (3.0 + 3.0 + 1.0) * FACTOR as f64;
-        let (free, cut) = crate::lone_fragment::free_and_cut([at(lo), at(hi)], &field, cut_margin)?;
-        let into = {
-            let v = [free[0] - cut[0], free[1] - cut[1]];
-            let n = v[0].hypot(v[1]).max(1e-9);
-            [v[0] / n, v[1] / n]
-        };
-        // The skeleton less its end spurs (within a shaft width of either end).
-        let mut points = skeleton_points(&att, shaft);
-        let depth = |p: &[f64; 2]| (p[0] - cut[0]) * into[0] + (p[1] - cut[1]) * into[1];
-        let length = depth(&free);
-        points.retain(|p| depth(p) > half_width_px && depth(p) < length - half_width_px);
-        if points.len() < 5 {
-            return None;
-        }
-        let beyond = [
-            free[0] + 2.0 * half_width_px * into[0],
-            free[1] + 2.0 * half_width_px * into[1],
-        ];
-        let fit_px = options.axis_fit_length_mm / magnified_mm_per_px;
-        let line = centreline(
-            &att,
-            &points,
-            half_width_px,
-            beyond,
-            2.0 * field.radius_px,
-            fit_px,
-            None,
-        )?;
-        check_width("lone", &line, half_width_px).ok()?;
-        // Its end is where the shaft ends: a fall well short of the free extreme (more than a
-        // shaft width; an oblique end slants over about one) is another bone's end seen across
-        // it (an overlap in projection), not this fragment's.
-        let end_depth = depth(&line.end_px);
-        if (length - end_depth).abs() > 2.0 * half_width_px {
-            return None;
-        }
-        if !crate::lone_fragment::holds_one_bone(&att, &line, cut, half_width_px) {
-            return None;
-        }
-        let holder = crate::lone_fragment::holder(free, cut, geometry.proximal_side);
-        let pins = crate::pins::assign(segments, &[(&line, holder)], 1.5 * half_width_px);
-        Some(LoneFragment {
-            holder,
-            centreline: line,
-            pins,
+        crate::lone_fragment::find(&crate::lone_fragment::Shaft {
+            att: &att,
+            extremes_px: shaft.axis_extremes()?,
+            skeleton_px: skeleton_points(&att, shaft),
+            half_width_px: seg.half_width_px,
+            // A cut end reaches the bone mask's edge: the field less the segmentation's margin
+            // and the closing's reach, within a low-resolution pixel.
+            cut_margin_px: (FIELD_MARGIN_LOW + f64::from(BONE_CLOSING_LOW) + 1.0) * FACTOR as f64,
+            fit_px: options.axis_fit_length_mm / magnified_mm_per_px,
+            proximal_side: geometry.proximal_side,
+            pin_segments: segments,
         })
     };
     let fragments = |coin: Option<&Component>| -> Findings {

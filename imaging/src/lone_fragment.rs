@@ -4,7 +4,8 @@
 use serde::Serialize;
 
 use crate::attenuation::{Attenuation, Circle};
-use crate::centreline::{Centreline, METAL_ABOVE_PROFILE};
+use crate::centreline::{Centreline, METAL_ABOVE_PROFILE, centreline};
+use crate::detect::{PinSegment, check_width};
 use crate::geometry::ProximalSide;
 use crate::pins::{Holder, PinImage};
 
@@ -20,6 +21,81 @@ pub struct LoneFragment {
     pub centreline: Centreline,
     /// The pins seen on it.
     pub pins: Vec<PinImage>,
+}
+
+/// What the segmentation found of the one shaft in a view.
+pub(crate) struct Shaft<'a> {
+    /// The view's attenuation (and its field).
+    pub att: &'a Attenuation,
+    /// The shaft's extremes along its principal axis, px.
+    pub extremes_px: ([f64; 2], [f64; 2]),
+    /// Its skeleton, px.
+    pub skeleton_px: Vec<[f64; 2]>,
+    /// Half the shaft's width in this image, px.
+    pub half_width_px: f64,
+    /// How near the field's edge an extreme is cut, px.
+    pub cut_margin_px: f64,
+    /// Length of the axis fit from the fracture end, px.
+    pub fit_px: f64,
+    /// Which side of the image the hip is on.
+    pub proximal_side: ProximalSide,
+    /// The pins' image segments.
+    pub pin_segments: &'a [PinSegment],
+}
+
+/// The shaft as a lone fragment: one extreme cut by the field's edge, the other its fracture
+/// end, one bone all along, its pins assigned; `None` when it is not one.
+pub(crate) fn find(shaft: &Shaft) -> Option<LoneFragment> {
+    let (att, half_width_px) = (shaft.att, shaft.half_width_px);
+    let extremes = [shaft.extremes_px.0, shaft.extremes_px.1];
+    let (free, cut) = free_and_cut(extremes, &att.field, shaft.cut_margin_px)?;
+    let into = {
+        let v = [free[0] - cut[0], free[1] - cut[1]];
+        let n = v[0].hypot(v[1]).max(1e-9);
+        [v[0] / n, v[1] / n]
+    };
+    // The skeleton less its end spurs (within a shaft width of either end).
+    let depth = |p: &[f64; 2]| (p[0] - cut[0]) * into[0] + (p[1] - cut[1]) * into[1];
+    let length = depth(&free);
+    let points: Vec<[f64; 2]> = shaft
+        .skeleton_px
+        .iter()
+        .copied()
+        .filter(|p| depth(p) > half_width_px && depth(p) < length - half_width_px)
+        .collect();
+    if points.len() < 5 {
+        return None;
+    }
+    let beyond = [
+        free[0] + 2.0 * half_width_px * into[0],
+        free[1] + 2.0 * half_width_px * into[1],
+    ];
+    let line = centreline(
+        att,
+        &points,
+        half_width_px,
+        beyond,
+        2.0 * att.field.radius_px,
+        shaft.fit_px,
+        None,
+    )?;
+    check_width("lone", &line, half_width_px).ok()?;
+    // Its end is where the shaft ends: a fall well short of the free extreme (more than a
+    // shaft width; an oblique end slants over about one) is another bone's end seen across it
+    // (an overlap in projection), not this fragment's.
+    if (length - depth(&line.end_px)).abs() > 2.0 * half_width_px {
+        return None;
+    }
+    if !holds_one_bone(att, &line, cut, half_width_px) {
+        return None;
+    }
+    let holder = holder(free, cut, shaft.proximal_side);
+    let pins = crate::pins::assign(shaft.pin_segments, &[(&line, holder)], 1.5 * half_width_px);
+    Some(LoneFragment {
+        holder,
+        centreline: line,
+        pins,
+    })
 }
 
 /// Of a shaft's two extremes along its axis (px), the free one and the cut one, when exactly
@@ -53,8 +129,8 @@ pub(crate) fn holder(free: [f64; 2], cut: [f64; 2], proximal_side: ProximalSide)
 /// less the mean of the soft tissue flanking it at two half-widths) nowhere rises above its
 /// median by half that median, nor does the difference between the two flanks change by as
 /// much. Where another bone lies across the shaft in projection the share rises by about that
-/// bone's whole share; where it lies beside it, the flank on its side rises by as much. Metal (a pin across) is skipped. `half_width` is the
-/// shaft's half-width, px.
+/// bone's whole share; where it lies beside it, the flank on its side rises by as much. Metal
+/// (a pin across) is skipped. `half_width` is the shaft's half-width, px.
 pub(crate) fn holds_one_bone(
     att: &Attenuation,
     line: &Centreline,
@@ -111,7 +187,9 @@ pub(crate) fn holds_one_bone(
     ) else {
         return false;
     };
-    // Smoothed over a half-width (single samples' noise is not a bone), metal skipped.
+    // Smoothed over a half-width (single samples' noise is not a bone), metal skipped: a sample
+    // whose largest value is above the shaft's lowest peak by more than a bone's share and
+    // a pin's margin.
     let floor = along.iter().map(|b| b.2).fold(f64::MAX, f64::min);
     let clean: Vec<&(f64, f64, f64)> = along
         .iter()

@@ -25,6 +25,16 @@ pub enum Holder {
     Distal,
 }
 
+impl Holder {
+    /// The fragment's name, as in messages and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Holder::Proximal => "proximal",
+            Holder::Distal => "distal",
+        }
+    }
+}
+
 /// One pin's image: its two ends, px.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PinImage {

@@ -213,6 +213,36 @@ pub struct Acquired {
     pub marker_from_proximal: Isometry3<f64>,
     /// True fragment poses in the marker frame.
     pub marker_from_distal: Isometry3<f64>,
+    /// With a distorting intensifier: its true distortion and the calibration-grid shot (the
+    /// plate alone, on view 1's detector).
+    pub intensifier: Option<(imaging::Distortion, imaging::Image16)>,
+}
+
+/// The intensifier's distortion of a scenario's view geometry (`None`: a flat panel).
+pub fn distortion(
+    c: &sim::scenario::CarmSection,
+    geometry: &ViewGeometry,
+) -> Option<imaging::Distortion> {
+    imaging::Distortion::of_intensifier(
+        geometry,
+        c.pincushion_percent,
+        c.s_distortion_deg,
+        c.distortion_centre_offset_mm,
+    )
+}
+
+/// The calibration plate of a scenario's `[carm]`, checked.
+pub fn grid_plate(c: &sim::scenario::CarmSection) -> Result<imaging::calibration_grid::GridPlate> {
+    let plate = imaging::calibration_grid::GridPlate {
+        pitch_mm: c.grid_pitch_mm,
+        bead_diameter_mm: c.grid_bead_diameter_mm,
+        offset_mm: [0.0, 0.0],
+        rotation_rad: 0.0,
+    };
+    plate
+        .validate()
+        .map_err(|(field, problem)| Error::bad_input(format!("carm.grid_{field}: {problem}")))?;
+    Ok(plate)
 }
 
 /// The beam of the scenario's `[carm]`.
@@ -238,6 +268,7 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         true_poses: Vec::new(),
         marker_from_proximal,
         marker_from_distal,
+        intensifier: None,
     };
     for k in 0..2 {
         let (geometry, pose) = view(&prep.scenario, &isocenter, k)?;
@@ -248,10 +279,26 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
             scatter_sigma_mm: c.scatter_sigma_mm,
             spectrum: spectrum(c),
             seed: c.seed.wrapping_add(k as u64),
+            distortion: distortion(c, &geometry),
             ..RenderOptions::default()
         };
         out.images
             .push(imaging::render(&scene, &geometry, &pose, &options));
+        if k == 0
+            && let Some(d) = options.distortion
+        {
+            // The plate alone in the beam: no patient, so no scatter.
+            let shot = imaging::calibration_grid::render_grid(
+                &grid_plate(c)?,
+                &geometry,
+                &RenderOptions {
+                    scatter_to_primary: 0.0,
+                    seed: c.seed.wrapping_add(2),
+                    ..options
+                },
+            );
+            out.intensifier = Some((d, shot));
+        }
         out.geometries.push(geometry);
         out.true_poses.push(pose);
     }

@@ -183,7 +183,8 @@ enum SweepCommand {
 
 #[derive(Debug, Subcommand)]
 enum XrayCommand {
-    /// Render a scenario's two views: DIR/view1.png, view1.json, view2.png, view2.json.
+    /// Render a scenario's two views: DIR/view1.png, view1.json, view2.png, view2.json (and,
+    /// with a distorting intensifier, the calibration-grid shot DIR/grid.png, grid.json).
     Render {
         /// Scenario file (TOML); the built-in default when left out.
         scenario: Option<PathBuf>,
@@ -211,6 +212,10 @@ enum XrayCommand {
         /// (`proximal`, `distal`), which may be alone in the field.
         #[arg(long, value_enum, default_value = "all")]
         need: NeedArg,
+        /// Undo an image intensifier's distortion first, with the calibration `xray calibrate`
+        /// wrote.
+        #[arg(long, value_name = "CALIBRATION.json")]
+        distortion: Option<PathBuf>,
     },
     /// Triangulate both shaft axes, in the marker frame, from two views.
     Locate {
@@ -228,6 +233,27 @@ enum XrayCommand {
         /// at the isocentre (a scenario's `femur.axis_fit_length_mm`).
         #[arg(long, value_name = "MM", default_value_t = 60.0)]
         axis_fit_mm: f64,
+        /// Undo an image intensifier's distortion in both views first, with the calibration
+        /// `xray calibrate` wrote.
+        #[arg(long, value_name = "CALIBRATION.json")]
+        distortion: Option<PathBuf>,
+    },
+    /// Fit an image intensifier's distortion (pincushion, S-distortion, their centre) to a shot
+    /// of a calibration grid (steel beads on a square lattice on the input face, reads
+    /// IMAGE.json beside it); exit 1 when the fit is refused, with the figure.
+    Calibrate {
+        /// 16-bit grayscale transmission PNG of the grid alone.
+        image: PathBuf,
+        /// The lattice pitch, mm.
+        #[arg(long, value_name = "MM", default_value_t = 10.0)]
+        pitch_mm: f64,
+        /// The beads' diameter, mm.
+        #[arg(long, value_name = "MM", default_value_t = 2.0)]
+        bead_mm: f64,
+        /// Write the calibration as JSON (else it is printed); `detect` and `locate` take it
+        /// with `--distortion`.
+        #[arg(long, value_name = "OUT.json")]
+        json: Option<PathBuf>,
     },
     /// Thin a binary mask to a skeleton (a debugging aid for the Python cross-checks).
     #[command(hide = true)]
@@ -472,8 +498,13 @@ fn xray(command: XrayCommand) -> Result<()> {
             json,
             axis_fit_mm,
             need,
+            distortion,
         } => {
             let options = detect_options(axis_fit_mm)?;
+            let calibration = distortion
+                .as_deref()
+                .map(robossis::xray::read_calibration)
+                .transpose()?;
             let need = match need {
                 NeedArg::Coin => robossis::xray::Need::Coin,
                 NeedArg::Fragments => robossis::xray::Need::Fragments,
@@ -487,6 +518,7 @@ fn xray(command: XrayCommand) -> Result<()> {
                 json.as_deref(),
                 &options,
                 need,
+                calibration.as_ref(),
             )?;
             if json.is_none() {
                 print_json(&value)?;
@@ -499,8 +531,13 @@ fn xray(command: XrayCommand) -> Result<()> {
             method,
             json,
             axis_fit_mm,
+            distortion,
         } => {
             let options = detect_options(axis_fit_mm)?;
+            let calibration = distortion
+                .as_deref()
+                .map(robossis::xray::read_calibration)
+                .transpose()?;
             let method = match method {
                 MethodArg::Paper => imaging::Method::Paper,
                 MethodArg::Perspective => imaging::Method::Perspective,
@@ -510,7 +547,22 @@ fn xray(command: XrayCommand) -> Result<()> {
                 method,
                 json.as_deref(),
                 &options,
+                calibration.as_ref(),
             )?;
+            if json.is_none() {
+                print_json(&value)
+            } else {
+                Ok(())
+            }
+        }
+        XrayCommand::Calibrate {
+            image,
+            pitch_mm,
+            bead_mm,
+            json,
+        } => {
+            let value =
+                robossis::xray::calibrate_command(&image, pitch_mm, bead_mm, json.as_deref())?;
             if json.is_none() {
                 print_json(&value)
             } else {

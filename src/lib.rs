@@ -8,6 +8,7 @@ pub mod budget;
 pub mod error;
 pub mod export;
 pub mod fault_sweep;
+pub mod intensifier;
 pub mod pipeline;
 pub mod recording;
 pub mod robot_info;

@@ -148,6 +148,8 @@ pub fn true_poses(prep: &Prepared) -> (Isometry3<f64>, Isometry3<f64>) {
 
 /// Stage 3's output.
 pub struct Estimated {
+    /// The views as detection saw them (corrected for the intensifier's distortion).
+    pub views: crate::intensifier::DetectorViews,
     /// Per view.
     pub detections: Vec<Detection>,
     /// Both axes.
@@ -161,8 +163,9 @@ pub struct Estimated {
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
 /// says.
 pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
+    let views = crate::intensifier::detector_views(prep, acq)?;
     let mut detections = Vec::new();
-    for (k, (image, geometry)) in acq.images.iter().zip(&acq.geometries).enumerate() {
+    for (k, (image, geometry)) in views.images.iter().zip(&views.geometries).enumerate() {
         detections.push(
             imaging::detect_with(
                 image,
@@ -172,13 +175,20 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                     ..imaging::DetectOptions::default()
                 },
             )
-            .check_failed(format!("view {}", k + 1))?,
+            .check_failed(if acq.intensifier.is_some() && views.calibration.is_none() {
+                format!(
+                    "view {} (left uncorrected for the intensifier's distortion: carm.distortion_correction = \"uncorrected\")",
+                    k + 1
+                )
+            } else {
+                format!("view {}", k + 1)
+            })?,
         );
     }
     let triangulation = imaging::triangulate(
         [
-            (&acq.geometries[0], &detections[0]),
-            (&acq.geometries[1], &detections[1]),
+            (&views.geometries[0], &detections[0]),
+            (&views.geometries[1], &detections[1]),
         ],
         prep.method,
     )
@@ -201,11 +211,11 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     if prep.scenario.plan.rotation_from == RotationSource::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).
-        let views = [
-            (&acq.geometries[0], &detections[0]),
-            (&acq.geometries[1], &detections[1]),
+        let pairs = [
+            (&views.geometries[0], &detections[0]),
+            (&views.geometries[1], &detections[1]),
         ];
-        let [p, d] = imaging::pin_directions(views, &triangulation);
+        let [p, d] = imaging::pin_directions(pairs, &triangulation);
         let a = prep.scenario.pins.direction_deg.to_radians();
         for (frame, pin, axis, holder) in [
             (
@@ -246,6 +256,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
     }
     Ok(Estimated {
+        views,
         detections,
         triangulation,
         marker_from_proximal,
@@ -513,11 +524,12 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
         "distal_axis_error": distal,
         "axis_uncertainty": uncertainty_json(
             [
-                (&acq.geometries[0], &est.detections[0]),
-                (&acq.geometries[1], &est.detections[1]),
+                (&est.views.geometries[0], &est.detections[0]),
+                (&est.views.geometries[1], &est.detections[1]),
             ],
             &est.triangulation,
         ),
+        "intensifier": crate::intensifier::intensifier_json(prep, acq, &est.views),
         "rotation_from": prep.scenario.plan.rotation_from,
         "shaft_half_width_px": est.detections.iter().map(|d| [d.proximal.half_width_px, d.distal.half_width_px]).collect::<Vec<_>>(),
     })

@@ -231,8 +231,9 @@ impl Recording {
             .environment("the viewer did not take the recording")
     }
 
-    /// The default layout: the 3D scene beside the two X-rays, with the plots below.
-    pub fn send_layout(&self, robot: &robot_model::RobotModel) -> Result<()> {
+    /// The default layout: the 3D scene beside the two X-rays (and the calibration-grid shot
+    /// when `grid`), with the plots below.
+    pub fn send_layout(&self, robot: &robot_model::RobotModel, grid: bool) -> Result<()> {
         use rerun::blueprint::{
             Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
             TextLogView, TimeSeriesView, Vertical,
@@ -263,14 +264,16 @@ impl Recording {
                 Spatial3DView::new("robot, bones and muscles")
                     .with_origin("world")
                     .into(),
-                Vertical::new([
-                    Spatial2DView::new("view 1")
-                        .with_origin("xray/view1")
-                        .into(),
-                    Spatial2DView::new("view 2")
-                        .with_origin("xray/view2")
-                        .into(),
-                ])
+                Vertical::new(
+                    [
+                        Some(("view 1", "xray/view1")),
+                        Some(("view 2", "xray/view2")),
+                        grid.then_some(("calibration grid", "xray/grid")),
+                    ]
+                    .into_iter()
+                    .flatten()
+                    .map(|(name, origin)| Spatial2DView::new(name).with_origin(origin).into()),
+                )
                 .into(),
             ])
             .with_column_shares([2.0, 1.0])
@@ -372,10 +375,11 @@ impl Recording {
                     .with_colors([[170, 180, 195, 255]]),
             )?;
         }
-        for (k, ((image, geometry), detection)) in acq
+        for (k, ((image, geometry), detection)) in est
+            .views
             .images
             .iter()
-            .zip(&acq.geometries)
+            .zip(&est.views.geometries)
             .zip(&est.detections)
             .enumerate()
         {
@@ -431,6 +435,18 @@ impl Recording {
             r.log_static(
                 format!("xray/view{}", k + 1).as_str(),
                 &Image::from_rgb24(overlay.into_raw(), [image.width(), image.height()]),
+            )?;
+        }
+        if let Some((_, shot)) = &acq.intensifier {
+            // The calibration-grid shot as the intensifier gave it (the views above are shown
+            // as detection saw them: corrected, unless the scenario leaves them uncorrected).
+            r.log_static(
+                "xray/grid",
+                &Image::from_elements(
+                    &imaging::overlay::clinical_view(shot, false),
+                    [shot.width(), shot.height()],
+                    ColorModel::L,
+                ),
             )?;
         }
         for step in &plan.steps {

@@ -83,7 +83,7 @@ fn log_run(
     plan: &sim::Plan,
     states: Timeline<'_>,
 ) -> Result<()> {
-    rec.send_layout(&prep.robot)?;
+    rec.send_layout(&prep.robot, acq.intensifier.is_some())?;
     rec.log_static(prep, acq, est, plan)?;
     let (states, events) = states;
     let faulted = crate::recording::Faulted::from_events(events);

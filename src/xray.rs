@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use imaging::calibration_grid::GridCalibration;
 use imaging::io::{Sidecar, read_view, write_atomic, write_view};
 use imaging::{Detection, Method, Triangulation, triangulate};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -75,6 +76,25 @@ pub fn render_views(
             },
         )
         .environment("cannot write the view")?;
+        views.push(RenderedView { path });
+    }
+    if let Some((distortion, shot)) = &acq.intensifier {
+        let c = &scenario.carm;
+        let path = out_dir.join("grid.png");
+        let truth = json!({
+            "distortion": distortion,
+            "grid_pitch_mm": c.grid_pitch_mm,
+            "grid_bead_diameter_mm": c.grid_bead_diameter_mm,
+        });
+        write_view(
+            &path,
+            shot,
+            &Sidecar {
+                geometry: acq.geometries[0].clone(),
+                truth: Some(truth),
+            },
+        )
+        .environment("cannot write the calibration-grid shot")?;
         views.push(RenderedView { path });
     }
     Ok(views)
@@ -153,13 +173,114 @@ pub fn survey_json(path: &Path, survey: &imaging::detect::Survey) -> serde_json:
     value
 }
 
-/// Read one view and survey it: a file that cannot be read, or whose sidecar does not match the
-/// image, is bad input.
+/// Read a grid calibration written by `xray calibrate`, checked.
+pub fn read_calibration(path: &Path) -> Result<GridCalibration> {
+    let text = std::fs::read_to_string(path).bad_input(format!(
+        "--distortion {}: cannot read the calibration",
+        path.display()
+    ))?;
+    let calibration: GridCalibration = serde_json::from_str(&text).map_err(|e| {
+        Error::bad_input(format!(
+            "--distortion {}: {e} (write it with `robossis xray calibrate`)",
+            path.display()
+        ))
+    })?;
+    calibration.distortion.validate().map_err(|problem| {
+        Error::bad_input(format!(
+            "--distortion {}: distortion: {problem}",
+            path.display()
+        ))
+    })?;
+    Ok(calibration)
+}
+
+/// `xray calibrate`: the intensifier's distortion fitted to a calibration-grid shot, written
+/// (or returned for printing).
+pub fn calibrate_command(
+    shot: &Path,
+    pitch_mm: f64,
+    bead_diameter_mm: f64,
+    json_out: Option<&Path>,
+) -> Result<serde_json::Value> {
+    let plate = imaging::calibration_grid::GridPlate {
+        pitch_mm,
+        bead_diameter_mm,
+        offset_mm: [0.0, 0.0],
+        rotation_rad: 0.0,
+    };
+    plate.validate().map_err(|(field, problem)| {
+        let flag = if field == "pitch_mm" {
+            "--pitch-mm"
+        } else {
+            "--bead-mm"
+        };
+        Error::bad_input(format!("{flag}: {problem}"))
+    })?;
+    let (image, sidecar) = read_view(shot).bad_input(format!("{}", shot.display()))?;
+    let calibration = imaging::calibration_grid::calibrate(&imaging::calibration_grid::GridShot {
+        image: &image,
+        geometry: &sidecar.geometry,
+        pitch_mm,
+        bead_diameter_mm,
+    })
+    .map_err(|e| match e {
+        imaging::ImagingError::SizeMismatch { .. } => {
+            Error::bad_input(format!("{}: {e}", shot.display()))
+        }
+        e => Error::check_failed(format!("{}: {e}", shot.display())),
+    })?;
+    let value = json!(calibration);
+    if let Some(path) = json_out {
+        write_json(path, &value)?;
+    }
+    Ok(value)
+}
+
+/// A view resampled onto the ideal detector plane with `calibration` (an image of another size
+/// than the grid shot's is bad input).
+fn corrected(
+    path: &Path,
+    image: imaging::Image16,
+    sidecar: Sidecar,
+    calibration: &GridCalibration,
+) -> Result<(imaging::Image16, Sidecar)> {
+    let size = [image.width(), image.height()];
+    if size != calibration.image_size_px {
+        return Err(Error::bad_input(format!(
+            "{}: the image is {}x{} px but the distortion was fitted to a {}x{} px grid shot",
+            path.display(),
+            size[0],
+            size[1],
+            calibration.image_size_px[0],
+            calibration.image_size_px[1]
+        )));
+    }
+    let out = imaging::distortion::correct(&imaging::distortion::Correction {
+        image: &image,
+        geometry: &sidecar.geometry,
+        distortion: &calibration.distortion,
+    });
+    Ok((
+        out.image,
+        Sidecar {
+            geometry: out.geometry,
+            ..sidecar
+        },
+    ))
+}
+
+/// Read one view (corrected with `calibration` when given) and survey it: a file that cannot
+/// be read, or whose sidecar does not match the image, is bad input.
 fn survey_file(
     path: &Path,
     options: &imaging::DetectOptions,
+    calibration: Option<&GridCalibration>,
 ) -> Result<(imaging::Image16, Sidecar, imaging::detect::Survey)> {
     let (image, sidecar) = read_view(path).bad_input(format!("{}", path.display()))?;
+    let (image, sidecar) = match calibration {
+        Some(c) => corrected(path, image, sidecar, c)?,
+        None => (image, sidecar),
+    };
     let survey = match imaging::detect::survey(&image, &sidecar.geometry, options) {
         Ok(s) => s,
         Err(e @ imaging::ImagingError::SizeMismatch { .. }) => {
@@ -175,8 +296,9 @@ fn survey_file(
 pub fn detect_file(
     path: &Path,
     options: &imaging::DetectOptions,
+    calibration: Option<&GridCalibration>,
 ) -> Result<(imaging::Image16, Sidecar, Detection)> {
-    let (image, sidecar, survey) = survey_file(path, options)?;
+    let (image, sidecar, survey) = survey_file(path, options, calibration)?;
     let detection = survey
         .into_detection()
         .map_err(|e| Error::check_failed(format!("{}: {e}", path.display())))?;
@@ -196,8 +318,9 @@ pub fn detect_command(
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
     need: Need,
+    calibration: Option<&GridCalibration>,
 ) -> Result<(serde_json::Value, Option<Error>)> {
-    let (img, _, survey) = survey_file(image, options)?;
+    let (img, _, survey) = survey_file(image, options, calibration)?;
     let value = survey_json(image, &survey);
     if let Some(path) = overlay {
         let picture = imaging::overlay::overlay_survey(&img, &survey);
@@ -274,9 +397,10 @@ pub fn locate_command(
     method: Method,
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
+    calibration: Option<&GridCalibration>,
 ) -> Result<serde_json::Value> {
-    let a = detect_file(views[0], options)?;
-    let b = detect_file(views[1], options)?;
+    let a = detect_file(views[0], options, calibration)?;
+    let b = detect_file(views[1], options, calibration)?;
     if a.1.geometry.marker != b.1.geometry.marker {
         return Err(Error::bad_input(format!(
             "{} and {} disagree on the marker size: the two views must show the same coin",

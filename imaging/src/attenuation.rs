@@ -133,6 +133,20 @@ impl Attenuation {
     }
 }
 
+/// The circular field of a view: the sidecar's, or found in the image when it gives none.
+pub fn field_of(
+    image: &Image16,
+    geometry: &crate::geometry::ViewGeometry,
+) -> Result<Circle, crate::error::ImagingError> {
+    match geometry.field_of_view_diameter_mm {
+        Some(d) => Ok(Circle {
+            centre_px: geometry.principal_point_px,
+            radius_px: 0.5 * d / geometry.pixel_pitch_mm,
+        }),
+        None => find_field(image).ok_or(crate::error::ImagingError::NoField),
+    }
+}
+
 /// The field from the image itself: a least-squares circle through the outermost non-zero
 /// pixels of each row (zero pixels inside are starvation, so only the extremes count).
 pub fn find_field(image: &Image16) -> Option<Circle> {

@@ -8,7 +8,7 @@ use imageproc::morphology::{Mask, close, grayscale_open, open};
 use imageproc::region_labelling::{Connectivity, connected_components};
 use serde::Serialize;
 
-use crate::attenuation::{Attenuation, Circle, find_field};
+use crate::attenuation::{Attenuation, Circle};
 use crate::centreline::{Centreline, centreline, fit_line};
 use crate::error::ImagingError;
 use crate::geometry::{ProximalSide, ViewGeometry};
@@ -143,8 +143,8 @@ pub struct Detection {
 }
 
 #[derive(Clone)]
-struct Component {
-    pixels: Vec<(usize, usize)>,
+pub(crate) struct Component {
+    pub(crate) pixels: Vec<(usize, usize)>,
 }
 
 impl Component {
@@ -189,7 +189,7 @@ impl Component {
     }
 }
 
-fn components(binary: &GrayImage, min_pixels: usize) -> Vec<Component> {
+pub(crate) fn components(binary: &GrayImage, min_pixels: usize) -> Vec<Component> {
     let labels = connected_components(binary, Connectivity::Eight, Luma([0u8]));
     let mut by_label: std::collections::BTreeMap<u32, Vec<(usize, usize)>> = Default::default();
     for (x, y, p) in labels.enumerate_pixels() {
@@ -273,13 +273,7 @@ pub fn survey(
             sidecar: [geometry.width_px, geometry.height_px],
         });
     }
-    let field = match geometry.field_of_view_diameter_mm {
-        Some(d) => Circle {
-            centre_px: geometry.principal_point_px,
-            radius_px: 0.5 * d / geometry.pixel_pitch_mm,
-        },
-        None => find_field(image).ok_or(ImagingError::NoField)?,
-    };
+    let field = crate::attenuation::field_of(image, geometry)?;
     let att = Attenuation::new(image, field);
     // Background: a grayscale opening wider than the coin and the shafts, at 1/4 resolution.
     let (w, h, low) = att.downsample(FACTOR);

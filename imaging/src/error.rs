@@ -63,6 +63,12 @@ pub enum ImagingError {
         /// Why.
         reason: String,
     },
+    /// No calibration grid was found in a grid shot.
+    #[error("no calibration grid found: {reason}")]
+    NoGrid {
+        /// Why.
+        reason: String,
+    },
     /// Something was found but its quality is below what an answer needs.
     #[error("{item} refused: {figure}")]
     Refused {

@@ -143,6 +143,15 @@ impl ViewGeometry {
         Ok(())
     }
 
+    /// The circular field's radius, px (the image's inscribed circle when the sidecar gives no
+    /// field).
+    pub fn field_radius_px(&self) -> f64 {
+        self.field_of_view_diameter_mm.map_or_else(
+            || 0.5 * f64::from(self.width_px.min(self.height_px)),
+            |d| 0.5 * d / self.pixel_pitch_mm,
+        )
+    }
+
     /// Pixel pitch, m.
     pub fn pitch_m(&self) -> f64 {
         self.pixel_pitch_mm * 1e-3

@@ -4,11 +4,13 @@
 
 pub mod attenuation;
 pub mod attenuation_data;
+pub mod calibration_grid;
 pub mod centreline;
 pub mod channels;
 pub mod coin_profile;
 pub mod detect;
 pub mod dicom;
+pub mod distortion;
 pub mod ellipse;
 pub mod error;
 pub mod gauss_newton;
@@ -33,6 +35,7 @@ pub mod uncertainty;
 
 pub use centreline::Centreline;
 pub use detect::{DetectOptions, Detection, detect, detect_with};
+pub use distortion::Distortion;
 pub use error::ImagingError;
 pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};
 pub use lone_fragment::LoneFragment;

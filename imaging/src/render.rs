@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::channels::Channels;
+use crate::distortion::{Distortion, warp_to_seen};
 use crate::geometry::{ViewGeometry, ViewPose};
 use crate::scene::Scene;
 use crate::spectrum::Spectrum;
@@ -36,6 +37,8 @@ pub struct RenderOptions {
     pub seed: u64,
     /// The beam's spectrum.
     pub spectrum: Spectrum,
+    /// The image intensifier's distortion (`None`: a flat-panel detector, no distortion).
+    pub distortion: Option<Distortion>,
 }
 
 impl Default for RenderOptions {
@@ -49,6 +52,7 @@ impl Default for RenderOptions {
             supersample: 2,
             seed: 1,
             spectrum: Spectrum::Monochromatic,
+            distortion: None,
         }
     }
 }
@@ -74,8 +78,51 @@ pub fn render(
     pose: &ViewPose,
     options: &RenderOptions,
 ) -> Image16 {
-    let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
+    let primary =
+        |sampling: &ViewGeometry, n: u32| scene_primary(scene, sampling, pose, options, n);
+    finish(
+        sample_primary(geometry, options, &primary),
+        geometry,
+        options,
+    )
+}
+
+/// The primary transmission on `geometry`'s pixels, from `primary` (which gives it on a
+/// sampling grid averaged over `n` x `n` rays per pixel). With an intensifier's distortion, the
+/// ideal plane is sampled `supersample` times finer with no field and warped onto the observed
+/// pixels; otherwise each pixel averages `supersample`^2 rays.
+pub(crate) fn sample_primary(
+    geometry: &ViewGeometry,
+    options: &RenderOptions,
+    primary: &dyn Fn(&ViewGeometry, u32) -> Vec<f64>,
+) -> Vec<f64> {
     let n = options.supersample.max(1);
+    match &options.distortion {
+        None => primary(geometry, n),
+        Some(distortion) => {
+            let fine = ViewGeometry {
+                width_px: geometry.width_px * n,
+                height_px: geometry.height_px * n,
+                pixel_pitch_mm: geometry.pixel_pitch_mm / f64::from(n),
+                principal_point_px: geometry.principal_point_px.map(|v| v * f64::from(n)),
+                field_of_view_diameter_mm: None,
+                ..geometry.clone()
+            };
+            warp_to_seen(&primary(&fine, 1), n as usize, geometry, distortion)
+        }
+    }
+}
+
+/// The primary transmission of `scene` on `geometry`'s pixels, each the mean of `n` x `n`
+/// rays; 0 outside the circular field.
+fn scene_primary(
+    scene: &Scene,
+    geometry: &ViewGeometry,
+    pose: &ViewPose,
+    options: &RenderOptions,
+    n: u32,
+) -> Vec<f64> {
+    let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
     let offsets: Vec<f64> = (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect();
     let channels = Channels::new(scene, &options.spectrum.bins());
     let meshes: Vec<(usize, Vec<f64>)> = channels
@@ -124,6 +171,18 @@ pub fn render(
                 *out = sum / (n * n) as f64;
             }
         });
+    transmission
+}
+
+/// The detector's part, after the primary: the scatter background (added on the observed
+/// pixels: a kernel tens of millimetres wide is not changed by the intensifier's few-percent
+/// distortion), Poisson noise, blur, and 16-bit quantisation inside the field.
+pub(crate) fn finish(
+    mut transmission: Vec<f64>,
+    geometry: &ViewGeometry,
+    options: &RenderOptions,
+) -> Image16 {
+    let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
     if options.scatter_to_primary > 0.0 {
         let sigma_px = options.scatter_sigma_mm / geometry.pixel_pitch_mm;
         let scatter = scatter_background(&transmission, w, h, options.scatter_to_primary, sigma_px);

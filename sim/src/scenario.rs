@@ -190,6 +190,21 @@ pub enum SpectrumChoice {
     Tube,
 }
 
+/// What is done about an image intensifier's distortion.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum DistortionCorrection {
+    /// A calibration-grid shot; the distortion fitted to its beads is undone in both views
+    /// before detection (default).
+    #[default]
+    Grid,
+    /// None: detection sees the views as the intensifier gave them (to measure what the
+    /// distortion costs).
+    Uncorrected,
+}
+
 /// Where the axial rotation of the fragments comes from.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -492,6 +507,23 @@ pub struct CarmSection {
     /// The tube's total filtration, mm of aluminium (default 2.5; used when
     /// `spectrum = "tube"`).
     pub filtration_mm_al: f64,
+    /// Image-intensifier pincushion: the extra magnification at the field's edge, % (default 0:
+    /// a flat-panel detector, no distortion).
+    pub pincushion_percent: f64,
+    /// Image-intensifier S-distortion: the image's turn at the field's edge, deg
+    /// (counter-clockwise as seen; default 0).
+    pub s_distortion_deg: f64,
+    /// The distortion's centre from the principal point, mm at the detector along `(u, v)`
+    /// (default 0, 0).
+    pub distortion_centre_offset_mm: [f64; 2],
+    /// `"grid"` (default): with a distorting intensifier, a calibration-grid shot is taken and
+    /// both views are corrected with the distortion fitted to it before detection;
+    /// `"uncorrected"`: the views go to detection as the intensifier gave them.
+    pub distortion_correction: DistortionCorrection,
+    /// The calibration grid's lattice pitch on the input face, mm (default 10).
+    pub grid_pitch_mm: f64,
+    /// The calibration grid's steel beads, diameter, mm (default 2).
+    pub grid_bead_diameter_mm: f64,
     /// Noise seed (default 1).
     pub seed: u64,
 }
@@ -513,6 +545,12 @@ impl Default for CarmSection {
             spectrum: SpectrumChoice::default(),
             tube_voltage_kvp: 80.0,
             filtration_mm_al: 2.5,
+            pincushion_percent: 0.0,
+            s_distortion_deg: 0.0,
+            distortion_centre_offset_mm: [0.0, 0.0],
+            distortion_correction: DistortionCorrection::default(),
+            grid_pitch_mm: 10.0,
+            grid_bead_diameter_mm: 2.0,
             seed: 1,
         }
     }

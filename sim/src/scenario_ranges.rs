@@ -190,6 +190,31 @@ pub const RANGES: &[FieldRange] = &[
         20.0,
         "none to a heavily filtered beam",
     ),
+    range(
+        "carm.pincushion_percent",
+        0.0,
+        30.0,
+        "none (a flat panel) to well past a large intensifier's edge",
+    ),
+    range(
+        "carm.s_distortion_deg",
+        -10.0,
+        10.0,
+        "a few degrees of turn at the edge, either way",
+    ),
+    range(
+        "carm.distortion_centre_offset_mm",
+        -50.0,
+        50.0,
+        "within the field's central third",
+    ),
+    range("carm.grid_pitch_mm", 3.0, 50.0, "calibration plates"),
+    range(
+        "carm.grid_bead_diameter_mm",
+        0.5,
+        10.0,
+        "steel balls of calibration plates (under 0.7 of the pitch)",
+    ),
     range("carm.seed", 0.0, u64::MAX as f64, "any 64-bit seed"),
     range(
         "marker.diameter_mm",
@@ -470,6 +495,10 @@ impl Scenario {
         one("carm.scatter_sigma_mm", c.scatter_sigma_mm);
         one("carm.tube_voltage_kvp", c.tube_voltage_kvp);
         one("carm.filtration_mm_al", c.filtration_mm_al);
+        one("carm.pincushion_percent", c.pincushion_percent);
+        one("carm.s_distortion_deg", c.s_distortion_deg);
+        one("carm.grid_pitch_mm", c.grid_pitch_mm);
+        one("carm.grid_bead_diameter_mm", c.grid_bead_diameter_mm);
         one("carm.seed", c.seed as f64);
         let k = &self.marker;
         one("marker.diameter_mm", k.diameter_mm);
@@ -556,6 +585,10 @@ impl Scenario {
         many("fracture.angulation_deg", &f.angulation_deg);
         many("carm.size_px", &c.size_px.map(f64::from));
         many("carm.view_angles_deg", &c.view_angles_deg);
+        many(
+            "carm.distortion_centre_offset_mm",
+            &c.distortion_centre_offset_mm,
+        );
         many("marker.offset_from_fracture_mm", &k.offset_from_fracture_mm);
         if let Some(range) = r.extend_range_mm {
             many("robot.extend_range_mm", &range);

@@ -1,0 +1,353 @@
+//! Image-intensifier distortion: the pincushion and S-distortion model that maps the ideal
+//! detector plane (where the sidecar's pinhole geometry holds) to the observed image, its exact
+//! inverse, and the two warps built on them: the renderer's (ideal to observed) and the
+//! correction's (observed to ideal), which runs before detection.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::ViewGeometry;
+use crate::render::Image16;
+
+/// Normalised radius (in units of `radius_px`) up to which the model must stay one-to-one: the
+/// corners of a square image inscribing the field lie at sqrt(2).
+const MONOTONE_UP_TO: f64 = 2.0;
+
+/// An image intensifier's distortion, in continuous pixel coordinates (DESIGN §4). A point `p`
+/// of the ideal detector plane is seen at
+///
+/// `q = c + Rot(twist_rad rho^2) (p - c) (1 + k1 rho^2 + k2 rho^4)`, `rho = |p - c| / radius_px`:
+///
+/// the radial terms are the pincushion (the input phosphor's curvature: magnification grows
+/// towards the edge), the twist is the S-distortion (the earth's field turns the electrons by an
+/// angle that grows with radius, so a straight line through the centre is seen as an S). The
+/// magnification at the centre is 1, so the sidecar's pixel pitch holds there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Distortion {
+    /// The distortion's centre `c`, continuous pixel coordinates `[u, v]`.
+    pub centre_px: [f64; 2],
+    /// The radius that normalises `rho`, px (the field's radius).
+    pub radius_px: f64,
+    /// `[k1, k2]`: extra magnification `k1 rho^2 + k2 rho^4` (dimensionless).
+    pub radial: [f64; 2],
+    /// The S-distortion's turn at `rho = 1`, rad (positive: counter-clockwise as seen in the
+    /// image, u right and v down).
+    pub twist_rad: f64,
+}
+
+impl Distortion {
+    /// The model of a scenario's intensifier: `pincushion_percent` extra magnification and
+    /// `s_distortion_deg` of turn at the field's edge, about the principal point moved by
+    /// `centre_offset_mm` (at the detector). `None` when there is no distortion.
+    pub fn of_intensifier(
+        geometry: &ViewGeometry,
+        pincushion_percent: f64,
+        s_distortion_deg: f64,
+        centre_offset_mm: [f64; 2],
+    ) -> Option<Self> {
+        if pincushion_percent == 0.0 && s_distortion_deg == 0.0 {
+            return None;
+        }
+        let pitch = geometry.pixel_pitch_mm;
+        let radius_px = geometry.field_radius_px();
+        Some(Self {
+            centre_px: [
+                geometry.principal_point_px[0] + centre_offset_mm[0] / pitch,
+                geometry.principal_point_px[1] + centre_offset_mm[1] / pitch,
+            ],
+            radius_px,
+            radial: [0.01 * pincushion_percent, 0.0],
+            twist_rad: s_distortion_deg.to_radians(),
+        })
+    }
+
+    /// Check the model: finite numbers, a positive radius, and one-to-one (the radial map
+    /// rising) out to twice the radius. `Err` says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let numbers = [
+            self.centre_px[0],
+            self.centre_px[1],
+            self.radius_px,
+            self.radial[0],
+            self.radial[1],
+            self.twist_rad,
+        ];
+        if !numbers.iter().all(|v| v.is_finite()) {
+            return Err("every number must be finite".into());
+        }
+        if self.radius_px <= 0.0 {
+            return Err(format!("radius_px = {} must be positive", self.radius_px));
+        }
+        // d/drho of rho (1 + k1 rho^2 + k2 rho^4), sampled finely: the map must keep rising.
+        let [k1, k2] = self.radial;
+        let steps = 200;
+        for k in 0..=steps {
+            let rho = MONOTONE_UP_TO * f64::from(k) / f64::from(steps);
+            let slope = 1.0 + 3.0 * k1 * rho * rho + 5.0 * k2 * rho.powi(4);
+            if slope <= 0.0 {
+                return Err(format!(
+                    "radial = [{k1}, {k2}] folds the image over at {rho:.2} field radii (the radial map must keep rising out to {MONOTONE_UP_TO})"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `1 + k1 rho^2 + k2 rho^4`.
+    fn magnification(&self, rho: f64) -> f64 {
+        let r2 = rho * rho;
+        1.0 + self.radial[0] * r2 + self.radial[1] * r2 * r2
+    }
+
+    /// Where a point of the ideal detector plane is seen, px.
+    pub fn distort(&self, p_ideal_px: [f64; 2]) -> [f64; 2] {
+        let [cx, cy] = self.centre_px;
+        let (dx, dy) = (p_ideal_px[0] - cx, p_ideal_px[1] - cy);
+        let rho = dx.hypot(dy) / self.radius_px;
+        let m = self.magnification(rho);
+        let (s, c) = (self.twist_rad * rho * rho).sin_cos();
+        // v runs down: a counter-clockwise turn as seen is a negative angle in (u, v).
+        [cx + m * (c * dx + s * dy), cy + m * (-s * dx + c * dy)]
+    }
+
+    /// Where a seen point lies on the ideal detector plane, px: the exact inverse of
+    /// [`Distortion::distort`] (the radius by Newton's method on the rising radial map, then
+    /// the turn undone).
+    pub fn undistort(&self, q_seen_px: [f64; 2]) -> [f64; 2] {
+        let [cx, cy] = self.centre_px;
+        let (ex, ey) = (q_seen_px[0] - cx, q_seen_px[1] - cy);
+        let seen = ex.hypot(ey) / self.radius_px;
+        if seen == 0.0 {
+            return q_seen_px;
+        }
+        let [k1, k2] = self.radial;
+        let mut rho = seen;
+        for _ in 0..50 {
+            let r2 = rho * rho;
+            let f = rho * (1.0 + k1 * r2 + k2 * r2 * r2) - seen;
+            let slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2;
+            let step = f / slope;
+            rho -= step;
+            if step.abs() < 1e-14 {
+                break;
+            }
+        }
+        let back = rho / seen;
+        let (s, c) = (self.twist_rad * rho * rho).sin_cos();
+        [cx + back * (c * ex - s * ey), cy + back * (s * ex + c * ey)]
+    }
+
+    /// The largest shift the distortion gives a point of the field, px (sampled on a polar
+    /// grid out to the field's radius).
+    pub fn largest_shift_px(&self) -> f64 {
+        let mut largest = 0.0f64;
+        for i in 0..=40 {
+            let r = self.radius_px * f64::from(i) / 40.0;
+            for k in 0..72 {
+                let a = std::f64::consts::TAU * f64::from(k) / 72.0;
+                let p = [
+                    self.centre_px[0] + r * a.cos(),
+                    self.centre_px[1] + r * a.sin(),
+                ];
+                let q = self.distort(p);
+                largest = largest.max((q[0] - p[0]).hypot(q[1] - p[1]));
+            }
+        }
+        largest
+    }
+}
+
+impl Distortion {
+    /// The largest distance, px, between the ideal points two models give one seen point of
+    /// `geometry`'s field (sampled on a polar grid): how far a fitted model's correction is from
+    /// another's (the truth's, in a synthetic shot).
+    pub fn largest_difference_px(&self, other: &Distortion, geometry: &ViewGeometry) -> f64 {
+        let r = geometry.field_radius_px();
+        let [pu, pv] = geometry.principal_point_px;
+        let mut largest = 0.0f64;
+        for i in 0..=40 {
+            for k in 0..144 {
+                let rho = r * f64::from(i) / 40.0;
+                let a = std::f64::consts::TAU * f64::from(k) / 144.0;
+                let q = [pu + rho * a.cos(), pv + rho * a.sin()];
+                let (p, t) = (self.undistort(q), other.undistort(q));
+                largest = largest.max((p[0] - t[0]).hypot(p[1] - t[1]));
+            }
+        }
+        largest
+    }
+}
+
+/// Bilinear sample of a `w` x `h` grid of values at continuous coordinates `(x, y)` whose
+/// sample centres sit at `k + 0.5`; `None` outside the grid's centres.
+fn bilinear(values: &[f64], w: usize, h: usize, x: f64, y: f64) -> Option<f64> {
+    let (fx, fy) = (x - 0.5, y - 0.5);
+    if !(fx >= 0.0 && fy >= 0.0 && fx <= (w - 1) as f64 && fy <= (h - 1) as f64) {
+        return None;
+    }
+    let (x0, y0) = (
+        (fx.floor() as usize).min(w - 2),
+        (fy.floor() as usize).min(h - 2),
+    );
+    let (tx, ty) = (fx - x0 as f64, fy - y0 as f64);
+    let at = |i: usize, j: usize| values[j * w + i];
+    let top = at(x0, y0) * (1.0 - tx) + at(x0 + 1, y0) * tx;
+    let bottom = at(x0, y0 + 1) * (1.0 - tx) + at(x0 + 1, y0 + 1) * tx;
+    Some(top * (1.0 - ty) + bottom * ty)
+}
+
+/// The renderer's warp: the observed image's pixels (`geometry`'s grid) from the ideal
+/// detector plane sampled `n` times finer along each axis (`fine`, row-major, `n w` x `n h`).
+/// Each observed pixel averages its `n` x `n` sub-samples, each taken from the ideal plane where
+/// the distortion sends it; pixels outside the circular field are 0.
+pub fn warp_to_seen(
+    fine: &[f64],
+    n: usize,
+    geometry: &ViewGeometry,
+    distortion: &Distortion,
+) -> Vec<f64> {
+    use rayon::prelude::*;
+    let (w, h) = (geometry.width_px as usize, geometry.height_px as usize);
+    let (fw, fh) = (n * w, n * h);
+    let mut out = vec![0.0f64; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+        for (i, o) in row.iter_mut().enumerate() {
+            if !crate::render::in_field(geometry, i as f64 + 0.5, j as f64 + 0.5) {
+                continue;
+            }
+            let mut sum = 0.0;
+            for ky in 0..n {
+                for kx in 0..n {
+                    let q = [
+                        i as f64 + (kx as f64 + 0.5) / n as f64,
+                        j as f64 + (ky as f64 + 0.5) / n as f64,
+                    ];
+                    let p = distortion.undistort(q);
+                    // Fine samples sit at (k + 0.5) / n in observed pixels.
+                    sum += bilinear(fine, fw, fh, p[0] * n as f64, p[1] * n as f64).unwrap_or(0.0);
+                }
+            }
+            *o = sum / (n * n) as f64;
+        }
+    });
+    out
+}
+
+/// Stage input: an observed view and the distortion found for its intensifier.
+pub struct Correction<'a> {
+    /// The image as the intensifier gave it.
+    pub image: &'a Image16,
+    /// Its sidecar geometry (the pinhole model of the ideal plane).
+    pub geometry: &'a ViewGeometry,
+    /// The intensifier's distortion (from a calibration grid).
+    pub distortion: &'a Distortion,
+}
+
+/// Stage output: the image on the ideal detector plane.
+pub struct Corrected {
+    /// Each pixel where the distortion had sent it (bilinear), 0 outside the field.
+    pub image: Image16,
+    /// The geometry, its circular field shrunk to the largest circle about the principal point
+    /// that the corrected image fills.
+    pub geometry: ViewGeometry,
+}
+
+/// The correction: resample an observed view onto the ideal detector plane, so that detection
+/// and triangulation see the pinhole geometry the sidecar states.
+pub fn correct(input: &Correction<'_>) -> Corrected {
+    use rayon::prelude::*;
+    let Correction {
+        image,
+        geometry,
+        distortion,
+    } = *input;
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let seen: Vec<f64> = image.as_raw().iter().map(|&v| f64::from(v)).collect();
+    // The field the corrected image fills: the seen field's edge brought back to the ideal
+    // plane, its nearest point to the principal point, less the one pixel bilinear reaches.
+    let mut corrected_geometry = geometry.clone();
+    if let Some(d) = geometry.field_of_view_diameter_mm {
+        let r_seen = 0.5 * d / geometry.pixel_pitch_mm;
+        let [pu, pv] = geometry.principal_point_px;
+        let nearest = (0..720)
+            .map(|k| {
+                let a = std::f64::consts::TAU * f64::from(k) / 720.0;
+                let p = distortion.undistort([pu + r_seen * a.cos(), pv + r_seen * a.sin()]);
+                (p[0] - pu).hypot(p[1] - pv)
+            })
+            .fold(f64::INFINITY, f64::min);
+        corrected_geometry.field_of_view_diameter_mm =
+            Some(2.0 * (nearest - 1.0).max(1.0) * geometry.pixel_pitch_mm);
+    }
+    let mut pixels = vec![0u16; w * h];
+    pixels.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+        for (i, o) in row.iter_mut().enumerate() {
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            if !crate::render::in_field(&corrected_geometry, x, y) {
+                continue;
+            }
+            let q = distortion.distort([x, y]);
+            if let Some(v) = bilinear(&seen, w, h, q[0], q[1]) {
+                *o = v.round().clamp(0.0, 65535.0) as u16;
+            }
+        }
+    });
+    let image = Image16::from_raw(w as u32, h as u32, pixels)
+        .unwrap_or_else(|| Image16::new(w as u32, h as u32));
+    Corrected {
+        image,
+        geometry: corrected_geometry,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn model(k1: f64, k2: f64, twist_deg: f64) -> Distortion {
+        Distortion {
+            centre_px: [520.0, 505.0],
+            radius_px: 500.0,
+            radial: [k1, k2],
+            twist_rad: twist_deg.to_radians(),
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn undistort_inverts_distort_over_the_field(
+            k1 in 0.0f64..0.3, k2 in -0.05f64..0.05, twist in -8.0f64..8.0,
+            r in 0.0f64..1.4, a in 0.0f64..std::f64::consts::TAU,
+        ) {
+            let d = model(k1, k2, twist);
+            prop_assume!(d.validate().is_ok());
+            let p = [d.centre_px[0] + 500.0 * r * a.cos(), d.centre_px[1] + 500.0 * r * a.sin()];
+            let back = d.undistort(d.distort(p));
+            prop_assert!((back[0] - p[0]).hypot(back[1] - p[1]) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn pincushion_magnifies_the_edge_by_the_stated_share_and_twist_turns_it() {
+        let d = model(0.06, 0.0, 2.0);
+        let p = [d.centre_px[0] + 500.0, d.centre_px[1]];
+        let q = d.distort(p);
+        let (ex, ey) = (q[0] - d.centre_px[0], q[1] - d.centre_px[1]);
+        assert!((ex.hypot(ey) - 530.0).abs() < 1e-9, "{}", ex.hypot(ey));
+        // Counter-clockwise as seen (v down): the point on +u moves to -v.
+        assert!(((-ey).atan2(ex).to_degrees() - 2.0).abs() < 1e-9);
+        // The centre is fixed and the magnification there is 1.
+        let c = d.distort(d.centre_px);
+        assert_eq!(c, d.centre_px);
+        let near = d.distort([d.centre_px[0] + 1.0, d.centre_px[1]]);
+        assert!((near[0] - d.centre_px[0] - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_folding_model_is_refused_with_the_radius_where_it_folds() {
+        let err = model(-0.4, 0.0, 0.0).validate().unwrap_err();
+        assert!(err.contains("folds the image over"), "{err}");
+        assert!(model(0.06, 0.0, 2.0).validate().is_ok());
+    }
+}

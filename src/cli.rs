@@ -250,6 +250,15 @@ enum XrayCommand {
         /// The beads' diameter, mm.
         #[arg(long, value_name = "MM", default_value_t = 2.0)]
         bead_mm: f64,
+        /// The plate's lattice turn against the detector's rows, deg (counter-clockwise as
+        /// seen): the corrected image keeps the plate's orientation.
+        #[arg(
+            long,
+            value_name = "DEG",
+            default_value_t = 0.0,
+            allow_negative_numbers = true
+        )]
+        turn_deg: f64,
         /// Write the calibration as JSON (else it is printed); `detect` and `locate` take it
         /// with `--distortion`.
         #[arg(long, value_name = "OUT.json")]
@@ -559,10 +568,17 @@ fn xray(command: XrayCommand) -> Result<()> {
             image,
             pitch_mm,
             bead_mm,
+            turn_deg,
             json,
         } => {
-            let value =
-                robossis::xray::calibrate_command(&image, pitch_mm, bead_mm, json.as_deref())?;
+            let plate = imaging::calibration_grid::GridPlate {
+                pitch_mm,
+                bead_diameter_mm: bead_mm,
+                offset_mm: [0.0, 0.0],
+                // v runs down: counter-clockwise as seen is negative in (u, v).
+                rotation_rad: -turn_deg.to_radians(),
+            };
+            let value = robossis::xray::calibrate_command(&image, &plate, json.as_deref())?;
             if json.is_none() {
                 print_json(&value)
             } else {

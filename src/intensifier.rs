@@ -43,6 +43,7 @@ pub fn detector_views(prep: &Prepared, acq: &Acquired) -> Result<DetectorViews> 
         geometry: &acq.geometries[0],
         pitch_mm: c.grid_pitch_mm,
         bead_diameter_mm: c.grid_bead_diameter_mm,
+        rotation_rad: crate::acquisition::grid_plate(c)?.rotation_rad,
     })
     .check_failed("the calibration-grid shot")?;
     let (images, geometries) = acq
@@ -53,7 +54,7 @@ pub fn detector_views(prep: &Prepared, acq: &Acquired) -> Result<DetectorViews> 
             let corrected = correct(&Correction {
                 image,
                 geometry,
-                distortion: &calibration.distortion,
+                map: &calibration.correction,
             });
             (corrected.image, corrected.geometry)
         })
@@ -66,7 +67,7 @@ pub fn detector_views(prep: &Prepared, acq: &Acquired) -> Result<DetectorViews> 
 }
 
 /// The intensifier's part of the run report: what was done and, for a correction, the grid
-/// fit's figures and how far its correction is from the true distortion's.
+/// fit's figures and how its correction differs from the true distortion's.
 pub fn intensifier_json(
     prep: &Prepared,
     acq: &Acquired,
@@ -78,14 +79,15 @@ pub fn intensifier_json(
     let mut value = json!({
         "distortion": truth,
         "correction": prep.scenario.carm.distortion_correction,
-        "largest_shift_px": truth.largest_shift_px(),
+        "largest_shift_px": imaging::distortion::largest_shift_px(truth, &acq.geometries[0]),
     });
     if let Some(cal) = &views.calibration {
         value["calibration"] = json!(cal);
-        value["correction_error_px"] = json!(
-            cal.distortion
-                .largest_difference_px(truth, &acq.geometries[0])
-        );
+        value["correction_against_truth"] = json!(imaging::distortion::compare_maps(
+            &cal.correction,
+            truth,
+            &acq.geometries[0]
+        ));
     }
     value
 }

@@ -185,9 +185,9 @@ pub fn read_calibration(path: &Path) -> Result<GridCalibration> {
             path.display()
         ))
     })?;
-    calibration.distortion.validate().map_err(|problem| {
+    calibration.correction.validate().map_err(|problem| {
         Error::bad_input(format!(
-            "--distortion {}: distortion: {problem}",
+            "--distortion {}: correction: {problem}",
             path.display()
         ))
     })?;
@@ -198,21 +198,14 @@ pub fn read_calibration(path: &Path) -> Result<GridCalibration> {
 /// (or returned for printing).
 pub fn calibrate_command(
     shot: &Path,
-    pitch_mm: f64,
-    bead_diameter_mm: f64,
+    plate: &imaging::calibration_grid::GridPlate,
     json_out: Option<&Path>,
 ) -> Result<serde_json::Value> {
-    let plate = imaging::calibration_grid::GridPlate {
-        pitch_mm,
-        bead_diameter_mm,
-        offset_mm: [0.0, 0.0],
-        rotation_rad: 0.0,
-    };
     plate.validate().map_err(|(field, problem)| {
-        let flag = if field == "pitch_mm" {
-            "--pitch-mm"
-        } else {
-            "--bead-mm"
+        let flag = match field.as_str() {
+            "pitch_mm" => "--pitch-mm",
+            "bead_diameter_mm" => "--bead-mm",
+            _ => "--turn-deg",
         };
         Error::bad_input(format!("{flag}: {problem}"))
     })?;
@@ -220,8 +213,9 @@ pub fn calibrate_command(
     let calibration = imaging::calibration_grid::calibrate(&imaging::calibration_grid::GridShot {
         image: &image,
         geometry: &sidecar.geometry,
-        pitch_mm,
-        bead_diameter_mm,
+        pitch_mm: plate.pitch_mm,
+        bead_diameter_mm: plate.bead_diameter_mm,
+        rotation_rad: plate.rotation_rad,
     })
     .map_err(|e| match e {
         imaging::ImagingError::SizeMismatch { .. } => {
@@ -255,10 +249,19 @@ fn corrected(
             calibration.image_size_px[1]
         )));
     }
+    if let Some(p) = imaging::distortion::fold_in_field(&calibration.correction, &sidecar.geometry)
+    {
+        return Err(Error::bad_input(format!(
+            "{}: the calibration's correction folds this view's field over near ({:.0}, {:.0}) px",
+            path.display(),
+            p[0],
+            p[1]
+        )));
+    }
     let out = imaging::distortion::correct(&imaging::distortion::Correction {
         image: &image,
         geometry: &sidecar.geometry,
-        distortion: &calibration.distortion,
+        map: &calibration.correction,
     });
     Ok((
         out.image,

@@ -121,8 +121,8 @@ fn an_intensifier_shot_is_calibrated_and_its_views_located_only_when_corrected()
     let seen = dir.path().join("seen");
     render(&scenario("intensifier_distortion.toml"), &seen);
     assert!(seen.join("grid.png").exists() && seen.join("grid.json").exists());
-    // The grid fit: its correction within a tenth of a pixel of the true distortion's over the
-    // field, which moves points by tens of pixels.
+    // The grid fit: its correction against the true distortion's, which moves points by tens
+    // of pixels (the limits are those of imaging/tests/distortion.rs).
     let cal = seen.join("cal.json");
     calibrate_grid(&seen, &cal);
     let fitted: imaging::calibration_grid::GridCalibration =
@@ -131,9 +131,12 @@ fn an_intensifier_shot_is_calibrated_and_its_views_located_only_when_corrected()
     let truth: imaging::Distortion =
         serde_json::from_value(grid["truth"]["distortion"].clone()).unwrap();
     let geometry: imaging::ViewGeometry = serde_json::from_value(grid.clone()).unwrap();
-    let off = fitted.distortion.largest_difference_px(&truth, &geometry);
-    assert!(truth.largest_shift_px() > 20.0);
-    assert!(off < 0.1, "the fitted correction is {off} px off the truth");
+    let off = imaging::distortion::compare_maps(&fitted.correction, &truth, &geometry);
+    assert!(imaging::distortion::largest_shift_px(&truth, &geometry) > 20.0);
+    assert!(
+        off.shape_px < 0.2 && off.scale_ppm.abs() < 500.0 && off.turn_deg.abs() < 0.05,
+        "the fitted correction against the truth: {off:?}"
+    );
     // Uncorrected, the coin is refused; corrected, the axes are those of the same scenario
     // on a detector without distortion.
     let (out, _) = locate(&seen, None);
@@ -179,15 +182,24 @@ fn bad_calibrations_exit_2_and_a_shot_without_a_grid_exits_1() {
         &["--distortion", "cannot read the calibration"],
     );
     let bad = d.join("bad.json");
-    std::fs::write(&bad, "{\n  \"distortion\": 3\n}").unwrap();
+    std::fs::write(&bad, "{\n  \"correction\": 3\n}").unwrap();
     expect_exit(detect(&bad), 2, &["line 2", "xray calibrate"]);
     let good = d.join("cal.json");
     calibrate_grid(d, &good);
     let mut value = read_json(&good);
-    value["distortion"]["radial"] = serde_json::json!([-0.5, 0.0]);
+    // The lattice seen mirrored: the correction turns the field inside out.
+    let first = value["correction"]["seen_from_lattice"]["first"].clone();
+    value["correction"]["seen_from_lattice"]["first"] = serde_json::json!(
+        first
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| -c.as_f64().unwrap())
+            .collect::<Vec<_>>()
+    );
     let folding = d.join("folding.json");
     std::fs::write(&folding, value.to_string()).unwrap();
-    expect_exit(detect(&folding), 2, &["folds the image over"]);
+    expect_exit(detect(&folding), 2, &["folds this view's field over"]);
     let mut value = read_json(&good);
     value["image_size_px"] = serde_json::json!([512, 512]);
     let small = d.join("small.json");

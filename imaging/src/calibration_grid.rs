@@ -1,27 +1,25 @@
 //! The calibration grid of an image intensifier: a plate of steel beads on a square lattice
 //! held on the intensifier's input face, its synthetic shot, the beads found in a shot, and the
-//! distortion model fitted to them (pincushion, S-distortion and their centre).
+//! correction fitted to them (a polynomial map of the lattice as seen).
 
 use image::{GrayImage, Luma};
 use serde::{Deserialize, Serialize};
 
 use crate::attenuation::{Attenuation, field_of};
-use crate::distortion::Distortion;
+use crate::distortion::{fold_in_field, largest_shift_px};
 use crate::error::ImagingError;
-use crate::gauss_newton;
 use crate::geometry::ViewGeometry;
 use crate::materials::Material;
+use crate::polynomial_map::{self, AtCentre, LatticeMap, MAX_DEGREE, Poly2, terms};
 use crate::render::{Image16, RenderOptions};
 
-/// Beads fewer than this many per fitted parameter do not make a calibration.
-const BEADS_PER_PARAMETER: usize = 3;
 /// The fitted beads must reach this share of the field's radius: beyond them the correction
 /// would be extrapolated, and the distortion is largest at the edge.
 const MIN_COVERAGE: f64 = 0.8;
-/// Largest rms distance, px, between the beads and the fitted model's lattice for the
-/// calibration to be used (several times the centroid noise of a bead a few pixels wide).
+/// Largest rms distance, px, between the beads and where the fitted map puts their nodes for
+/// the calibration to be used (several times the centroid noise of a bead a few pixels wide).
 const MAX_FIT_RMS_PX: f64 = 0.5;
-/// A bead is taken for the lattice node the model puts within this share of the pitch.
+/// A bead is taken for the lattice node it lies within this share of the pitch of.
 const ASSIGN_SHARE_OF_PITCH: f64 = 0.25;
 /// The bead spots must stand this many noise standard deviations above the open field.
 const MIN_CONTRAST_SIGMAS: f64 = 5.0;
@@ -54,6 +52,16 @@ impl GridPlate {
                 format!(
                     "{} must be positive and under 0.7 of the pitch ({} mm), or the beads merge",
                     self.bead_diameter_mm, self.pitch_mm
+                ),
+            ));
+        }
+        let eighth_turn = std::f64::consts::FRAC_PI_4;
+        if !(-eighth_turn..=eighth_turn).contains(&self.rotation_rad) {
+            return Err((
+                "rotation".into(),
+                format!(
+                    "{:.2} deg must be within 45 deg either way (a square lattice's quarter turns are alike)",
+                    self.rotation_rad.to_degrees().abs()
                 ),
             ));
         }
@@ -122,30 +130,37 @@ pub struct GridShot<'a> {
     pub pitch_mm: f64,
     /// The beads' diameter, mm.
     pub bead_diameter_mm: f64,
+    /// The plate's lattice turn against the detector's `u` axis, rad (as `GridPlate`'s): the
+    /// correction keeps the image's orientation to the plate's.
+    pub rotation_rad: f64,
 }
 
 /// Stage output: the intensifier's distortion and the figures that say how well it is known.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridCalibration {
-    /// The fitted model (seen = distort(ideal)).
-    pub distortion: Distortion,
+    /// The fitted correction: where each lattice node is seen, and the lattice's place on the
+    /// ideal plane.
+    pub correction: LatticeMap,
     /// The grid shot's size, px `[width, height]`: the model holds for images of this size.
     pub image_size_px: [u32; 2],
     /// Bead-sized spots found in the field.
     pub beads_found: usize,
     /// Beads matched to lattice nodes and fitted.
     pub beads_used: usize,
-    /// Rms distance of the fitted beads from the model's lattice, px.
+    /// The fitted polynomial's degree (chosen by the Bayesian information criterion).
+    pub degree: u32,
+    /// Rms distance of the fitted beads from where the map puts their nodes, px.
     pub fit_rms_px: f64,
-    /// Rms distance of the same beads from the best undistorted lattice (a similarity), px:
-    /// how much distortion the shot shows.
-    pub undistorted_rms_px: f64,
+    /// Rms distance of the same beads from the best affine lattice, px: how much distortion
+    /// the shot shows.
+    pub affine_rms_px: f64,
     /// The farthest fitted bead's distance from the principal point over the field's radius.
     pub coverage: f64,
-    /// The largest shift the model gives a point of the field, px.
+    /// The largest shift the correction gives a point of the field, px.
     pub largest_shift_px: f64,
-    /// The lattice pitch the fit found at the centre, px.
-    pub pitch_px: f64,
+    /// What the fitted map does at the principal point against the plate's frame (an
+    /// intensifier's turn of the whole image shows here).
+    pub at_centre: AtCentre,
 }
 
 /// One bead spot: its attenuation-weighted centroid.
@@ -154,8 +169,47 @@ struct Bead {
     centre_px: [f64; 2],
 }
 
+/// Otsu's level of the values at or below `upper` (256 bins over their range): the split that
+/// best separates them into two classes. By hand: imageproc's `otsu_level` takes a whole 8-bit
+/// image, and the split here is of a subset of real values.
+fn otsu_level(values: &[f64], upper: f64) -> Option<f64> {
+    let kept: Vec<f64> = values.iter().copied().filter(|v| *v <= upper).collect();
+    let (lo, hi) = kept
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    const BINS: usize = 256;
+    let width = (hi - lo) / BINS as f64;
+    let mut hist = [0.0f64; BINS];
+    for v in &kept {
+        hist[(((v - lo) / width) as usize).min(BINS - 1)] += 1.0;
+    }
+    let total: f64 = hist.iter().sum();
+    let sum: f64 = hist.iter().enumerate().map(|(k, n)| k as f64 * n).sum();
+    let (mut below, mut below_sum, mut best) = (0.0, 0.0, (f64::MIN, 0usize));
+    for (k, n) in hist.iter().enumerate() {
+        below += n;
+        below_sum += k as f64 * n;
+        let above = total - below;
+        if below == 0.0 || above == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (below_sum / below, (sum - below_sum) / above);
+        let between = below * above * (m0 - m1).powi(2);
+        if between > best.0 {
+            best = (between, k);
+        }
+    }
+    Some(lo + (best.1 + 1) as f64 * width)
+}
+
 /// The bead spots of a shot: pixels above half the beads' peak attenuation over the open field,
-/// grouped, kept when bead-sized and clear of the field's edge.
+/// grouped, kept when bead-sized and clear of the field's edge, each at its attenuation-weighted
+/// centroid.
 fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
     let field = field_of(shot.image, shot.geometry)?;
     let att = Attenuation::new(shot.image, field);
@@ -169,36 +223,81 @@ fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
     }
     let mut values: Vec<f64> = inside.iter().map(|&k| f64::from(att.values[k])).collect();
     values.sort_by(f64::total_cmp);
-    let quantile = |q: f64| values[((values.len() - 1) as f64 * q) as usize];
-    let open = quantile(0.5);
+    let open = values[values.len() / 2];
     let mut deviations: Vec<f64> = values.iter().map(|v| (v - open).abs()).collect();
     deviations.sort_by(f64::total_cmp);
     let sigma = 1.4826 * deviations[deviations.len() / 2];
-    // The brightest thousandth of the field lies in the beads' cores (steel balls fill a few
-    // percent of a plate); their spots are taken at half that peak.
-    let peak = quantile(0.999) - open;
-    let threshold = 0.5 * peak;
+    let excess = |x: usize, y: usize| f64::from(att.values[y * w + x]) - open;
+    let bead_radius_px = 0.5 * shot.bead_diameter_mm / shot.geometry.pixel_pitch_mm;
+    let disc = std::f64::consts::PI * bead_radius_px * bead_radius_px;
+    // Bead-sized spots above `threshold` (their area within a factor of four of `area`), with
+    // their peak attenuation over the open field.
+    let spots = |threshold: f64, area: f64| {
+        let binary = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+            Luma([u8::from(excess(x as usize, y as usize) > threshold)])
+        });
+        crate::detect::components(&binary, 1)
+            .into_iter()
+            .filter(|c| (0.25 * area..=4.0 * area).contains(&(c.pixels.len() as f64)))
+            .map(|c| {
+                let peak = c
+                    .pixels
+                    .iter()
+                    .map(|&(x, y)| excess(x, y))
+                    .fold(f64::MIN, f64::max);
+                (c, peak)
+            })
+            .collect::<Vec<_>>()
+    };
+    // First the spots above Otsu's level between the open field and the beads (the noise
+    // estimate above is too low where the open field saturates), whose median peak is the
+    // beads' (a dead patch, a stray mark, a cut bead does not move it); then each bead's spot
+    // above half that peak, where its edge is steepest. Anything darker than the beads (a dead
+    // patch) takes the first split: the split is retried below it until bead-sized spots are
+    // above it.
+    let excesses: Vec<f64> = values.iter().map(|v| v - open).collect();
+    let mut upper = f64::INFINITY;
+    let mut peaks: Vec<f64> = Vec::new();
+    for _ in 0..4 {
+        let Some(level) = otsu_level(&excesses, upper) else {
+            break;
+        };
+        peaks = spots(level.max(MIN_CONTRAST_SIGMAS * sigma), disc)
+            .into_iter()
+            .map(|(_, p)| p)
+            .filter(|p| *p <= upper)
+            .collect();
+        if !peaks.is_empty() {
+            break;
+        }
+        upper = level;
+    }
+    if peaks.is_empty() {
+        return Err(no_grid(format!(
+            "no bead-sized spot ({:.1} px across) stands {MIN_CONTRAST_SIGMAS} noise sigmas above the open field",
+            2.0 * bead_radius_px
+        )));
+    }
+    peaks.sort_by(f64::total_cmp);
+    let threshold = 0.5 * peaks[peaks.len() / 2];
     if threshold < MIN_CONTRAST_SIGMAS * sigma {
         return Err(no_grid(format!(
-            "nothing stands out of the open field: half the brightest spots' attenuation is {:.1} noise sigmas (at least {MIN_CONTRAST_SIGMAS} are needed)",
+            "the beads are faint: half their peak attenuation is {:.1} noise sigmas (at least {MIN_CONTRAST_SIGMAS} are needed)",
             threshold / sigma.max(1e-12)
         )));
     }
-    let binary = GrayImage::from_fn(w as u32, h as u32, |x, y| {
-        let k = y as usize * w + x as usize;
-        Luma([u8::from(f64::from(att.values[k]) - open > threshold)])
-    });
-    let bead_radius_px = 0.5 * shot.bead_diameter_mm / shot.geometry.pixel_pitch_mm;
     // The spot above half the peak: the chord exceeds the radius within sqrt(3)/2 of it.
-    let spot_area = 0.75 * std::f64::consts::PI * bead_radius_px * bead_radius_px;
     let edge_clearance = 2.0 * bead_radius_px + 1.0;
-    let beads = crate::detect::components(&binary, 1)
+    let bead_peak = 2.0 * threshold;
+    let beads = spots(threshold, 0.75 * disc)
         .into_iter()
-        .filter(|c| (0.25 * spot_area..=4.0 * spot_area).contains(&(c.pixels.len() as f64)))
-        .map(|c| {
+        // Steel balls of one size peak alike; a spot twice as dark or half as faint is
+        // something else (a dead patch, a marker, a cut bead).
+        .filter(|(_, peak)| (0.5 * bead_peak..=2.0 * bead_peak).contains(peak))
+        .map(|(c, _)| {
             let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
             for &(x, y) in &c.pixels {
-                let a = f64::from(att.values[y * w + x]) - open;
+                let a = excess(x, y);
                 sw += a;
                 sx += a * (x as f64 + 0.5);
                 sy += a * (y as f64 + 0.5);
@@ -212,69 +311,29 @@ fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
     Ok(beads)
 }
 
-/// The model's parameters: `[tx, ty, alpha, beta, k1, k2, twist, cx, cy]`: lattice node
-/// `(m, n)` lies on the ideal plane at `t + m (alpha, beta) + n (-beta, alpha)` px.
-fn model_of(params: &[f64], radius_px: f64) -> Distortion {
-    Distortion {
-        centre_px: [params[7], params[8]],
-        radius_px,
-        radial: [params[4], params[5]],
-        twist_rad: params[6],
-    }
-}
-
-fn node_ideal(params: &[f64], node: [f64; 2]) -> [f64; 2] {
-    let [m, n] = node;
-    [
-        params[0] + m * params[2] - n * params[3],
-        params[1] + m * params[3] + n * params[2],
-    ]
-}
-
-/// Residuals, px, of the beads seen against where the model puts their nodes.
-fn residuals(params: &[f64], matched: &[([f64; 2], [f64; 2])], radius_px: f64) -> Option<Vec<f64>> {
-    let model = model_of(params, radius_px);
-    let mut out = Vec::with_capacity(2 * matched.len());
-    for (seen, node) in matched {
-        let q = model.distort(node_ideal(params, *node));
-        out.push(q[0] - seen[0]);
-        out.push(q[1] - seen[1]);
-    }
-    out.iter().all(|v| v.is_finite()).then_some(out)
-}
-
-/// Match beads to lattice nodes under the current model: each bead's ideal position, its
-/// nearest node, kept when the model puts that node within a quarter pitch of it (the closer
-/// bead when two claim one node).
+/// Match beads to lattice nodes with the current seen-to-lattice map: each bead within
+/// `reach` (centre, radius px) to its nearest node, kept when it lies within a quarter pitch of
+/// it (the closer bead when two claim one node). Pairs of (seen px, node).
 fn assign(
     beads: &[Bead],
-    params: &[f64],
-    radius_px: f64,
-    reach: (&[f64; 2], f64),
+    lattice_from_seen: &Poly2,
+    reach: ([f64; 2], f64),
 ) -> Vec<([f64; 2], [f64; 2])> {
-    let model = model_of(params, radius_px);
-    let pitch = params[2].hypot(params[3]);
-    let (alpha, beta) = (params[2] / (pitch * pitch), params[3] / (pitch * pitch));
     let mut by_node: std::collections::BTreeMap<(i64, i64), ([f64; 2], f64)> = Default::default();
     for b in beads {
-        let (dx, dy) = (b.centre_px[0] - reach.0[0], b.centre_px[1] - reach.0[1]);
-        if dx.hypot(dy) > reach.1 {
+        let q = b.centre_px;
+        if (q[0] - reach.0[0]).hypot(q[1] - reach.0[1]) > reach.1 {
             continue;
         }
-        let p = model.undistort(b.centre_px);
-        let (ex, ey) = (p[0] - params[0], p[1] - params[1]);
-        let node = [
-            (alpha * ex + beta * ey).round(),
-            (-beta * ex + alpha * ey).round(),
-        ];
-        let q = model.distort(node_ideal(params, node));
-        let miss = (q[0] - b.centre_px[0]).hypot(q[1] - b.centre_px[1]);
-        if miss > ASSIGN_SHARE_OF_PITCH * pitch {
+        let l = lattice_from_seen.eval(q);
+        let node = [l[0].round(), l[1].round()];
+        let miss = (l[0] - node[0]).hypot(l[1] - node[1]);
+        if miss > ASSIGN_SHARE_OF_PITCH {
             continue;
         }
         let key = (node[0] as i64, node[1] as i64);
         if by_node.get(&key).is_none_or(|(_, m)| miss < *m) {
-            by_node.insert(key, (b.centre_px, miss));
+            by_node.insert(key, (q, miss));
         }
     }
     by_node
@@ -283,19 +342,17 @@ fn assign(
         .collect()
 }
 
-fn rms_distance(r: &[f64]) -> f64 {
-    (gauss_newton::cost(r) / (r.len() / 2).max(1) as f64).sqrt()
-}
-
 /// The calibration: beads found, matched to the lattice outwards from the centre (a third, two
-/// thirds, then all of the field, the model refitted at each), and the distortion fitted to
-/// every matched bead. Refused (with the figure) when too few beads are matched, when they do
-/// not reach the field's edge, or when the model does not fit them.
+/// thirds, then all of the field, the seen-to-lattice polynomial refitted at each), and the
+/// lattice-to-seen polynomial fitted to every matched bead, its degree chosen by the
+/// information criterion. Refused (with the figure) when too few beads are matched, when they
+/// do not reach the field's edge, when the map does not fit them or folds the field.
 pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
     let refused = |figure: String| ImagingError::Refused {
         item: "calibration grid".into(),
         figure,
     };
+    let no_grid = |reason: String| ImagingError::NoGrid { reason };
     let geometry = shot.geometry;
     let field = field_of(shot.image, geometry)?;
     let beads = find_beads(shot)?;
@@ -306,88 +363,59 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
         .iter()
         .min_by(|a, b| near(&a.centre_px, &pp).total_cmp(&near(&b.centre_px, &pp)))
     else {
-        return Err(ImagingError::NoGrid {
-            reason: "no bead-sized spot in the field".into(),
-        });
+        return Err(no_grid("no bead-sized spot in the field".into()));
     };
+    let o = origin.centre_px;
     let Some(neighbour) = beads
         .iter()
-        .filter(|b| near(&b.centre_px, &origin.centre_px) > 0.0)
-        .min_by(|a, b| {
-            near(&a.centre_px, &origin.centre_px).total_cmp(&near(&b.centre_px, &origin.centre_px))
-        })
+        .filter(|b| near(&b.centre_px, &o) > 0.0)
+        .min_by(|a, b| near(&a.centre_px, &o).total_cmp(&near(&b.centre_px, &o)))
     else {
-        return Err(ImagingError::NoGrid {
-            reason: "one bead-sized spot in the field; a grid shows a lattice of them".into(),
-        });
+        return Err(no_grid(
+            "one bead-sized spot in the field; a grid shows a lattice of them".into(),
+        ));
     };
-    let step = [
-        neighbour.centre_px[0] - origin.centre_px[0],
-        neighbour.centre_px[1] - origin.centre_px[1],
-    ];
+    let step = [neighbour.centre_px[0] - o[0], neighbour.centre_px[1] - o[1]];
     let spacing = step[0].hypot(step[1]);
     if !(0.7..=1.3).contains(&(spacing / pitch_nominal)) {
-        return Err(ImagingError::NoGrid {
-            reason: format!(
-                "the beads nearest the centre are {spacing:.1} px apart, but a {} mm lattice at {} mm per pixel is {pitch_nominal:.1} px: check the grid's pitch",
-                shot.pitch_mm, geometry.pixel_pitch_mm
-            ),
-        });
+        return Err(no_grid(format!(
+            "the beads nearest the centre are {spacing:.1} px apart, but a {} mm lattice at {} mm per pixel is {pitch_nominal:.1} px: check the grid's pitch",
+            shot.pitch_mm, geometry.pixel_pitch_mm
+        )));
     }
-    let radius_px = field.radius_px;
-    let mut params = vec![
-        origin.centre_px[0],
-        origin.centre_px[1],
-        step[0],
-        step[1],
-        0.0,
-        0.0,
-        0.0,
-        pp[0],
-        pp[1],
-    ];
-    let steps = [1e-4, 1e-4, 1e-5, 1e-5, 1e-7, 1e-7, 1e-7, 1e-3, 1e-3];
+    // The lattice at the centre: node (m, n) at o + m step + n step turned a quarter (the
+    // lattice is square, so either quarter turn will do). Its inverse, as a first-degree map
+    // in coordinates about o divided by the field's radius.
+    let r = field.radius_px;
+    let s2 = spacing * spacing;
+    let (sx, sy) = (step[0] / s2, step[1] / s2);
+    let mut lattice_from_seen = Poly2 {
+        centre: o,
+        scale: r,
+        degree: 1,
+        first: vec![0.0, r * sx, r * sy],
+        second: vec![0.0, -r * sy, r * sx],
+    };
     let mut matched = Vec::new();
     for share in [1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0] {
-        matched = assign(&beads, &params, radius_px, (&pp, share * radius_px));
-        // The undistorted lattice first, then the distortion about the principal point, then
-        // its centre too (which only the distortion itself shows).
-        for free in [4, 7, 9] {
-            let held = params[free..].to_vec();
-            let fit = |p: &[f64]| {
-                let mut all = p.to_vec();
-                all.extend_from_slice(&held);
-                residuals(&all, &matched, radius_px)
-            };
-            if matched.len() * 2 <= free {
-                break;
-            }
-            if let Some((solution, _)) =
-                gauss_newton::minimise(params[..free].to_vec(), 30, &steps[..free], &fit)
-            {
-                let mut all = solution;
-                all.extend_from_slice(&held);
-                if model_of(&all, radius_px).validate().is_ok() {
-                    params = all;
-                }
-            }
+        matched = assign(&beads, &lattice_from_seen, (pp, share * r));
+        if let Some((poly, _)) = polynomial_map::fit_chosen(&matched, MAX_DEGREE, pp, r) {
+            lattice_from_seen = poly;
         }
     }
-    let model = model_of(&params, radius_px);
-    let needed = BEADS_PER_PARAMETER * params.len();
+    let needed = 3 * terms(5);
     if matched.len() < needed {
         return Err(refused(format!(
-            "{} beads matched to the lattice ({} spots found); at least {needed} are needed",
+            "{} beads matched to the lattice ({} spots found); at least {needed} are needed (three per coefficient of a fifth-degree map)",
             matched.len(),
             beads.len()
         )));
     }
-    let fit_rms_px = rms_distance(&residuals(&params, &matched, radius_px).unwrap_or_default());
     let coverage = matched
         .iter()
         .map(|(seen, _)| near(seen, &pp))
         .fold(0.0, f64::max)
-        / radius_px;
+        / r;
     if coverage < MIN_COVERAGE {
         return Err(refused(format!(
             "the matched beads reach {:.0} % of the field's radius (at least {:.0} % are needed: beyond them the correction is extrapolated)",
@@ -395,32 +423,49 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
             100.0 * MIN_COVERAGE
         )));
     }
+    let nodes: Vec<([f64; 2], [f64; 2])> = matched.iter().map(|(q, l)| (*l, *q)).collect();
+    let extent = nodes
+        .iter()
+        .map(|(l, _)| l[0].hypot(l[1]))
+        .fold(1.0, f64::max);
+    let rms = |rss: f64| (rss / nodes.len() as f64).sqrt();
+    let (seen_from_lattice, rss) =
+        polynomial_map::fit_chosen(&nodes, MAX_DEGREE, [0.0, 0.0], extent)
+            .ok_or_else(|| refused("the matched beads do not determine a map".into()))?;
+    let fit_rms_px = rms(rss);
     if fit_rms_px > MAX_FIT_RMS_PX {
         return Err(refused(format!(
-            "the distortion model leaves {fit_rms_px:.2} px rms at the beads (limit {MAX_FIT_RMS_PX} px): the intensifier's distortion is not of the pincushion-and-S form"
+            "the degree-{} map leaves {fit_rms_px:.2} px rms at the beads (limit {MAX_FIT_RMS_PX} px)",
+            seen_from_lattice.degree
         )));
     }
-    // How far the shot is from an undistorted lattice: the similarity alone, refitted.
-    let mut flat = params.clone();
-    flat[4..7].iter_mut().for_each(|v| *v = 0.0);
-    let held = flat[4..].to_vec();
-    let similarity = |p: &[f64]| {
-        let mut all = p.to_vec();
-        all.extend_from_slice(&held);
-        residuals(&all, &matched, radius_px)
-    };
-    let undistorted_rms_px =
-        gauss_newton::minimise(flat[..4].to_vec(), 30, &steps[..4], &similarity)
-            .map_or(f64::NAN, |(_, r)| rms_distance(&r));
+    let affine_rms_px =
+        polynomial_map::fit(&nodes, 1, [0.0, 0.0], extent).map_or(f64::NAN, |(_, rss)| rms(rss));
+    let degree = seen_from_lattice.degree;
+    let (correction, at_centre) = LatticeMap::anchored(
+        seen_from_lattice,
+        pp,
+        lattice_from_seen.eval(pp),
+        pitch_nominal,
+        shot.rotation_rad,
+    )
+    .ok_or_else(|| refused("the fitted map is singular at the principal point".into()))?;
+    if let Some(p) = fold_in_field(&correction, geometry) {
+        return Err(refused(format!(
+            "the fitted map folds the field over near ({:.0}, {:.0}) px",
+            p[0], p[1]
+        )));
+    }
     Ok(GridCalibration {
-        distortion: model,
         image_size_px: [shot.image.width(), shot.image.height()],
         beads_found: beads.len(),
         beads_used: matched.len(),
+        degree,
         fit_rms_px,
-        undistorted_rms_px,
+        affine_rms_px,
         coverage,
-        largest_shift_px: model.largest_shift_px(),
-        pitch_px: params[2].hypot(params[3]),
+        largest_shift_px: largest_shift_px(&correction, geometry),
+        at_centre,
+        correction,
     })
 }

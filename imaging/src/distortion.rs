@@ -12,6 +12,15 @@ use crate::render::Image16;
 /// corners of a square image inscribing the field lie at sqrt(2).
 const MONOTONE_UP_TO: f64 = 2.0;
 
+/// A map between the ideal detector plane and the image an intensifier gives, both in
+/// continuous pixel coordinates: the renderer's model, or a calibration's correction.
+pub trait DetectorMap: Sync {
+    /// Where a point of the ideal plane is seen, px.
+    fn seen_from_ideal(&self, p_ideal_px: [f64; 2]) -> [f64; 2];
+    /// Where a seen point lies on the ideal plane, px.
+    fn ideal_from_seen(&self, q_seen_px: [f64; 2]) -> [f64; 2];
+}
+
 /// An image intensifier's distortion, in continuous pixel coordinates (DESIGN §4). A point `p`
 /// of the ideal detector plane is seen at
 ///
@@ -135,46 +144,110 @@ impl Distortion {
         let (s, c) = (self.twist_rad * rho * rho).sin_cos();
         [cx + back * (c * ex - s * ey), cy + back * (s * ex + c * ey)]
     }
+}
 
-    /// The largest shift the distortion gives a point of the field, px (sampled on a polar
-    /// grid out to the field's radius).
-    pub fn largest_shift_px(&self) -> f64 {
-        let mut largest = 0.0f64;
-        for i in 0..=40 {
-            let r = self.radius_px * f64::from(i) / 40.0;
-            for k in 0..72 {
-                let a = std::f64::consts::TAU * f64::from(k) / 72.0;
-                let p = [
-                    self.centre_px[0] + r * a.cos(),
-                    self.centre_px[1] + r * a.sin(),
-                ];
-                let q = self.distort(p);
-                largest = largest.max((q[0] - p[0]).hypot(q[1] - p[1]));
-            }
-        }
-        largest
+impl DetectorMap for Distortion {
+    fn seen_from_ideal(&self, p_ideal_px: [f64; 2]) -> [f64; 2] {
+        self.distort(p_ideal_px)
+    }
+
+    fn ideal_from_seen(&self, q_seen_px: [f64; 2]) -> [f64; 2] {
+        self.undistort(q_seen_px)
     }
 }
 
-impl Distortion {
-    /// The largest distance, px, between the ideal points two models give one seen point of
-    /// `geometry`'s field (sampled on a polar grid): how far a fitted model's correction is from
-    /// another's (the truth's, in a synthetic shot).
-    pub fn largest_difference_px(&self, other: &Distortion, geometry: &ViewGeometry) -> f64 {
-        let r = geometry.field_radius_px();
-        let [pu, pv] = geometry.principal_point_px;
-        let mut largest = 0.0f64;
-        for i in 0..=40 {
-            for k in 0..144 {
-                let rho = r * f64::from(i) / 40.0;
-                let a = std::f64::consts::TAU * f64::from(k) / 144.0;
-                let q = [pu + rho * a.cos(), pv + rho * a.sin()];
-                let (p, t) = (self.undistort(q), other.undistort(q));
-                largest = largest.max((p[0] - t[0]).hypot(p[1] - t[1]));
-            }
-        }
-        largest
+/// Seen points of `geometry`'s field on a polar grid (41 radii, 144 directions), px.
+fn field_samples(geometry: &ViewGeometry) -> impl Iterator<Item = [f64; 2]> {
+    let r = geometry.field_radius_px();
+    let [pu, pv] = geometry.principal_point_px;
+    (0..=40).flat_map(move |i| {
+        (0..144).map(move |k| {
+            let rho = r * f64::from(i) / 40.0;
+            let a = std::f64::consts::TAU * f64::from(k) / 144.0;
+            [pu + rho * a.cos(), pv + rho * a.sin()]
+        })
+    })
+}
+
+/// The largest shift, px, that `map` gives a seen point of `geometry`'s field on its way to
+/// the ideal plane.
+pub fn largest_shift_px(map: &dyn DetectorMap, geometry: &ViewGeometry) -> f64 {
+    field_samples(geometry)
+        .map(|q| {
+            let p = map.ideal_from_seen(q);
+            (p[0] - q[0]).hypot(p[1] - q[1])
+        })
+        .fold(0.0, f64::max)
+}
+
+/// How one map's ideal plane differs from another's over a field: the similarity (scale and
+/// turn about the field) that best takes the first onto the second, and what is left, the
+/// difference in shape, which is what bends a view's geometry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MapDifference {
+    /// The largest distance left after the similarity, px.
+    pub shape_px: f64,
+    /// The similarity's scale less one, parts per million.
+    pub scale_ppm: f64,
+    /// The similarity's turn, deg.
+    pub turn_deg: f64,
+}
+
+/// Compare two maps over `geometry`'s field: `fitted`'s ideal points of the seen field against
+/// `truth`'s (least squares over a polar grid of seen points).
+pub fn compare_maps(
+    fitted: &dyn DetectorMap,
+    truth: &dyn DetectorMap,
+    geometry: &ViewGeometry,
+) -> MapDifference {
+    let pairs: Vec<([f64; 2], [f64; 2])> = field_samples(geometry)
+        .map(|q| (fitted.ideal_from_seen(q), truth.ideal_from_seen(q)))
+        .collect();
+    let n = pairs.len() as f64;
+    let mean = |k: usize, c: usize| {
+        pairs
+            .iter()
+            .map(|p| if k == 0 { p.0[c] } else { p.1[c] })
+            .sum::<f64>()
+            / n
+    };
+    let (m, t) = ([mean(0, 0), mean(0, 1)], [mean(1, 0), mean(1, 1)]);
+    // The complex ratio of the centred point sets: a + ib = sum(conj(z) w) / sum(|z|^2).
+    let (mut re, mut im, mut norm) = (0.0, 0.0, 0.0);
+    for (p, q) in &pairs {
+        let (x, y) = (p[0] - m[0], p[1] - m[1]);
+        let (u, v) = (q[0] - t[0], q[1] - t[1]);
+        re += x * u + y * v;
+        im += x * v - y * u;
+        norm += x * x + y * y;
     }
+    let (a, b) = (re / norm.max(1e-300), im / norm.max(1e-300));
+    let shape_px = pairs
+        .iter()
+        .map(|(p, q)| {
+            let (x, y) = (p[0] - m[0], p[1] - m[1]);
+            let moved = [t[0] + a * x - b * y, t[1] + b * x + a * y];
+            (moved[0] - q[0]).hypot(moved[1] - q[1])
+        })
+        .fold(0.0, f64::max);
+    MapDifference {
+        shape_px,
+        scale_ppm: (a.hypot(b) - 1.0) * 1e6,
+        // v runs down: a turn counter-clockwise as seen is negative in (u, v).
+        turn_deg: -b.atan2(a).to_degrees(),
+    }
+}
+
+/// A point of `geometry`'s field where `map` folds the plane over (its Jacobian, by central
+/// differences over a pixel, turns or vanishes), or `None` when it is one-to-one there.
+pub fn fold_in_field(map: &dyn DetectorMap, geometry: &ViewGeometry) -> Option<[f64; 2]> {
+    let det = |q: [f64; 2]| {
+        let p = map.ideal_from_seen(q);
+        let at = |dx: f64, dy: f64| map.seen_from_ideal([p[0] + dx, p[1] + dy]);
+        let (xp, xm, yp, ym) = (at(0.5, 0.0), at(-0.5, 0.0), at(0.0, 0.5), at(0.0, -0.5));
+        (xp[0] - xm[0]) * (yp[1] - ym[1]) - (xp[1] - xm[1]) * (yp[0] - ym[0])
+    };
+    field_samples(geometry).find(|q| det(*q).partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
 }
 
 /// Bilinear sample of a `w` x `h` grid of values at continuous coordinates `(x, y)` whose
@@ -232,14 +305,14 @@ pub fn warp_to_seen(
     out
 }
 
-/// Stage input: an observed view and the distortion found for its intensifier.
+/// Stage input: an observed view and the map found for its intensifier.
 pub struct Correction<'a> {
     /// The image as the intensifier gave it.
     pub image: &'a Image16,
     /// Its sidecar geometry (the pinhole model of the ideal plane).
     pub geometry: &'a ViewGeometry,
-    /// The intensifier's distortion (from a calibration grid).
-    pub distortion: &'a Distortion,
+    /// The intensifier's map (from a calibration grid).
+    pub map: &'a dyn DetectorMap,
 }
 
 /// Stage output: the image on the ideal detector plane.
@@ -258,7 +331,7 @@ pub fn correct(input: &Correction<'_>) -> Corrected {
     let Correction {
         image,
         geometry,
-        distortion,
+        map,
     } = *input;
     let (w, h) = (image.width() as usize, image.height() as usize);
     let seen: Vec<f64> = image.as_raw().iter().map(|&v| f64::from(v)).collect();
@@ -271,7 +344,7 @@ pub fn correct(input: &Correction<'_>) -> Corrected {
         let nearest = (0..720)
             .map(|k| {
                 let a = std::f64::consts::TAU * f64::from(k) / 720.0;
-                let p = distortion.undistort([pu + r_seen * a.cos(), pv + r_seen * a.sin()]);
+                let p = map.ideal_from_seen([pu + r_seen * a.cos(), pv + r_seen * a.sin()]);
                 (p[0] - pu).hypot(p[1] - pv)
             })
             .fold(f64::INFINITY, f64::min);
@@ -285,7 +358,7 @@ pub fn correct(input: &Correction<'_>) -> Corrected {
             if !crate::render::in_field(&corrected_geometry, x, y) {
                 continue;
             }
-            let q = distortion.distort([x, y]);
+            let q = map.seen_from_ideal([x, y]);
             if let Some(v) = bilinear(&seen, w, h, q[0], q[1]) {
                 *o = v.round().clamp(0.0, 65535.0) as u16;
             }

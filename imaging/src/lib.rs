@@ -24,6 +24,7 @@ pub mod mesh_ops;
 pub mod overlay;
 pub mod phantom;
 pub mod pins;
+pub mod polynomial_map;
 pub mod render;
 pub mod scatter;
 pub mod scene;

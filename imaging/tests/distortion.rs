@@ -8,9 +8,17 @@
 mod common;
 
 use imaging::calibration_grid::{GridPlate, GridShot, calibrate, render_grid};
-use imaging::distortion::{Correction, correct};
+use imaging::distortion::{Correction, compare_maps, correct};
 use imaging::{Distortion, Method, Projection, RenderOptions, ViewPose, render, triangulate};
 use nalgebra::Vector3;
+
+/// A correction's shape error limit, px: a fifth of a pixel, under a tenth of the 2.6 px that
+/// the 0.5 mm fracture-end target is at the detector (magnification 1.54, 0.3 mm pixels).
+const SHAPE_PX: f64 = 0.2;
+/// Scale limit, ppm: 500 ppm of 100 mm is 0.05 mm, a tenth of the target.
+const SCALE_PPM: f64 = 500.0;
+/// Turn limit, deg: 0.05 deg about the central ray moves a point 100 mm off it by 0.09 mm.
+const TURN_DEG: f64 = 0.05;
 
 fn intensifier(g: &imaging::ViewGeometry) -> Distortion {
     Distortion::of_intensifier(g, 6.0, 2.0, [4.0, -3.0]).unwrap()
@@ -27,6 +35,7 @@ fn fit(
         geometry: g,
         pitch_mm,
         bead_diameter_mm: 2.0,
+        rotation_rad: plate().rotation_rad,
     })
 }
 
@@ -52,23 +61,26 @@ fn a_grid_shot_recovers_the_intensifiers_distortion() {
         },
     );
     let found = fit(&shot, &g, 10.0).unwrap();
-    let difference = found.distortion.largest_difference_px(&truth, &g);
+    let difference = compare_maps(&found.correction, &truth, &g);
     eprintln!(
-        "grid: {} of {} beads, rms {:.3} px (undistorted lattice {:.2} px), coverage {:.2}, shift up to {:.1} px; map off by up to {difference:.3} px; fitted {:?}",
+        "grid: {} of {} beads, degree {}, rms {:.3} px (affine lattice {:.2} px), coverage {:.2}, shift up to {:.1} px; against the truth {difference:?}",
         found.beads_used,
         found.beads_found,
+        found.degree,
         found.fit_rms_px,
-        found.undistorted_rms_px,
+        found.affine_rms_px,
         found.coverage,
         found.largest_shift_px,
-        found.distortion
     );
-    // The shot's distortion is tens of pixels; the fitted map is within a tenth of a pixel of
-    // the truth everywhere in the field.
+    // The shot's distortion is tens of pixels. The fitted correction's ideal plane matches the
+    // truth's in shape within SHAPE_PX everywhere in the field, and in scale and turn (the
+    // fit's convention, held at the principal point) within what the geometry tolerates.
     assert!(found.largest_shift_px > 20.0);
-    assert!(found.undistorted_rms_px > 20.0 * found.fit_rms_px);
+    assert!(found.affine_rms_px > 20.0 * found.fit_rms_px);
     assert!(found.fit_rms_px < 0.1, "{}", found.fit_rms_px);
-    assert!(difference < 0.1, "{difference} px");
+    assert!(difference.shape_px < SHAPE_PX, "{difference:?}");
+    assert!(difference.scale_ppm.abs() < SCALE_PPM, "{difference:?}");
+    assert!(difference.turn_deg.abs() < TURN_DEG, "{difference:?}");
     assert!(found.coverage > 0.95);
 }
 
@@ -128,7 +140,7 @@ fn corrected_views_give_the_axes_of_undistorted_ones() {
                 let c = correct(&Correction {
                     image: &image,
                     geometry: &g,
-                    distortion: &intensifier(&g),
+                    map: &intensifier(&g),
                 });
                 (c.image, c.geometry)
             } else {
@@ -169,4 +181,32 @@ fn corrected_views_give_the_axes_of_undistorted_ones() {
     }
     assert!(fixed_pt < plain_pt + 0.3, "{fixed_pt} vs {plain_pt}");
     assert!(fixed_dir < plain_dir + 0.2, "{fixed_dir} vs {plain_dir}");
+}
+
+#[test]
+fn regression_dark_patches_in_a_grid_shot_hid_every_bead() {
+    // A grid shot with black patches in the field (dead detector regions, or metal left in the
+    // beam): the brightest thousandth of the field was theirs, the beads fell below half of it
+    // and none was found. The beads' level is now split off below anything darker.
+    let g = common::geometry(Projection::Perspective, 1);
+    let truth = intensifier(&g);
+    let mut shot = render_grid(
+        &plate(),
+        &g,
+        &RenderOptions {
+            distortion: Some(truth),
+            ..RenderOptions::default()
+        },
+    );
+    for (x0, y0) in [(300u32, 200u32), (600, 650), (450, 480)] {
+        for y in y0..y0 + 40 {
+            for x in x0..x0 + 25 {
+                shot.put_pixel(x, y, image::Luma([0]));
+            }
+        }
+    }
+    let found = fit(&shot, &g, 10.0).unwrap();
+    let difference = compare_maps(&found.correction, &truth, &g);
+    assert!(found.beads_used > 550, "{}", found.beads_used);
+    assert!(difference.shape_px < SHAPE_PX, "{difference:?}");
 }

@@ -305,3 +305,104 @@ def test_a_detector_half_a_pixel_off_fails_the_geometry_check(scene):
     )
     assert coin_px > GEOMETRY_PX
     assert abs(np.median(shifts)) > GEOMETRY_PX
+
+
+# An intensifier's distortion on gVXR's views (intensifier.py: a spherical input screen and a
+# turn growing as rho^1.5, neither of the renderer's nor of the calibration's form). The limits
+# are those of imaging/tests/distortion.rs: the correction's shape error a fifth of a pixel,
+# under a tenth of the 0.5 mm target at the detector; its scale within 500 ppm and its turn
+# within 0.05 deg, each under a tenth of the target over 100 mm. The chain on the corrected
+# views: within half the median targets of the chain on the undistorted ones (the
+# correction resamples the noise).
+SHAPE_PX = 0.2
+SCALE_PPM = 500.0
+TURN_DEG = 0.05
+CORRECTED_DEG = 0.25
+CORRECTED_MM = 0.25
+
+
+def test_a_grid_shot_corrects_an_intensifier_the_project_did_not_model(
+    scene, tmp_path, robossis_bin
+):
+    import intensifier
+
+    folder, _, views = scene
+    sidecar = views[0]["sidecar"]
+    tube = intensifier.Intensifier(sidecar)
+    shape = views[0]["gvxr"].shape
+    seen_dir, flat_dir = tmp_path / "seen", tmp_path / "flat"
+    seen_dir.mkdir()
+    flat_dir.mkdir()
+    field = tube.field(shape)
+    for k, v in enumerate(views):
+        name = f"view{k + 1}"
+        seen = tube.warp(v["gvxr"])
+        Image.fromarray(detector(seen, field, seed=k + 1)).save(seen_dir / f"{name}.png")
+        Image.fromarray(detector(v["gvxr"], field, seed=k + 1)).save(flat_dir / f"{name}.png")
+        for d in (seen_dir, flat_dir):
+            shutil.copy(folder / f"{name}.json", d / f"{name}.json")
+    grid = tube.grid_shot(shape)
+    Image.fromarray(detector(grid, field, seed=3)).save(seen_dir / "grid.png")
+    plain = {k: v for k, v in sidecar.items() if k != "truth"}
+    (seen_dir / "grid.json").write_text(json.dumps(plain))
+    out = subprocess.run(
+        [
+            str(robossis_bin), "xray", "calibrate", seen_dir / "grid.png",
+            "--pitch-mm", str(intensifier.GRID_PITCH_MM),
+            "--bead-mm", str(intensifier.BEAD_DIAMETER_MM),
+            "--json", seen_dir / "cal.json",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, f"xray calibrate: {out.stderr}"
+    cal = json.loads((seen_dir / "cal.json").read_text())
+    radius = tube.radius_px
+    rho, angle = np.meshgrid(np.linspace(0, radius, 41), np.linspace(0, 2 * np.pi, 144, endpoint=False))
+    q = np.stack([tube.principal[0] + rho * np.cos(angle), tube.principal[1] + rho * np.sin(angle)], -1)
+    q = q.reshape(-1, 2)
+    truth = tube.ideal_from_seen(q)
+    fitted = intensifier.fitted_ideal_from_seen(cal["correction"], q)
+    shape_px, scale_ppm, turn_deg = intensifier.compare(fitted, truth)
+    shift = np.hypot(*(truth - q).T).max()
+    print(
+        f"\n[gvxr] intensifier (pincushion {100 * tube.edge_pincushion():.1f} % at the edge, "
+        f"S {intensifier.TURN_DEG} deg as rho^{intensifier.TURN_POWER}, shifts up to {shift:.1f} px): "
+        f"{cal['beads_used']} beads, degree {cal['degree']}, rms {cal['fit_rms_px']:.3f} px; "
+        f"correction against the truth: shape {shape_px:.3f} px, scale {scale_ppm:+.0f} ppm, "
+        f"turn {turn_deg:+.4f} deg"
+    )
+    assert shift > 20.0
+    assert shape_px < SHAPE_PX and abs(scale_ppm) < SCALE_PPM and abs(turn_deg) < TURN_DEG
+    results = {}
+    for label, d, extra in [
+        ("undistorted", flat_dir, []),
+        ("uncorrected", seen_dir, []),
+        ("corrected", seen_dir, ["--distortion", seen_dir / "cal.json"]),
+    ]:
+        out = subprocess.run(
+            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png", *extra],
+            capture_output=True,
+            text=True,
+        )
+        if out.returncode != 0:
+            results[label] = out.stderr.strip()
+            print(f"[gvxr] intensifier, {label} views: exit {out.returncode}: {results[label]}")
+            continue
+        truth_axes = json.loads((d / "view1.json").read_text())["truth"]
+        results[label] = axis_errors(json.loads(out.stdout), truth_axes)
+        print(
+            f"[gvxr] intensifier, {label} views: "
+            + "; ".join(f"{s} {a:.3f} deg, end {p:.2f} mm" for s, (a, p) in results[label].items())
+        )
+    # Uncorrected, the chain refuses or is worse; corrected, it is as good as undistorted.
+    assert isinstance(results["uncorrected"], str) or any(
+        results["uncorrected"][s][1] > results["undistorted"][s][1] + CORRECTED_MM
+        for s in ("proximal", "distal")
+    )
+    for side in ("proximal", "distal"):
+        (a_flat, p_flat), (a_fixed, p_fixed) = results["undistorted"][side], results["corrected"][side]
+        assert a_fixed < a_flat + CORRECTED_DEG and p_fixed < p_flat + CORRECTED_MM, (
+            f"{side}: corrected {a_fixed:.3f} deg, {p_fixed:.2f} mm; "
+            f"undistorted {a_flat:.3f} deg, {p_flat:.2f} mm"
+        )

@@ -40,10 +40,6 @@ pub fn terms(degree: u32) -> usize {
 }
 
 impl Poly2 {
-    fn basis(&self, x: [f64; 2]) -> Vec<f64> {
-        monomials(self.normalised(x), self.degree)
-    }
-
     fn normalised(&self, x: [f64; 2]) -> [f64; 2] {
         [
             (x[0] - self.centre[0]) / self.scale,
@@ -51,11 +47,28 @@ impl Poly2 {
         ]
     }
 
-    /// The map at `x`.
+    /// The map at `x` (the powers on the stack: the correction evaluates it once per pixel).
     pub fn eval(&self, x: [f64; 2]) -> [f64; 2] {
-        let b = self.basis(x);
-        let dot = |c: &[f64]| b.iter().zip(c).map(|(p, q)| p * q).sum();
-        [dot(&self.first), dot(&self.second)]
+        let [u, v] = self.normalised(x);
+        let degree = self.degree.min(MAX_DEGREE) as usize;
+        let (mut pu, mut pv) = (
+            [1.0f64; MAX_DEGREE as usize + 1],
+            [1.0f64; MAX_DEGREE as usize + 1],
+        );
+        for d in 1..=degree {
+            pu[d] = pu[d - 1] * u;
+            pv[d] = pv[d - 1] * v;
+        }
+        let (mut f, mut g, mut k) = (0.0, 0.0, 0);
+        for d in 0..=degree {
+            for py in 0..=d {
+                let t = pu[d - py] * pv[py];
+                f += self.first[k] * t;
+                g += self.second[k] * t;
+                k += 1;
+            }
+        }
+        [f, g]
     }
 
     /// The map's Jacobian at `x` (output per input unit), analytic.

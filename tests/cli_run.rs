@@ -363,6 +363,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
         ("fracture.angulation_deg", 2),
         ("carm.size_px", 2),
         ("carm.view_angles_deg", 2),
+        ("carm.distortion_centre_offset_mm", 2),
         ("marker.offset_from_fracture_mm", 3),
         ("robot.extend_range_mm", 2),
         ("simulation.gravity_m_per_s2", 3),

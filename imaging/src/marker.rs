@@ -21,8 +21,12 @@ const RAYS: usize = 180;
 /// Gauss-Newton iterations of the crossings' fit: it only brings the pose within the edge
 /// profiles' reach (a pixel), which the profile fit then refines.
 const CROSSING_ITERATIONS: usize = 8;
-/// Bisections of the model's outline crossing: from the 0.5 px march to 5e-7 px.
-const BISECTIONS: usize = 20;
+/// The outline model's crossing is found to this, px (what twenty bisections of the 0.5 px
+/// march step gave).
+const CROSSING_TOLERANCE_PX: f64 = 5e-7;
+/// Regula falsi steps at most (it converges in a handful; bisection needs 20 for the
+/// tolerance).
+const MAX_FALSI_STEPS: usize = 40;
 /// The largest view angle from face-on that the marker is read at, deg.
 pub const MAX_VIEW_DEG: f64 = 80.0;
 /// The relative error of a view angle that the target allows (1 %).
@@ -155,7 +159,9 @@ fn model_radius(
     if half <= 0.0 {
         return None;
     }
-    // March out, then bisect the crossing.
+    // March out, then close on the crossing by regula falsi (Illinois: the end kept twice has
+    // its value halved, so both ends close in): a handful of chords where bisection took
+    // twenty, to the same tolerance.
     let step = 0.5;
     let start = ((guess - 4.0) / step).floor().max(0.0) * step;
     let mut inside = if start > 0.0 && chord_at(start) >= half {
@@ -165,17 +171,39 @@ fn model_radius(
     };
     let mut r = inside + step;
     while r <= max_r {
-        if chord_at(r) < half {
-            let mut outside = r;
-            for _ in 0..BISECTIONS {
-                let mid = 0.5 * (inside + outside);
-                if chord_at(mid) >= half {
-                    inside = mid;
+        let f_out = chord_at(r) - half;
+        if f_out < 0.0 {
+            let (mut a, mut fa) = (inside, chord_at(inside) - half);
+            let (mut b, mut fb) = (r, f_out);
+            let mut kept = 0i8;
+            let mut estimate = 0.5 * (a + b);
+            for _ in 0..MAX_FALSI_STEPS {
+                let next = if fa > fb {
+                    (a * fb - b * fa) / (fb - fa)
                 } else {
-                    outside = mid;
+                    0.5 * (a + b)
+                };
+                let f = chord_at(next) - half;
+                let moved = (next - estimate).abs();
+                estimate = next;
+                if f >= 0.0 {
+                    (a, fa) = (next, f);
+                    if kept == 1 {
+                        fb *= 0.5;
+                    }
+                    kept = 1;
+                } else {
+                    (b, fb) = (next, f);
+                    if kept == -1 {
+                        fa *= 0.5;
+                    }
+                    kept = -1;
+                }
+                if moved < CROSSING_TOLERANCE_PX || b - a < CROSSING_TOLERANCE_PX {
+                    break;
                 }
             }
-            return Some(0.5 * (inside + outside));
+            return Some(estimate);
         }
         inside = r;
         r += step;

@@ -213,9 +213,18 @@ pub struct Acquired {
     pub marker_from_proximal: Isometry3<f64>,
     /// True fragment poses in the marker frame.
     pub marker_from_distal: Isometry3<f64>,
-    /// With a distorting intensifier: its true distortion and the calibration-grid shot (the
-    /// plate alone, on view 1's detector).
-    pub intensifier: Option<(imaging::Distortion, imaging::Image16)>,
+    /// With a distorting intensifier: its truth and the calibration-grid shot.
+    pub intensifier: Option<Intensifier>,
+}
+
+/// A distorting intensifier as acquired.
+pub struct Intensifier {
+    /// Its true distortion (the renderer's).
+    pub truth: imaging::Distortion,
+    /// The calibration plate (the scenario's, checked).
+    pub plate: imaging::calibration_grid::GridPlate,
+    /// The plate alone in the beam, on view 1's detector.
+    pub grid_shot: imaging::Image16,
 }
 
 /// The intensifier's distortion of a scenario's view geometry (`None`: a flat panel).
@@ -285,11 +294,12 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         out.images
             .push(imaging::render(&scene, &geometry, &pose, &options));
         if k == 0
-            && let Some(d) = options.distortion
+            && let Some(truth) = options.distortion
         {
             // The plate alone in the beam: no patient, so no scatter.
-            let shot = imaging::calibration_grid::render_grid(
-                &grid_plate(c)?,
+            let plate = grid_plate(c)?;
+            let grid_shot = imaging::calibration_grid::render_grid(
+                &plate,
                 &geometry,
                 &RenderOptions {
                     scatter_to_primary: 0.0,
@@ -297,7 +307,11 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
                     ..options
                 },
             );
-            out.intensifier = Some((d, shot));
+            out.intensifier = Some(Intensifier {
+                truth,
+                plate,
+                grid_shot,
+            });
         }
         out.geometries.push(geometry);
         out.true_poses.push(pose);

@@ -26,24 +26,21 @@ pub struct DetectorViews {
 /// them uncorrected; otherwise the grid shot's calibration (a refused calibration is a failed
 /// check) and both views corrected with it.
 pub fn detector_views(prep: &Prepared, acq: &Acquired) -> Result<DetectorViews> {
-    let c = &prep.scenario.carm;
     let as_acquired = || DetectorViews {
         images: acq.images.clone(),
         geometries: acq.geometries.clone(),
         calibration: None,
     };
-    let Some((_, shot)) = &acq.intensifier else {
+    let Some(intensifier) = &acq.intensifier else {
         return Ok(as_acquired());
     };
-    if c.distortion_correction == DistortionCorrection::Uncorrected {
+    if prep.scenario.carm.distortion_correction == DistortionCorrection::Uncorrected {
         return Ok(as_acquired());
     }
     let calibration = calibrate(&GridShot {
-        image: shot,
+        image: &intensifier.grid_shot,
         geometry: &acq.geometries[0],
-        pitch_mm: c.grid_pitch_mm,
-        bead_diameter_mm: c.grid_bead_diameter_mm,
-        rotation_rad: crate::acquisition::grid_plate(c)?.rotation_rad,
+        plate: &intensifier.plate,
     })
     .check_failed("the calibration-grid shot")?;
     let (images, geometries) = acq
@@ -73,9 +70,10 @@ pub fn intensifier_json(
     acq: &Acquired,
     views: &DetectorViews,
 ) -> serde_json::Value {
-    let Some((truth, _)) = &acq.intensifier else {
+    let Some(intensifier) = &acq.intensifier else {
         return json!({ "distortion": "none" });
     };
+    let truth = &intensifier.truth;
     let mut value = json!({
         "distortion": truth,
         "correction": prep.scenario.carm.distortion_correction,

@@ -437,7 +437,8 @@ impl Recording {
                 &Image::from_rgb24(overlay.into_raw(), [image.width(), image.height()]),
             )?;
         }
-        if let Some((_, shot)) = &acq.intensifier {
+        if let Some(intensifier) = &acq.intensifier {
+            let shot = &intensifier.grid_shot;
             // The calibration-grid shot as the intensifier gave it (the views above are shown
             // as detection saw them: corrected, unless the scenario leaves them uncorrected).
             r.log_static(

@@ -78,17 +78,16 @@ pub fn render_views(
         .environment("cannot write the view")?;
         views.push(RenderedView { path });
     }
-    if let Some((distortion, shot)) = &acq.intensifier {
-        let c = &scenario.carm;
+    if let Some(intensifier) = &acq.intensifier {
         let path = out_dir.join("grid.png");
         let truth = json!({
-            "distortion": distortion,
-            "grid_pitch_mm": c.grid_pitch_mm,
-            "grid_bead_diameter_mm": c.grid_bead_diameter_mm,
+            "distortion": intensifier.truth,
+            "grid_pitch_mm": intensifier.plate.pitch_mm,
+            "grid_bead_diameter_mm": intensifier.plate.bead_diameter_mm,
         });
         write_view(
             &path,
-            shot,
+            &intensifier.grid_shot,
             &Sidecar {
                 geometry: acq.geometries[0].clone(),
                 truth: Some(truth),
@@ -213,9 +212,7 @@ pub fn calibrate_command(
     let calibration = imaging::calibration_grid::calibrate(&imaging::calibration_grid::GridShot {
         image: &image,
         geometry: &sidecar.geometry,
-        pitch_mm: plate.pitch_mm,
-        bead_diameter_mm: plate.bead_diameter_mm,
-        rotation_rad: plate.rotation_rad,
+        plate,
     })
     .map_err(|e| match e {
         imaging::ImagingError::SizeMismatch { .. } => {

@@ -139,9 +139,9 @@ pub fn field_of(
     geometry: &crate::geometry::ViewGeometry,
 ) -> Result<Circle, crate::error::ImagingError> {
     match geometry.field_of_view_diameter_mm {
-        Some(d) => Ok(Circle {
+        Some(_) => Ok(Circle {
             centre_px: geometry.principal_point_px,
-            radius_px: 0.5 * d / geometry.pixel_pitch_mm,
+            radius_px: geometry.field_radius_px(),
         }),
         None => find_field(image).ok_or(crate::error::ImagingError::NoField),
     }

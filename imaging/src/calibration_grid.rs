@@ -3,9 +3,10 @@
 //! correction fitted to them (a polynomial map of the lattice as seen).
 
 use image::{GrayImage, Luma};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::attenuation::{Attenuation, field_of};
+use crate::attenuation::{Attenuation, Circle, field_of};
 use crate::distortion::{fold_in_field, largest_shift_px};
 use crate::error::ImagingError;
 use crate::geometry::ViewGeometry;
@@ -58,7 +59,7 @@ impl GridPlate {
         let eighth_turn = std::f64::consts::FRAC_PI_4;
         if !(-eighth_turn..=eighth_turn).contains(&self.rotation_rad) {
             return Err((
-                "rotation".into(),
+                "rotation_rad".into(),
                 format!(
                     "{:.2} deg must be within 45 deg either way (a square lattice's quarter turns are alike)",
                     self.rotation_rad.to_degrees().abs()
@@ -96,21 +97,25 @@ pub fn render_grid(plate: &GridPlate, geometry: &ViewGeometry, options: &RenderO
         let p = sampling.pixel_pitch_mm;
         let [pu, pv] = sampling.principal_point_px;
         let mut out = vec![0.0; w * h];
-        for (k, o) in out.iter_mut().enumerate() {
-            let (i, j) = ((k % w) as f64, (k / w) as f64);
-            if !crate::render::in_field(sampling, i + 0.5, j + 0.5) {
-                continue;
-            }
-            let mut sum = 0.0;
-            for ky in 0..n {
-                for kx in 0..n {
-                    let x = (i + (f64::from(kx) + 0.5) / f64::from(n) - pu) * p;
-                    let y = (j + (f64::from(ky) + 0.5) / f64::from(n) - pv) * p;
-                    sum += (-mu_per_mm * chord_at(x, y)).exp();
+        // Rows in parallel, as the renderer's (no noise here: the order does not matter).
+        out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+            let j = j as f64;
+            for (i, o) in row.iter_mut().enumerate() {
+                let i = i as f64;
+                if !crate::render::in_field(sampling, i + 0.5, j + 0.5) {
+                    continue;
                 }
+                let mut sum = 0.0;
+                for ky in 0..n {
+                    for kx in 0..n {
+                        let x = (i + (f64::from(kx) + 0.5) / f64::from(n) - pu) * p;
+                        let y = (j + (f64::from(ky) + 0.5) / f64::from(n) - pv) * p;
+                        sum += (-mu_per_mm * chord_at(x, y)).exp();
+                    }
+                }
+                *o = sum / f64::from(n * n);
             }
-            *o = sum / f64::from(n * n);
-        }
+        });
         out
     };
     crate::render::finish(
@@ -126,13 +131,10 @@ pub struct GridShot<'a> {
     pub image: &'a Image16,
     /// Its sidecar geometry.
     pub geometry: &'a ViewGeometry,
-    /// The lattice pitch, mm.
-    pub pitch_mm: f64,
-    /// The beads' diameter, mm.
-    pub bead_diameter_mm: f64,
-    /// The plate's lattice turn against the detector's `u` axis, rad (as `GridPlate`'s): the
-    /// correction keeps the image's orientation to the plate's.
-    pub rotation_rad: f64,
+    /// The plate: its pitch, its beads, and its lattice's turn against the detector's `u` axis
+    /// (the correction keeps the image's orientation to the plate's). Its offset is not known
+    /// in a real shot and is not used.
+    pub plate: &'a GridPlate,
 }
 
 /// Stage output: the intensifier's distortion and the figures that say how well it is known.
@@ -210,8 +212,7 @@ fn otsu_level(values: &[f64], upper: f64) -> Option<f64> {
 /// The bead spots of a shot: pixels above half the beads' peak attenuation over the open field,
 /// grouped, kept when bead-sized and clear of the field's edge, each at its attenuation-weighted
 /// centroid.
-fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
-    let field = field_of(shot.image, shot.geometry)?;
+fn find_beads(shot: &GridShot<'_>, field: Circle) -> Result<Vec<Bead>, ImagingError> {
     let att = Attenuation::new(shot.image, field);
     let (w, h) = (att.width, att.height);
     let inside: Vec<usize> = (0..w * h)
@@ -228,7 +229,7 @@ fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
     deviations.sort_by(f64::total_cmp);
     let sigma = 1.4826 * deviations[deviations.len() / 2];
     let excess = |x: usize, y: usize| f64::from(att.values[y * w + x]) - open;
-    let bead_radius_px = 0.5 * shot.bead_diameter_mm / shot.geometry.pixel_pitch_mm;
+    let bead_radius_px = 0.5 * shot.plate.bead_diameter_mm / shot.geometry.pixel_pitch_mm;
     let disc = std::f64::consts::PI * bead_radius_px * bead_radius_px;
     // Bead-sized spots above `threshold` (their area within a factor of four of `area`), with
     // their peak attenuation over the open field.
@@ -286,9 +287,9 @@ fn find_beads(shot: &GridShot<'_>) -> Result<Vec<Bead>, ImagingError> {
             threshold / sigma.max(1e-12)
         )));
     }
-    // The spot above half the peak: the chord exceeds the radius within sqrt(3)/2 of it.
     let edge_clearance = 2.0 * bead_radius_px + 1.0;
     let bead_peak = 2.0 * threshold;
+    // The spot above half the peak: the chord exceeds the radius within sqrt(3)/2 of it.
     let beads = spots(threshold, 0.75 * disc)
         .into_iter()
         // Steel balls of one size peak alike; a spot twice as dark or half as faint is
@@ -355,8 +356,8 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
     let no_grid = |reason: String| ImagingError::NoGrid { reason };
     let geometry = shot.geometry;
     let field = field_of(shot.image, geometry)?;
-    let beads = find_beads(shot)?;
-    let pitch_nominal = shot.pitch_mm / geometry.pixel_pitch_mm;
+    let beads = find_beads(shot, field)?;
+    let pitch_nominal = shot.plate.pitch_mm / geometry.pixel_pitch_mm;
     let pp = geometry.principal_point_px;
     let near = |p: &[f64; 2], q: &[f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
     let Some(origin) = beads
@@ -380,7 +381,7 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
     if !(0.7..=1.3).contains(&(spacing / pitch_nominal)) {
         return Err(no_grid(format!(
             "the beads nearest the centre are {spacing:.1} px apart, but a {} mm lattice at {} mm per pixel is {pitch_nominal:.1} px: check the grid's pitch",
-            shot.pitch_mm, geometry.pixel_pitch_mm
+            shot.plate.pitch_mm, geometry.pixel_pitch_mm
         )));
     }
     // The lattice at the centre: node (m, n) at o + m step + n step turned a quarter (the
@@ -403,12 +404,13 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
             lattice_from_seen = poly;
         }
     }
-    let needed = 3 * terms(5);
+    let needed = polynomial_map::RESIDUALS_PER_TERM * terms(5);
     if matched.len() < needed {
         return Err(refused(format!(
-            "{} beads matched to the lattice ({} spots found); at least {needed} are needed (three per coefficient of a fifth-degree map)",
+            "{} beads matched to the lattice ({} spots found); at least {needed} are needed ({} residuals per coefficient of a fifth-degree map)",
             matched.len(),
-            beads.len()
+            beads.len(),
+            polynomial_map::RESIDUALS_PER_TERM
         )));
     }
     let coverage = matched
@@ -447,7 +449,7 @@ pub fn calibrate(shot: &GridShot<'_>) -> Result<GridCalibration, ImagingError> {
         pp,
         lattice_from_seen.eval(pp),
         pitch_nominal,
-        shot.rotation_rad,
+        shot.plate.rotation_rad,
     )
     .ok_or_else(|| refused("the fitted map is singular at the principal point".into()))?;
     if let Some(p) = fold_in_field(&correction, geometry) {

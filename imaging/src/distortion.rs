@@ -8,10 +8,6 @@ use serde::{Deserialize, Serialize};
 use crate::geometry::ViewGeometry;
 use crate::render::Image16;
 
-/// Normalised radius (in units of `radius_px`) up to which the model must stay one-to-one: the
-/// corners of a square image inscribing the field lie at sqrt(2).
-const MONOTONE_UP_TO: f64 = 2.0;
-
 /// A map between the ideal detector plane and the image an intensifier gives, both in
 /// continuous pixel coordinates: the renderer's model, or a calibration's correction.
 pub trait DetectorMap: Sync {
@@ -67,38 +63,6 @@ impl Distortion {
             radial: [0.01 * pincushion_percent, 0.0],
             twist_rad: s_distortion_deg.to_radians(),
         })
-    }
-
-    /// Check the model: finite numbers, a positive radius, and one-to-one (the radial map
-    /// rising) out to twice the radius. `Err` says what is wrong.
-    pub fn validate(&self) -> Result<(), String> {
-        let numbers = [
-            self.centre_px[0],
-            self.centre_px[1],
-            self.radius_px,
-            self.radial[0],
-            self.radial[1],
-            self.twist_rad,
-        ];
-        if !numbers.iter().all(|v| v.is_finite()) {
-            return Err("every number must be finite".into());
-        }
-        if self.radius_px <= 0.0 {
-            return Err(format!("radius_px = {} must be positive", self.radius_px));
-        }
-        // d/drho of rho (1 + k1 rho^2 + k2 rho^4), sampled finely: the map must keep rising.
-        let [k1, k2] = self.radial;
-        let steps = 200;
-        for k in 0..=steps {
-            let rho = MONOTONE_UP_TO * f64::from(k) / f64::from(steps);
-            let slope = 1.0 + 3.0 * k1 * rho * rho + 5.0 * k2 * rho.powi(4);
-            if slope <= 0.0 {
-                return Err(format!(
-                    "radial = [{k1}, {k2}] folds the image over at {rho:.2} field radii (the radial map must keep rising out to {MONOTONE_UP_TO})"
-                ));
-            }
-        }
-        Ok(())
     }
 
     /// `1 + k1 rho^2 + k2 rho^4`.
@@ -338,8 +302,8 @@ pub fn correct(input: &Correction<'_>) -> Corrected {
     // The field the corrected image fills: the seen field's edge brought back to the ideal
     // plane, its nearest point to the principal point, less the one pixel bilinear reaches.
     let mut corrected_geometry = geometry.clone();
-    if let Some(d) = geometry.field_of_view_diameter_mm {
-        let r_seen = 0.5 * d / geometry.pixel_pitch_mm;
+    if geometry.field_of_view_diameter_mm.is_some() {
+        let r_seen = geometry.field_radius_px();
         let [pu, pv] = geometry.principal_point_px;
         let nearest = (0..720)
             .map(|k| {
@@ -393,8 +357,8 @@ mod tests {
             k1 in 0.0f64..0.3, k2 in -0.05f64..0.05, twist in -8.0f64..8.0,
             r in 0.0f64..1.4, a in 0.0f64..std::f64::consts::TAU,
         ) {
+            // One-to-one over these ranges: 1 + 3 k1 rho^2 + 5 k2 rho^4 stays positive to 1.4.
             let d = model(k1, k2, twist);
-            prop_assume!(d.validate().is_ok());
             let p = [d.centre_px[0] + 500.0 * r * a.cos(), d.centre_px[1] + 500.0 * r * a.sin()];
             let back = d.undistort(d.distort(p));
             prop_assert!((back[0] - p[0]).hypot(back[1] - p[1]) < 1e-9);
@@ -415,12 +379,5 @@ mod tests {
         assert_eq!(c, d.centre_px);
         let near = d.distort([d.centre_px[0] + 1.0, d.centre_px[1]]);
         assert!((near[0] - d.centre_px[0] - 1.0).abs() < 1e-5);
-    }
-
-    #[test]
-    fn a_folding_model_is_refused_with_the_radius_where_it_folds() {
-        let err = model(-0.4, 0.0, 0.0).validate().unwrap_err();
-        assert!(err.contains("folds the image over"), "{err}");
-        assert!(model(0.06, 0.0, 2.0).validate().is_ok());
     }
 }

@@ -15,7 +15,7 @@ use crate::distortion::DetectorMap;
 /// information criterion picks on a grid shot.
 pub const MAX_DEGREE: u32 = 8;
 /// Residuals per fitted coefficient below which a degree is not tried.
-const RESIDUALS_PER_TERM: usize = 3;
+pub const RESIDUALS_PER_TERM: usize = 3;
 
 /// `sum_{i + j <= degree} c_ij x^i y^j` for each output coordinate, in coordinates centred on
 /// `centre` and divided by `scale`.
@@ -47,28 +47,12 @@ impl Poly2 {
         ]
     }
 
-    /// The map at `x` (the powers on the stack: the correction evaluates it once per pixel).
+    /// The map at `x` (the terms on the stack: the correction evaluates it once per pixel).
     pub fn eval(&self, x: [f64; 2]) -> [f64; 2] {
-        let [u, v] = self.normalised(x);
-        let degree = self.degree.min(MAX_DEGREE) as usize;
-        let (mut pu, mut pv) = (
-            [1.0f64; MAX_DEGREE as usize + 1],
-            [1.0f64; MAX_DEGREE as usize + 1],
-        );
-        for d in 1..=degree {
-            pu[d] = pu[d - 1] * u;
-            pv[d] = pv[d - 1] * v;
-        }
-        let (mut f, mut g, mut k) = (0.0, 0.0, 0);
-        for d in 0..=degree {
-            for py in 0..=d {
-                let t = pu[d - py] * pv[py];
-                f += self.first[k] * t;
-                g += self.second[k] * t;
-                k += 1;
-            }
-        }
-        [f, g]
+        let mut basis = [0.0f64; MAX_TERMS];
+        let basis = monomials_into(self.normalised(x), self.degree, &mut basis);
+        let dot = |c: &[f64]| basis.iter().zip(c).map(|(p, q)| p * q).sum();
+        [dot(&self.first), dot(&self.second)]
     }
 
     /// The map's Jacobian at `x` (output per input unit), analytic.
@@ -126,19 +110,34 @@ impl Poly2 {
     }
 }
 
-fn monomials([u, v]: [f64; 2], degree: u32) -> Vec<f64> {
-    let mut out = Vec::with_capacity(terms(degree));
+/// Terms of the highest degree.
+const MAX_TERMS: usize = ((MAX_DEGREE + 1) * (MAX_DEGREE + 2) / 2) as usize;
+
+/// The monomials `u^i v^j`, `i + j <= degree`, in the coefficients' order, written into `out`
+/// (at least `terms(degree)` long; `degree` at most [`MAX_DEGREE`]): the filled part.
+fn monomials_into([u, v]: [f64; 2], degree: u32, out: &mut [f64]) -> &[f64] {
+    let degree = degree.min(MAX_DEGREE) as usize;
+    let (mut pu, mut pv) = (
+        [1.0f64; MAX_DEGREE as usize + 1],
+        [1.0f64; MAX_DEGREE as usize + 1],
+    );
+    for d in 1..=degree {
+        pu[d] = pu[d - 1] * u;
+        pv[d] = pv[d - 1] * v;
+    }
+    let mut k = 0;
     for d in 0..=degree {
         for py in 0..=d {
-            out.push(u.powi((d - py) as i32) * v.powi(py as i32));
+            out[k] = pu[d - py] * pv[py];
+            k += 1;
         }
     }
-    out
+    &out[..k]
 }
 
 /// The least-squares polynomial of `degree` taking each `from` to its `to`, and its residual
 /// sum of squares; `None` when the points do not determine it (too few, or on a curve of the
-/// degree).
+/// degree) or the degree is above [`MAX_DEGREE`].
 pub fn fit(
     pairs: &[([f64; 2], [f64; 2])],
     degree: u32,
@@ -146,19 +145,18 @@ pub fn fit(
     scale: f64,
 ) -> Option<(Poly2, f64)> {
     let n = terms(degree);
-    if pairs.len() < n {
+    if degree > MAX_DEGREE || pairs.len() < n {
         return None;
     }
-    let a = DMatrix::from_fn(pairs.len(), n, |row, col| {
-        monomials(
-            [
-                (pairs[row].0[0] - centre[0]) / scale,
-                (pairs[row].0[1] - centre[1]) / scale,
-            ],
-            degree,
-        )[col]
-    });
-    let svd = a.clone().svd(true, true);
+    let mut a = DMatrix::zeros(pairs.len(), n);
+    let mut row = [0.0f64; MAX_TERMS];
+    for (k, (x, _)) in pairs.iter().enumerate() {
+        let u = [(x[0] - centre[0]) / scale, (x[1] - centre[1]) / scale];
+        for (col, m) in monomials_into(u, degree, &mut row).iter().enumerate() {
+            a[(k, col)] = *m;
+        }
+    }
+    let svd = a.svd(true, true);
     let largest = svd.singular_values.max();
     // Columns of monomials on [-1, 1]: a rank lost to rounding leaves singular values at the
     // machine's precision times the largest.

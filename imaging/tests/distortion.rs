@@ -33,9 +33,10 @@ fn fit(
     calibrate(&GridShot {
         image: shot,
         geometry: g,
-        pitch_mm,
-        bead_diameter_mm: 2.0,
-        rotation_rad: plate().rotation_rad,
+        plate: &GridPlate {
+            pitch_mm,
+            ..plate()
+        },
     })
 }
 
@@ -209,4 +210,16 @@ fn regression_dark_patches_in_a_grid_shot_hid_every_bead() {
     let difference = compare_maps(&found.correction, &truth, &g);
     assert!(found.beads_used > 550, "{}", found.beads_used);
     assert!(difference.shape_px < SHAPE_PX, "{difference:?}");
+}
+
+#[test]
+fn a_folding_map_is_found_in_the_field_and_a_rising_one_is_not() {
+    let g = common::geometry(Projection::Perspective, 1);
+    let folding = Distortion {
+        radial: [-0.4, 0.0],
+        ..intensifier(&g)
+    };
+    // 1 - 1.2 rho^2 turns at rho = 0.91, inside the field.
+    assert!(imaging::distortion::fold_in_field(&folding, &g).is_some());
+    assert!(imaging::distortion::fold_in_field(&intensifier(&g), &g).is_none());
 }

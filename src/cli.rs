@@ -8,8 +8,8 @@ use std::path::PathBuf;
 use clap::{Parser, Subcommand};
 use robot_model::RobotModel;
 
+use robossis::commands::robot_info::RobotReport;
 use robossis::error::{Error, Result, ResultExt};
-use robossis::robot_info::RobotReport;
 
 /// Digital twin of the Robossis femur-fracture reduction robot.
 ///
@@ -333,7 +333,7 @@ pub fn run(cli: Cli) -> Result<()> {
             RunPaths::default(),
             false,
             false,
-            robossis::run::Viewer::None,
+            robossis::commands::run::Viewer::None,
         ),
         Some(Command::Run {
             scenario,
@@ -346,9 +346,9 @@ pub fn run(cli: Cli) -> Result<()> {
             force,
         }) => {
             let viewer = match (spawn, connect) {
-                (true, _) => robossis::run::Viewer::Spawn,
-                (false, Some(url)) => robossis::run::Viewer::Connect(url),
-                (false, None) => robossis::run::Viewer::None,
+                (true, _) => robossis::commands::run::Viewer::Spawn,
+                (false, Some(url)) => robossis::commands::run::Viewer::Connect(url),
+                (false, None) => robossis::commands::run::Viewer::None,
             };
             run_command(
                 RunPaths {
@@ -364,19 +364,19 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Export {
             command: ExportCommand::Mjcf { scenario, out },
-        }) => print(&(robossis::export::mjcf(scenario.as_deref(), &out)? + "\n")),
+        }) => print(&(robossis::commands::export::mjcf(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Export {
             command: ExportCommand::Trajectory { scenario, out },
-        }) => print(&(robossis::export::trajectory(scenario.as_deref(), &out)? + "\n")),
+        }) => print(&(robossis::commands::export::trajectory(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Export {
             command: ExportCommand::XrayScene { scenario, out },
-        }) => print(&(robossis::export::xray_scene(scenario.as_deref(), &out)? + "\n")),
+        }) => print(&(robossis::commands::export::xray_scene(scenario.as_deref(), &out)? + "\n")),
         Some(Command::Check { scenario }) => {
-            let text = robossis::run::check(scenario.as_deref())?;
+            let text = robossis::commands::run::check(scenario.as_deref())?;
             print(&text)
         }
         Some(Command::Schema { out }) => {
-            let schema = robossis::scenario_file::schema();
+            let schema = robossis::pipeline::scenario_file::schema();
             let text =
                 serde_json::to_string_pretty(&schema).environment("cannot serialize")? + "\n";
             match out {
@@ -395,17 +395,19 @@ pub fn run(cli: Cli) -> Result<()> {
             threads,
             quiet,
         }) => print(
-            &(robossis::fault_sweep::run(&robossis::fault_sweep::FaultSweepArgs {
-                file,
-                out,
-                threads,
-                progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
-            })? + "\n"),
+            &(robossis::commands::fault_sweep::run(
+                &robossis::commands::fault_sweep::FaultSweepArgs {
+                    file,
+                    out,
+                    threads,
+                    progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                },
+            )? + "\n"),
         ),
         Some(Command::Sweep {
             command: Some(SweepCommand::Merge { shards, out }),
             ..
-        }) => print(&(robossis::sweep::merge(&shards, &out)? + "\n")),
+        }) => print(&(robossis::commands::sweep::merge(&shards, &out)? + "\n")),
         Some(Command::Sweep {
             command: None,
             sweep,
@@ -420,25 +422,25 @@ pub fn run(cli: Cli) -> Result<()> {
                 let path = sweep.ok_or_else(|| {
                     Error::bad_input("robossis sweep --dry-run needs a sweep file")
                 })?;
-                return print(&(robossis::sweep::dry_run(&path)? + "\n"));
+                return print(&(robossis::commands::sweep::dry_run(&path)? + "\n"));
             }
             let missing = |what: &str| {
                 Error::bad_input(format!(
                     "robossis sweep needs {what}: robossis sweep SWEEP.toml --out DIR"
                 ))
             };
-            let args = robossis::sweep::SweepArgs {
+            let args = robossis::commands::sweep::SweepArgs {
                 sweep: sweep.ok_or_else(|| missing("a sweep file"))?,
                 out: out.ok_or_else(|| missing("--out DIR"))?,
                 shard: shard
-                    .map(|s| robossis::sweep::spec::parse_shard(&s))
+                    .map(|s| robossis::commands::sweep::spec::parse_shard(&s))
                     .transpose()
                     .map_err(Error::bad_input)?,
                 threads,
                 force,
                 progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
-            print(&(robossis::sweep::run(&args)? + "\n"))
+            print(&(robossis::commands::sweep::run(&args)? + "\n"))
         }
     }
 }
@@ -456,9 +458,9 @@ fn run_command(
     paths: RunPaths,
     quiet: bool,
     force: bool,
-    viewer: robossis::run::Viewer,
+    viewer: robossis::commands::run::Viewer,
 ) -> Result<()> {
-    let args = robossis::run::RunArgs {
+    let args = robossis::commands::run::RunArgs {
         scenario: paths.scenario,
         report: paths.report,
         rrd: paths.rrd,
@@ -467,7 +469,7 @@ fn run_command(
         force,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
-    let summary = robossis::run::run(&args)?;
+    let summary = robossis::commands::run::run(&args)?;
     print(&summary)
 }
 
@@ -493,8 +495,8 @@ fn xray(command: XrayCommand) -> Result<()> {
     match command {
         XrayCommand::Render { scenario, out } => {
             let dir = scenario.as_deref().and_then(std::path::Path::parent);
-            let (loaded, _) = robossis::scenario_file::load(scenario.as_deref())?;
-            let views = robossis::xray::render_views(&loaded, dir, &out)?;
+            let (loaded, _) = robossis::pipeline::scenario_file::load(scenario.as_deref())?;
+            let views = robossis::commands::xray::render_views(&loaded, dir, &out)?;
             let lines: Vec<String> = views
                 .iter()
                 .map(|v| format!("wrote {} (+ .json)", v.path.display()))
@@ -512,16 +514,20 @@ fn xray(command: XrayCommand) -> Result<()> {
             let options = detect_options(axis_fit_mm)?;
             let calibration = distortion
                 .as_deref()
-                .map(robossis::xray::read_calibration)
+                .map(robossis::commands::xray::read_calibration)
                 .transpose()?;
             let need = match need {
-                NeedArg::Coin => robossis::xray::Need::Coin,
-                NeedArg::Fragments => robossis::xray::Need::Fragments,
-                NeedArg::All => robossis::xray::Need::All,
-                NeedArg::Proximal => robossis::xray::Need::Fragment(imaging::Holder::Proximal),
-                NeedArg::Distal => robossis::xray::Need::Fragment(imaging::Holder::Distal),
+                NeedArg::Coin => robossis::commands::xray::Need::Coin,
+                NeedArg::Fragments => robossis::commands::xray::Need::Fragments,
+                NeedArg::All => robossis::commands::xray::Need::All,
+                NeedArg::Proximal => {
+                    robossis::commands::xray::Need::Fragment(imaging::Holder::Proximal)
+                }
+                NeedArg::Distal => {
+                    robossis::commands::xray::Need::Fragment(imaging::Holder::Distal)
+                }
             };
-            let (value, unmet) = robossis::xray::detect_command(
+            let (value, unmet) = robossis::commands::xray::detect_command(
                 &image,
                 overlay.as_deref(),
                 json.as_deref(),
@@ -545,13 +551,13 @@ fn xray(command: XrayCommand) -> Result<()> {
             let options = detect_options(axis_fit_mm)?;
             let calibration = distortion
                 .as_deref()
-                .map(robossis::xray::read_calibration)
+                .map(robossis::commands::xray::read_calibration)
                 .transpose()?;
             let method = match method {
                 MethodArg::Paper => imaging::Method::Paper,
                 MethodArg::Perspective => imaging::Method::Perspective,
             };
-            let value = robossis::xray::locate_command(
+            let value = robossis::commands::xray::locate_command(
                 [&view1, &view2],
                 method,
                 json.as_deref(),
@@ -571,21 +577,24 @@ fn xray(command: XrayCommand) -> Result<()> {
             turn_deg,
             json,
         } => {
-            let plate = imaging::calibration_grid::GridPlate {
+            let plate = imaging::calibrate::GridPlate {
                 pitch_mm,
                 bead_diameter_mm: bead_mm,
                 offset_mm: [0.0, 0.0],
                 // v runs down: counter-clockwise as seen is negative in (u, v).
                 rotation_rad: -turn_deg.to_radians(),
             };
-            let value = robossis::xray::calibrate_command(&image, &plate, json.as_deref())?;
+            let value =
+                robossis::commands::xray::calibrate_command(&image, &plate, json.as_deref())?;
             if json.is_none() {
                 print_json(&value)
             } else {
                 Ok(())
             }
         }
-        XrayCommand::Skeleton(args) => robossis::xray::skeleton_command(&args.mask, &args.out),
+        XrayCommand::Skeleton(args) => {
+            robossis::commands::xray::skeleton_command(&args.mask, &args.out)
+        }
     }
 }
 

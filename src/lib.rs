@@ -1,21 +1,21 @@
-//! The Robossis digital twin's pipeline as a library: the typed stages of DESIGN §2
-//! (`pipeline`, `acquisition`), the commands built on them (`run`, `xray`, `export`, `sweep`),
-//! the sinks (the rerun recording, the report), and the one error type whose kinds the binary
-//! maps to exit codes. `src/main.rs` is only the command line.
+//! The Robossis digital twin's pipeline as a library, in three layers that each import only
+//! the ones below them:
+//!
+//! - [`pipeline`]: the typed stages of DESIGN §2, each a function from an input struct to an
+//!   output struct: prepare (scenario to models), acquire (the X-ray views), the intensifier's
+//!   correction, estimate (detection and triangulation), plan (five steps, checked), simulate
+//!   (the twin), with the scenario loader and the run budgets;
+//! - [`sinks`]: what the stages' outputs are written to: the rerun recording and the JSON
+//!   report's parts;
+//! - [`commands`]: the commands built on both (`run`, `check`, `xray`, `export`, `sweep`,
+//!   `fault-sweep`, `robot info`).
+//!
+//! One error type ([`Error`]) whose kinds the binary maps to exit codes. `src/main.rs` and
+//! `src/cli.rs` are only the command line.
 
-pub mod acquisition;
-pub mod budget;
+pub mod commands;
 pub mod error;
-pub mod export;
-pub mod fault_sweep;
-pub mod intensifier;
 pub mod pipeline;
-pub mod recording;
-pub mod robot_info;
-pub mod run;
-pub mod safety_report;
-pub mod scenario_file;
-pub mod sweep;
-pub mod xray;
+pub mod sinks;
 
 pub use error::{Error, ErrorKind, Result};

@@ -125,14 +125,14 @@ fn an_intensifier_shot_is_calibrated_and_its_views_located_only_when_corrected()
     // of pixels (the limits are those of imaging/tests/distortion.rs).
     let cal = seen.join("cal.json");
     calibrate_grid(&seen, &cal);
-    let fitted: imaging::calibration_grid::GridCalibration =
+    let fitted: imaging::calibrate::GridCalibration =
         serde_json::from_value(read_json(&cal)).unwrap();
     let grid = read_json(&seen.join("grid.json"));
     let truth: imaging::Distortion =
         serde_json::from_value(grid["truth"]["distortion"].clone()).unwrap();
     let geometry: imaging::ViewGeometry = serde_json::from_value(grid.clone()).unwrap();
-    let off = imaging::distortion::compare_maps(&fitted.correction, &truth, &geometry);
-    assert!(imaging::distortion::largest_shift_px(&truth, &geometry) > 20.0);
+    let off = imaging::render::compare_maps(&fitted.correction, &truth, &geometry);
+    assert!(imaging::render::largest_shift_px(&truth, &geometry) > 20.0);
     assert!(
         off.shape_px < 0.2 && off.scale_ppm.abs() < 500.0 && off.turn_deg.abs() < 0.05,
         "the fitted correction against the truth: {off:?}"

@@ -370,7 +370,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
         ("fault.force_n", 3),
     ];
     let mut tried = 0;
-    for r in sim::scenario_ranges::RANGES {
+    for r in sim::scenario::RANGES {
         if r.field == "carm.seed" {
             continue; // every u64 is a seed
         }

@@ -384,7 +384,7 @@ fn bad_femur_meshes_and_templates_exit_2_naming_the_file() {
 
 /// A calibration shot: the coin alone in air, at the rendered view's geometry and pose.
 /// The default view 2's sidecar (rendered into `dir`) and its pose.
-fn view2_pose(dir: &Path) -> (imaging::io::Sidecar, imaging::ViewPose) {
+fn view2_pose(dir: &Path) -> (imaging::geometry::Sidecar, imaging::ViewPose) {
     render(dir);
     let (_, sidecar) = imaging::io::read_view(&dir.join("view2.png")).unwrap();
     let truth = sidecar.truth.clone().unwrap();

@@ -199,7 +199,7 @@ fn main() {
             match triangulate([(&views[0].0, d0), (&views[1].0, d1)], method) {
                 Ok(t) => {
                     if method == Method::Perspective
-                        && let Ok(u) = imaging::uncertainty::propagate(
+                        && let Ok(u) = imaging::locate::propagate(
                             [(&views[0].0, d0), (&views[1].0, d1)],
                             method,
                             &t,

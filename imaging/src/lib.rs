@@ -1,51 +1,41 @@
-//! C-arm imaging for the Robossis twin: view geometry and image sidecars, synthetic radiographs
-//! of a femur phantom, detection of the coin marker and the shaft centrelines, and two-view
-//! triangulation of the shaft axes in the marker frame. No physics here.
+//! C-arm imaging for the Robossis twin, in stages that each import only the ones below them:
+//!
+//! - [`geometry`]: the C-arm's view geometry (pinhole or parallel, the marker frame) and the
+//!   image sidecar;
+//! - [`image`]: the 16-bit transmission image, its attenuation image and field, binary images;
+//! - [`io`]: views as files, PNG and DICOM, written atomically;
+//! - [`scene`]: what the X-rays cross: analytic bodies, closed meshes (the femur from its STL,
+//!   cut at the fracture), materials, the phantom of fragments, soft tissue, coin and pins;
+//! - [`render`]: synthetic radiographs: line integrals over a tube's spectrum, scatter, noise,
+//!   blur and an image intensifier's distortion;
+//! - [`calibrate`]: the intensifier's calibration-grid shot, the polynomial map fitted to it,
+//!   and the correction of a view;
+//! - [`detect`]: one view: the coin's pose (ellipse, outline synthesis, edge profiles), the
+//!   fragments' centrelines and fracture ends, the pins, a scatter estimate, overlays;
+//! - [`locate`]: two views: the shaft axes triangulated in the marker frame, the pins in 3D that
+//!   fix each fragment's axial rotation, and the propagated uncertainty.
+//!
+//! No physics here. SI inside except where a name carries its unit (`_mm`, `_px`, `_deg`).
 
-pub mod attenuation;
-pub mod attenuation_data;
-pub mod calibration_grid;
-pub mod centreline;
-pub mod channels;
-pub mod coin_profile;
+pub mod calibrate;
 pub mod detect;
-pub mod dicom;
-pub mod distortion;
-pub mod ellipse;
 pub mod error;
-pub mod gauss_newton;
 pub mod geometry;
+pub mod image;
 pub mod io;
-pub mod lone_fragment;
-pub mod marker;
-pub mod materials;
-pub mod mesh;
-pub mod mesh_ops;
-pub mod overlay;
-pub mod phantom;
-pub mod pins;
-pub mod polynomial_map;
+pub mod locate;
 pub mod render;
-pub mod scatter;
 pub mod scene;
-pub mod scene_mesh;
-pub mod spectrum;
-pub mod thinning;
-pub mod triangulate;
-pub mod uncertainty;
 
-pub use centreline::Centreline;
-pub use detect::{DetectOptions, Detection, detect, detect_with};
-pub use distortion::Distortion;
+pub use detect::{
+    Centreline, DetectOptions, Detection, Holder, LoneFragment, MarkerDetection, PinImage, detect,
+    detect_with,
+};
 pub use error::ImagingError;
 pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};
-pub use lone_fragment::LoneFragment;
-pub use marker::MarkerDetection;
-pub use materials::{Attenuator, Material};
-pub use mesh::{MeshBody, TriangleMesh};
-pub use mesh_ops::CutFailure;
-pub use phantom::{FragmentShape, MeshFragment, Phantom};
-pub use pins::{Holder, PinImage, fragment_frame, pin_directions};
-pub use render::{Image16, RenderOptions, render};
-pub use spectrum::Spectrum;
-pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};
+pub use image::Image16;
+pub use locate::{Method, ShaftAxis, Triangulation, fragment_frame, pin_directions, triangulate};
+pub use render::{Distortion, RenderOptions, Spectrum, render};
+pub use scene::{
+    Attenuator, CutFailure, FragmentShape, Material, MeshBody, MeshFragment, Phantom, TriangleMesh,
+};

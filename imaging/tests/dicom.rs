@@ -8,7 +8,8 @@ mod common;
 use dicom_core::{DataElement, PrimitiveValue, VR};
 use dicom_dictionary_std::{tags, uids};
 use dicom_object::{InMemDicomObject, meta::FileMetaTableBuilder};
-use imaging::io::{Sidecar, read_view};
+use imaging::geometry::Sidecar;
+use imaging::io::read_view;
 use imaging::{ImagingError, Projection, RenderOptions, ViewPose, detect, render};
 
 fn write_dicom(path: &std::path::Path, pixels: &[u16], size: [u32; 2], bits: u16, angle: f64) {

@@ -7,8 +7,9 @@
 
 mod common;
 
-use imaging::calibration_grid::{GridPlate, GridShot, calibrate, render_grid};
-use imaging::distortion::{Correction, compare_maps, correct};
+use imaging::calibrate::{Correction, correct};
+use imaging::calibrate::{GridPlate, GridShot, calibrate, render_grid};
+use imaging::render::compare_maps;
 use imaging::{Distortion, Method, Projection, RenderOptions, ViewPose, render, triangulate};
 use nalgebra::Vector3;
 
@@ -29,7 +30,7 @@ fn fit(
     shot: &imaging::Image16,
     g: &imaging::ViewGeometry,
     pitch_mm: f64,
-) -> Result<imaging::calibration_grid::GridCalibration, imaging::ImagingError> {
+) -> Result<imaging::calibrate::GridCalibration, imaging::ImagingError> {
     calibrate(&GridShot {
         image: shot,
         geometry: g,
@@ -220,6 +221,6 @@ fn a_folding_map_is_found_in_the_field_and_a_rising_one_is_not() {
         ..intensifier(&g)
     };
     // 1 - 1.2 rho^2 turns at rho = 0.91, inside the field.
-    assert!(imaging::distortion::fold_in_field(&folding, &g).is_some());
-    assert!(imaging::distortion::fold_in_field(&intensifier(&g), &g).is_none());
+    assert!(imaging::render::fold_in_field(&folding, &g).is_some());
+    assert!(imaging::render::fold_in_field(&intensifier(&g), &g).is_none());
 }

@@ -8,7 +8,7 @@ mod common;
 use std::fmt::Write as _;
 use std::sync::Arc;
 
-use imaging::mesh::mesh_line_integrals;
+use imaging::scene::mesh_line_integrals;
 use imaging::scene::{Body, Cylinder, HalfSpace, Scene};
 use imaging::{ImagingError, MeshBody, Projection, TriangleMesh, ViewPose};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};

@@ -4,7 +4,8 @@
 
 mod common;
 
-use imaging::io::{Sidecar, read_view, write_view};
+use imaging::geometry::Sidecar;
+use imaging::io::{read_view, write_view};
 use imaging::{
     ImagingError, Method, Projection, RenderOptions, ViewPose, detect, render, triangulate,
 };

@@ -74,8 +74,7 @@ fn draw(g: &ViewGeometry, d: &Detection, rng: &mut impl rand::Rng) -> Detection 
 fn the_propagated_uncertainty_matches_a_monte_carlo_of_its_inputs() {
     let [(g1, d1), (g2, d2)] = views(100);
     let t = triangulate([(&g1, &d1), (&g2, &d2)], Method::Perspective).unwrap();
-    let u =
-        imaging::uncertainty::propagate([(&g1, &d1), (&g2, &d2)], Method::Perspective, &t).unwrap();
+    let u = imaging::locate::propagate([(&g1, &d1), (&g2, &d2)], Method::Perspective, &t).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let draws = 400;
     let (mut point, mut direction) = ([0.0; 2], [0.0; 2]);

@@ -24,7 +24,7 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 use robot_model::RobotModel;
-use sim::checks::ring_load_at;
+use sim::plan::ring_load_at;
 use sim::{
     ActuatorTrajectory, Anatomy, AnatomySpec, MuscleState, Plan, Twin, TwinObserver, TwinOptions,
     TwinState,

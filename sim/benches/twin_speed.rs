@@ -33,7 +33,7 @@ struct Series(String);
 
 impl TwinObserver for Series {
     fn on_state(&mut self, state: &TwinState) {
-        sim::series::twin_row(&mut self.0, state);
+        sim::twin::twin_row(&mut self.0, state);
     }
 }
 
@@ -120,7 +120,7 @@ fn main() {
     println!("worst closure gap: {:.5} mm (target 0.01)", gap * 1e3);
 
     // The files for MuJoCo: the exported model, the setpoints, the twin's series.
-    let (xml, sidecar) = sim::mjcf::to_mjcf(&model).unwrap();
+    let (xml, sidecar) = sim::export::to_mjcf(&model).unwrap();
     std::fs::write(out.join("model.xml"), xml).unwrap();
     std::fs::write(
         out.join("model.json"),
@@ -130,11 +130,11 @@ fn main() {
     let steps = steps as usize;
     std::fs::write(
         out.join("trajectory.csv"),
-        sim::series::trajectory_csv(&robot, &trajectory, options.dt_s, steps),
+        sim::twin::trajectory_csv(&robot, &trajectory, options.dt_s, steps),
     )
     .unwrap();
     let mut twin = Twin::new(model.clone(), &robot.base_from_ring_home).unwrap();
-    let mut series = Series(sim::series::twin_header(&robot));
+    let mut series = Series(sim::twin::twin_header(&robot));
     twin.run(&trajectory, duration, &mut series).unwrap();
     std::fs::write(out.join("twin.csv"), &series.0).unwrap();
     let figures = serde_json::json!({

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
 use robot_model::{ACTUATOR_COUNT, RobotModel};
-use sim::checks::ring_load_at;
+use sim::plan::ring_load_at;
 use sim::{
     ActuatorTrajectory, Anatomy, AnatomySpec, BudgetWorkspace, MuscleState, Plan, PlanInput,
     PlanOptions, Twin, TwinObserver, TwinOptions, TwinState, quasi_static_budget,

@@ -7,8 +7,8 @@ use std::sync::Arc;
 
 use nalgebra::{Vector3, Vector6};
 use robot_model::{ActuatorId, ActuatorKind};
-use sim::fault::{Fault, FaultEffect};
-use sim::scenario_faults::PushTarget;
+use sim::twin::PushTarget;
+use sim::twin::{Fault, FaultEffect};
 use sim::{
     Anatomy, AnatomySpec, FaultSchedule, SafetyLimits, SafetySection, StopCategory, Twin,
     TwinModel, TwinOptions, TwinState,

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use imaging::TriangleMesh;
 use nalgebra::{Isometry3, Point3, Vector3};
 use proptest::prelude::*;
-use sim::femur::{FemurModel, FemurShape, FemurSpec, TemplateSpec};
+use sim::anatomy::{FemurModel, FemurShape, FemurSpec, TemplateSpec};
 use sim::{AlignmentError, Anatomy, AnatomyError, AnatomySpec, FemurGeometry, Fracture};
 
 fn gait2392() -> FemurShape {
@@ -43,7 +43,7 @@ proptest! {
         // Each fragment lies on its side of its anatomical frame's origin, and its canal
         // inside it (the marrow is lighter than the bone it replaces).
         prop_assert!(femur.proximal.mass.p_com.z < 0.0 && femur.distal.mass.p_com.z > 0.0);
-        let solid = sim::MassProperties::of_mesh(&femur.distal.mesh, sim::femur::CORTICAL_DENSITY_KG_PER_M3);
+        let solid = sim::MassProperties::of_mesh(&femur.distal.mesh, sim::anatomy::CORTICAL_DENSITY_KG_PER_M3);
         prop_assert!(femur.distal.mass.mass_kg < solid.mass_kg);
     }
 }

@@ -124,7 +124,7 @@ fn scales_and_overrides_apply() {
     let base = MuscleSet::gait2392(0.57, 0.45, &MuscleSpec::default()).unwrap();
     let spec = MuscleSpec {
         stiffness_scale: 2.0,
-        overrides: vec![sim::muscles::MuscleOverride {
+        overrides: vec![sim::anatomy::MuscleOverride {
             name: "tfl_r".into(),
             stiffness_n_per_m: None,
             pretension_n: Some(5.0),
@@ -147,7 +147,7 @@ fn scales_and_overrides_apply() {
         5.0
     );
     let bad = MuscleSpec {
-        overrides: vec![sim::muscles::MuscleOverride {
+        overrides: vec![sim::anatomy::MuscleOverride {
             name: "biceps".into(),
             stiffness_n_per_m: None,
             pretension_n: None,

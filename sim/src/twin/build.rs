@@ -9,8 +9,8 @@ use rapier3d_f64::prelude::{
 };
 use robot_model::{ARM_COUNT, IkSolution, Inertial, JointKind, JointSpec};
 
-use crate::convert::{mat_to_glam, point_to_glam, pose_to_glam};
-use crate::twin::TwinModel;
+use crate::twin::convert::{mat_to_glam, point_to_glam, pose_to_glam};
+use crate::twin::model::TwinModel;
 
 /// Rapier handles of one arm.
 #[derive(Debug, Clone, Copy)]
@@ -119,7 +119,7 @@ fn arm_joint(spec: &JointSpec, model: &TwinModel) -> rapier3d_f64::prelude::Gene
 /// nominal inertia kg·m² their damping is critical for).
 pub(crate) fn pin_axes(
     model: &TwinModel,
-    compliance: &crate::twin::PinCompliance,
+    compliance: &crate::twin::model::PinCompliance,
 ) -> [(JointAxis, f64, f64); 6] {
     let (stiffness, rotational) = (
         compliance.stiffness_n_per_m,
@@ -141,7 +141,7 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
     let robot = &model.robot;
     let options = &model.options;
     let mut world = PhysicsWorld::new();
-    world.gravity = crate::convert::vec_to_glam(&model.anatomy.gravity_in_base);
+    world.gravity = crate::twin::convert::vec_to_glam(&model.anatomy.gravity_in_base);
     // One rapier step per substep: the twin steps the world `substeps` times per control step
     // and updates the servo targets in between (see `Twin::step`).
     world.integration_parameters.dt = options.dt_s / options.substeps.max(1) as f64;

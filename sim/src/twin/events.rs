@@ -3,8 +3,8 @@
 
 use robot_model::ActuatorId;
 
-use crate::safety::SafetyEvent;
-use crate::scenario_faults::{FaultKindChoice, StopCategory};
+use crate::twin::safety::SafetyEvent;
+use crate::twin::spec::{FaultKindChoice, StopCategory};
 
 /// One event of a run.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,10 +7,10 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Vector3};
 use robot_model::{ACTUATOR_COUNT, ARM_COUNT, ActuatorId, ActuatorKind, JointKind};
 
-use crate::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
-use crate::muscles::MuscleState;
-use crate::outcome::twist_about;
+use crate::anatomy::alignment::twist_about;
+use crate::anatomy::muscles::MuscleState;
 use crate::twin::build::{self, Built};
+use crate::twin::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
 use crate::twin::input::{Drive, PlantInput, Wrench};
 use crate::twin::{TwinError, TwinModel, TwinState};
 
@@ -394,7 +394,7 @@ impl Plant {
                 Drive::Servo { max_effort, .. } => max_effort.min(spec.effort_rating),
                 _ => f64::INFINITY,
             };
-            if s.actuator_efforts[k].abs() >= crate::twin::AT_LIMIT * limit {
+            if s.actuator_efforts[k].abs() >= crate::twin::model::AT_LIMIT * limit {
                 self.saturated_s[k] += self.model.options.dt_s;
                 if self.saturated_s[k] > self.model.options.saturation_limit_s {
                     return Err(TwinError::Saturated {

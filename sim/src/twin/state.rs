@@ -1,11 +1,11 @@
 //! The twin's per-step state, its run summary, the observer that sinks plug in, and its errors.
 
 use nalgebra::{Isometry3, Vector3};
-use robot_model::{ACTUATOR_COUNT, ARM_COUNT, KinematicsError};
+use robot_model::{ACTUATOR_COUNT, ARM_COUNT};
 use serde::Serialize;
 
-use crate::outcome::AlignmentError;
-use crate::twin::TwinModel;
+use crate::anatomy::alignment::AlignmentError;
+use crate::twin::model::TwinModel;
 
 /// Everything the twin knows after a step (the `mjData` of this project).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -99,7 +99,7 @@ pub trait TwinObserver {
     /// A recorded state (every `record_every` steps, the first and the last).
     fn on_state(&mut self, state: &TwinState);
     /// A fault started or ended, a safety limit was crossed, a stop ended or the plan resumed.
-    fn on_event(&mut self, event: &crate::twin::TwinEvent) {
+    fn on_event(&mut self, event: &crate::twin::events::TwinEvent) {
         let _ = event;
     }
     /// Progress: `done` of `total` steps.
@@ -134,9 +134,9 @@ pub struct RunSummary {
     /// Largest force on the bone, N.
     pub peak_bone_force_n: f64,
     /// The faults injected, in the order they started.
-    pub faults: Vec<crate::fault::FaultRecord>,
+    pub faults: Vec<crate::twin::fault::FaultRecord>,
     /// The safety monitor's record (`None`: no monitor).
-    pub safety: Option<crate::safety::SafetyRecord>,
+    pub safety: Option<crate::twin::safety::SafetyRecord>,
     /// When an actuator's effort first reached its rating (within 0.1 %), s.
     pub first_at_rating_s: Option<f64>,
     /// When the force on the bone first passed the monitor's limit, s.
@@ -173,85 +173,4 @@ impl RunSummary {
         self.worst_loop_residual_m = self.worst_loop_residual_m.max(s.loop_residual_m);
         self.peak_bone_force_n = self.peak_bone_force_n.max(s.bone_force_n);
     }
-}
-
-/// Why the twin could not start, or stopped.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TwinError {
-    /// An option is out of range.
-    #[error("twin option {field} = {value} must be a positive number")]
-    InvalidOption {
-        /// The option.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// The start pose has no inverse kinematics.
-    #[error("the moving ring's start pose: {source}")]
-    Start {
-        /// Why.
-        #[source]
-        source: KinematicsError,
-    },
-    /// A value became NaN or infinite.
-    #[error(
-        "diverged at step {step} (t = {time_s:.3} s): a state value is not finite; try a smaller step or more substeps"
-    )]
-    NonFinite {
-        /// Step.
-        step: usize,
-        /// s.
-        time_s: f64,
-    },
-    /// A ball closure opened.
-    #[error(
-        "diverged at step {step} (t = {time_s:.3} s): a ball closure opened by {:.3} mm (tolerance {:.3} mm); \
-         try more substeps or a smaller step", residual_m * 1e3, tolerance_m * 1e3
-    )]
-    LoopOpened {
-        /// Step.
-        step: usize,
-        /// s.
-        time_s: f64,
-        /// Gap, m.
-        residual_m: f64,
-        /// Tolerance, m.
-        tolerance_m: f64,
-    },
-    /// An actuator stayed at its rating too long.
-    #[error(
-        "stopped at step {step} (t = {time_s:.3} s): actuator \"{actuator}\" has been at its rating {rating} \
-         for {duration_s:.3} s: the load exceeds what it can hold"
-    )]
-    Saturated {
-        /// Step.
-        step: usize,
-        /// s.
-        time_s: f64,
-        /// Actuator joint.
-        actuator: String,
-        /// N·m or N.
-        rating: f64,
-        /// s.
-        duration_s: f64,
-    },
-    /// A joint left its range.
-    #[error(
-        "stopped at step {step} (t = {time_s:.3} s): joint \"{joint}\" at {value:.5} is outside \
-         [{lower:.5}, {upper:.5}] (rad or m)"
-    )]
-    JointOutOfRange {
-        /// Step.
-        step: usize,
-        /// s.
-        time_s: f64,
-        /// Joint or ball.
-        joint: String,
-        /// rad or m.
-        value: f64,
-        /// rad or m.
-        lower: f64,
-        /// rad or m.
-        upper: f64,
-    },
 }

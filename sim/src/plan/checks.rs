@@ -1,0 +1,330 @@
+//! Pre-flight checks of a plan, before anything moves: every sample reachable, inside every joint
+//! range, well-conditioned, the fragments not interpenetrating (except the final contact), and
+//! the quasi-static actuator efforts and speeds inside their ratings.
+//!
+//! The quasi-static load on the moving ring is the muscles' pull on the distal fragment (at the
+//! planned pose and velocity), gravity on the distal fragment and the moving ring, and the
+//! arms' own weight carried to the ring ([`RobotModel::arm_weight_wrench`]).
+
+use nalgebra::{Isometry3, Vector3, Vector6};
+use robot_model::{ACTUATOR_COUNT, RobotModel};
+use serde::Serialize;
+
+use crate::anatomy::model::Anatomy;
+use crate::anatomy::muscles::MuscleState;
+use crate::plan::planner::{Plan, Sample, StepKind};
+
+/// Which check a violation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CheckKind {
+    /// The inverse kinematics has no solution.
+    Reach,
+    /// A joint is outside its range.
+    JointRange,
+    /// The inverse condition number is below the threshold.
+    Conditioning,
+    /// The fragments interpenetrate.
+    Interpenetration,
+    /// An actuator's quasi-static effort exceeds its rating.
+    ActuatorEffort,
+    /// An actuator's planned speed exceeds its rating.
+    ActuatorSpeed,
+}
+
+/// One failed check at one sample.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Violation {
+    /// Which check.
+    pub check: CheckKind,
+    /// The step's name.
+    pub step: &'static str,
+    /// Sample time, s.
+    pub time_s: f64,
+    /// The joint, actuator or pair concerned.
+    pub subject: String,
+    /// The offending value (SI, see `unit`).
+    pub value: f64,
+    /// The limit it crossed (SI, see `unit`).
+    pub limit: f64,
+    /// Unit of `value` and `limit`.
+    pub unit: &'static str,
+    /// A one-line description with display units.
+    pub message: String,
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "step {}, t = {:.2} s: {}",
+            self.step, self.time_s, self.message
+        )
+    }
+}
+
+/// Thresholds of the checks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CheckOptions {
+    /// A sample conditioned worse than this is refused.
+    pub min_inverse_condition: f64,
+    /// Interpenetration deeper than this is refused, m.
+    pub penetration_tolerance_m: f64,
+    /// Collect every violation (true) or stop at the first (false).
+    pub all_violations: bool,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        Self {
+            min_inverse_condition: 0.05,
+            penetration_tolerance_m: 1e-4,
+            all_violations: false,
+        }
+    }
+}
+
+/// Quasi-static values at one sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct QuasiStatic {
+    /// Actuator efforts (swing N·m, extend N, per arm); `None` where unreachable.
+    pub efforts: Option<[f64; ACTUATOR_COUNT]>,
+    /// Sum of muscle tensions, N.
+    pub total_muscle_tension_n: f64,
+}
+
+/// The outcome of the checks.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckReport {
+    /// What failed; empty when the plan passes.
+    pub violations: Vec<Violation>,
+    /// Samples examined.
+    pub samples_checked: usize,
+    /// Per sample (up to the first violation unless all are collected).
+    pub quasi_static: Vec<QuasiStatic>,
+    /// Peak |effort| per step and actuator, N·m or N.
+    pub peak_efforts: Vec<[f64; ACTUATOR_COUNT]>,
+}
+
+impl CheckReport {
+    /// Whether every check passed.
+    pub fn passed(&self) -> bool {
+        self.violations.is_empty()
+    }
+}
+
+/// Per-call scratch space of the checks (never serialized).
+#[derive(Debug, Default)]
+pub struct CheckWorkspace {
+    muscles: MuscleState,
+}
+
+/// The load on the moving ring (force N, moment about the ring origin N·m, base frame) with the
+/// distal fragment at `sample`: the muscles' pull and gravity on the distal fragment and ring.
+pub fn ring_load(
+    model: &RobotModel,
+    anatomy: &Anatomy,
+    base_from_proximal: &Isometry3<f64>,
+    sample: &Sample,
+    muscles: &mut MuscleState,
+) -> Vector6<f64> {
+    ring_load_at(
+        model,
+        anatomy,
+        base_from_proximal,
+        &sample.proximal_from_distal,
+        Some(sample.twist_in_proximal),
+        &sample.base_from_ring,
+        muscles,
+    )
+}
+
+/// [`ring_load`] for any pose: the distal fragment at `proximal_from_distal` moving with
+/// `twist` (m/s, rad/s, proximal frame; `None` at rest), the ring at `base_from_ring`.
+pub fn ring_load_at(
+    model: &RobotModel,
+    anatomy: &Anatomy,
+    base_from_proximal: &Isometry3<f64>,
+    proximal_from_distal: &Isometry3<f64>,
+    twist: Option<(Vector3<f64>, Vector3<f64>)>,
+    base_from_ring: &Isometry3<f64>,
+    muscles: &mut MuscleState,
+) -> Vector6<f64> {
+    anatomy
+        .muscles
+        .evaluate(proximal_from_distal, twist, muscles);
+    let rotation = base_from_proximal.rotation;
+    let base_from_distal = base_from_proximal * proximal_from_distal;
+    let p_ring = base_from_ring.translation.vector;
+    let p_distal = base_from_distal.translation.vector;
+    let force_muscles = rotation * muscles.force_on_distal_n;
+    let mut force = force_muscles;
+    let mut moment =
+        rotation * muscles.moment_on_distal_nm + (p_distal - p_ring).cross(&force_muscles);
+    let g = anatomy.gravity_in_base;
+    let p_distal_com = base_from_distal * anatomy.distal.p_com_in_fragment;
+    let ring = &model.moving_ring_inertial;
+    let p_ring_com = base_from_ring * ring.p_com_in_link;
+    for (mass, com) in [
+        (anatomy.distal.mass_kg, p_distal_com),
+        (ring.mass_kg, p_ring_com),
+    ] {
+        let weight = g * mass;
+        force += weight;
+        moment += (com.coords - p_ring).cross(&weight);
+    }
+    Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z)
+}
+
+/// The moving ring's twist (velocity of its origin, angular velocity; base frame).
+fn ring_twist(base_from_proximal: &Isometry3<f64>, sample: &Sample) -> Vector6<f64> {
+    let (v, w) = sample.twist_in_proximal;
+    let rotation = base_from_proximal.rotation;
+    let p_ring_in_proximal =
+        base_from_proximal.inverse() * sample.base_from_ring.translation.vector;
+    let lever: Vector3<f64> = p_ring_in_proximal - sample.proximal_from_distal.translation.vector;
+    let v_ring = rotation * (v + w.cross(&lever));
+    let w_ring = rotation * w;
+    Vector6::new(v_ring.x, v_ring.y, v_ring.z, w_ring.x, w_ring.y, w_ring.z)
+}
+
+/// Run every check over every sample of `plan`.
+pub fn check_plan(
+    model: &RobotModel,
+    anatomy: &Anatomy,
+    plan: &Plan,
+    options: &CheckOptions,
+    workspace: &mut CheckWorkspace,
+) -> CheckReport {
+    let mut report = CheckReport {
+        violations: Vec::new(),
+        samples_checked: 0,
+        quasi_static: Vec::with_capacity(plan.samples.len()),
+        peak_efforts: vec![[0.0; ACTUATOR_COUNT]; plan.steps.len()],
+    };
+    let start_overlap = (-plan.steps[0].start.translation.z).max(0.0);
+    let reach = start_overlap + plan.options.distraction_margin_m + 0.02;
+    let actuators = model.actuators();
+    let start_depth = plan.samples.first().map_or(0.0, |s| {
+        anatomy.penetration_m(&s.proximal_from_distal, reach)
+    });
+    for sample in &plan.samples {
+        report.samples_checked += 1;
+        let step = plan.steps[sample.step].kind;
+        let mut found: Vec<(CheckKind, String, f64, f64, &'static str, String)> = Vec::new();
+        let mut efforts = None;
+        let load = ring_load(
+            model,
+            anatomy,
+            &plan.base_from_proximal,
+            sample,
+            &mut workspace.muscles,
+        );
+        match model.inverse_kinematics(&sample.base_from_ring) {
+            Err(e) => found.push((
+                CheckKind::Reach,
+                "moving ring".into(),
+                f64::NAN,
+                f64::NAN,
+                "",
+                format!("unreachable: {e}"),
+            )),
+            Ok(ik) => {
+                for v in model.limit_violations(&ik.joints) {
+                    found.push((
+                        CheckKind::JointRange,
+                        v.joint.clone(),
+                        v.value,
+                        if v.value > v.upper { v.upper } else { v.lower },
+                        v.unit,
+                        v.to_string(),
+                    ));
+                }
+                let conditioning = model.inverse_condition(&ik);
+                if conditioning < options.min_inverse_condition {
+                    found.push((CheckKind::Conditioning, "mechanism".into(), conditioning, options.min_inverse_condition, "", format!(
+                        "inverse condition number {conditioning:.4} is below {:.4} (near a singularity)",
+                        options.min_inverse_condition
+                    )));
+                }
+                match model.statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base) {
+                    Err(e) => found.push((
+                        CheckKind::Conditioning,
+                        "mechanism".into(),
+                        0.0,
+                        options.min_inverse_condition,
+                        "",
+                        e.to_string(),
+                    )),
+                    Ok(statics) => {
+                        efforts = Some(statics.actuator_efforts);
+                        for (k, joint) in actuators.iter().enumerate() {
+                            let effort = statics.actuator_efforts[k];
+                            let peak = &mut report.peak_efforts[sample.step][k];
+                            *peak = peak.max(effort.abs());
+                            if effort.abs() > joint.effort_rating {
+                                let unit = robot_model::ActuatorId::ALL[k].kind.effort_unit();
+                                found.push((CheckKind::ActuatorEffort, joint.name.clone(), effort, joint.effort_rating, unit, format!(
+                                    "actuator \"{}\": quasi-static effort {effort:.1} {unit} exceeds its rating {:.1} {unit}",
+                                    joint.name, joint.effort_rating
+                                )));
+                            }
+                        }
+                    }
+                }
+                let rates = model.jacobian(&ik) * ring_twist(&plan.base_from_proximal, sample);
+                for (k, joint) in actuators.iter().enumerate() {
+                    if rates[k].abs() > joint.velocity_rating * (1.0 + 1e-9) {
+                        let kind = robot_model::ActuatorId::ALL[k].kind;
+                        let (scale, unit) = match kind {
+                            robot_model::ActuatorKind::Swing => (1f64.to_degrees(), "deg/s"),
+                            robot_model::ActuatorKind::Extend => (1e3, "mm/s"),
+                        };
+                        found.push((CheckKind::ActuatorSpeed, joint.name.clone(), rates[k], joint.velocity_rating, kind.speed_unit(), format!(
+                            "actuator \"{}\": planned speed {:.2} {unit} exceeds its rating {:.2} {unit}",
+                            joint.name,
+                            rates[k].abs() * scale,
+                            joint.velocity_rating * scale
+                        )));
+                    }
+                }
+            }
+        }
+        // The start pose is the patient's as estimated; an overlap there (often imaging error of
+        // fragments side by side) is not the plan's doing, and distraction only reduces it.
+        let allowed = match step {
+            StepKind::Approach => plan.options.compression_m + options.penetration_tolerance_m,
+            StepKind::Distract => start_depth + options.penetration_tolerance_m,
+            _ => options.penetration_tolerance_m,
+        };
+        let depth = anatomy.penetration_m(&sample.proximal_from_distal, reach);
+        if depth > allowed {
+            found.push((CheckKind::Interpenetration, "proximal and distal fragments".into(), depth, allowed, "m", format!(
+                "the proximal and distal fragments interpenetrate by {:.3} mm (at most {:.3} mm)",
+                depth * 1e3,
+                allowed * 1e3
+            )));
+        }
+        report.quasi_static.push(QuasiStatic {
+            efforts,
+            total_muscle_tension_n: workspace.muscles.total_tension_n(),
+        });
+        for (check, subject, value, limit, unit, message) in found {
+            report.violations.push(Violation {
+                check,
+                step: step.name(),
+                time_s: sample.time_s,
+                subject,
+                value,
+                limit,
+                unit,
+                message,
+            });
+        }
+        if !report.violations.is_empty() && !options.all_violations {
+            report.violations.truncate(1);
+            break;
+        }
+    }
+    report
+}

@@ -1,0 +1,295 @@
+//! The twin's model: everything a run shares and never changes (robot, anatomy, how the
+//! fragment sits on the ring, the options, the compiled faults and the monitor's limits), as
+//! MuJoCo's `mjModel` is to its `mjData`.
+
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+use robot_model::{ACTUATOR_COUNT, ActuatorId, JointKind, RobotModel};
+use serde::{Deserialize, Serialize};
+
+use crate::anatomy::model::Anatomy;
+use crate::anatomy::muscles::MuscleState;
+use crate::twin::control::ServoSettings;
+use crate::twin::error::TwinError;
+use crate::twin::fault::FaultSchedule;
+use crate::twin::safety::{SafetyLimits, Watched};
+
+/// An effort at this share of its limit counts as at the limit: a force-limited rapier motor
+/// reaches its limit only to within the solver's rounding.
+pub(crate) const AT_LIMIT: f64 = 0.999;
+
+/// Step, solver, servo and divergence settings of the twin.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TwinOptions {
+    /// Fixed time step, s.
+    pub dt_s: f64,
+    /// Solver substeps per step.
+    pub substeps: usize,
+    /// Projected Gauss-Seidel iterations inside each substep.
+    pub pgs_iterations: usize,
+    /// Swing servo stiffness, N·m/rad.
+    pub swing_stiffness_nm_per_rad: f64,
+    /// Swing servo damping, N·m·s/rad.
+    pub swing_damping_nm_s_per_rad: f64,
+    /// Extend servo stiffness, N/m.
+    pub extend_stiffness_n_per_m: f64,
+    /// Extend servo damping, N·s/m.
+    pub extend_damping_n_s_per_m: f64,
+    /// Reflected rotor inertia of each swing motor about its axis (MuJoCo's joint `armature`),
+    /// kg·m². A geared 80 N·m drive has some 0.01 to 0.1 kg·m²; besides being real, it keeps
+    /// the iterative solver well conditioned next to the cardan cross's tiny own inertia.
+    pub swing_armature_kg_m2: f64,
+    /// Integral action of the servos: the position error is integrated at this rate, 1/s
+    /// (0 = pure PD, which leaves a load-dependent tracking error).
+    pub integral_rate_per_s: f64,
+    /// The run stops when a ball closure opens wider than this, m.
+    pub loop_tolerance_m: f64,
+    /// The run stops when an actuator stays at its rating longer than this, s.
+    pub saturation_limit_s: f64,
+    /// How the distal pins give way (`None`: rigid pins; see [`PinCompliance::of_pins`]).
+    pub pin_compliance: Option<PinCompliance>,
+    /// Pass every n-th step to the observer.
+    pub record_every: usize,
+    /// Before t = 0 the twin holds the start pose this long, s, so that the servos have taken
+    /// up the arms' own weight and the run starts at rest in equilibrium (0 = no settling).
+    pub settle_s: f64,
+    /// A brake or a jammed joint holds with this times its servo's stiffness.
+    pub lock_stiffness_scale: f64,
+    /// ... and this times its servo's damping.
+    pub lock_damping_scale: f64,
+}
+
+impl Default for TwinOptions {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.002,
+            // Chosen from the settings table (benches/twin_settings.rs): force error and
+            // closure gap scale with the substep squared; at 100 us per substep the closure
+            // stays under 0.01 mm at full muscle pull and the hold forces within 0.1 % of the
+            // largest effort of each kind, at about 12x real time on one core.
+            substeps: 20,
+            // Two Gauss-Seidel passes per substep: the MuJoCo cross-check (tests/mujoco) showed
+            // the ring sitting 0.08 mm off under the high-tone load with one (the solver not
+            // converging the closures); two halve that for 14 % more time, four quarter it.
+            pgs_iterations: 2,
+            swing_stiffness_nm_per_rad: 2.0e4,
+            swing_damping_nm_s_per_rad: 100.0,
+            extend_stiffness_n_per_m: 2.0e6,
+            extend_damping_n_s_per_m: 5.0e3,
+            swing_armature_kg_m2: 0.02,
+            integral_rate_per_s: 5.0,
+            loop_tolerance_m: 1e-3,
+            saturation_limit_s: 0.5,
+            pin_compliance: None,
+            record_every: 10,
+            settle_s: 0.5,
+            // A holding brake or a seized screw is far stiffer than the position loop: 100x
+            // the servo stiffness, with ten times its damping (about critical for the rod and
+            // ring behind an extend drive), is stiff and still well inside the implicit
+            // spring's stable range at 100 us substeps.
+            lock_stiffness_scale: 100.0,
+            lock_damping_scale: 10.0,
+        }
+    }
+}
+
+/// The distal pins as one elastic support of the fragment: where it acts and how stiff it is.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PinCompliance {
+    /// Combined lateral (and axial) stiffness, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Combined rotational stiffness about axes through the anchor, N·m/rad.
+    pub rotational_stiffness_nm_per_rad: f64,
+    /// The anchor (the pins' stiffness centre) on the distal axis, from the fracture end, m.
+    pub anchor_from_fracture_m: f64,
+}
+
+impl PinCompliance {
+    /// From individual pins: stiffnesses add, the anchor is their stiffness-weighted centre, and
+    /// the rotational stiffness is `sum k_i (z_i - z_anchor)^2` (each pin resists the rotation
+    /// by bending at its lever arm), floored at the pins' own bending over a 10 mm arm.
+    pub fn of_pins(pins: &[crate::anatomy::model::PinSpec]) -> Option<Self> {
+        let total: f64 = pins.iter().map(|p| p.stiffness_n_per_m).sum();
+        if pins.is_empty() || total <= 0.0 {
+            return None;
+        }
+        let anchor = pins
+            .iter()
+            .map(|p| p.stiffness_n_per_m * p.distance_from_fracture_m)
+            .sum::<f64>()
+            / total;
+        let rotational: f64 = pins
+            .iter()
+            .map(|p| p.stiffness_n_per_m * (p.distance_from_fracture_m - anchor).powi(2))
+            .sum();
+        Some(Self {
+            stiffness_n_per_m: total,
+            rotational_stiffness_nm_per_rad: rotational.max(total * 1e-4),
+            anchor_from_fracture_m: anchor,
+        })
+    }
+}
+
+/// Everything a run shares and never changes.
+#[derive(Debug, Clone)]
+pub struct TwinModel {
+    /// The robot.
+    pub robot: Arc<RobotModel>,
+    /// The true anatomy.
+    pub anatomy: Arc<Anatomy>,
+    /// How the distal fragment truly sits on the moving ring.
+    pub ring_from_distal: Isometry3<f64>,
+    /// Settings.
+    pub options: TwinOptions,
+    /// The faults injected into a run (none by default).
+    pub faults: FaultSchedule,
+    /// The safety monitor's limits (`None`: no monitor).
+    pub safety: Option<SafetyLimits>,
+}
+
+impl TwinModel {
+    /// The twin of `anatomy` held by `robot`, with the distal fragment pinned to the moving ring
+    /// while the ring is at `base_from_ring_start` (so the fragment starts at its true pose).
+    pub fn new(
+        robot: Arc<RobotModel>,
+        anatomy: Arc<Anatomy>,
+        base_from_ring_start: &Isometry3<f64>,
+        options: TwinOptions,
+    ) -> Result<Self, TwinError> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(TwinError::InvalidOption { field, value: v })
+            }
+        };
+        positive("dt_s", options.dt_s)?;
+        positive("substeps", options.substeps as f64)?;
+        positive("pgs_iterations", options.pgs_iterations as f64)?;
+        positive("record_every", options.record_every as f64)?;
+        positive("loop_tolerance_m", options.loop_tolerance_m)?;
+        positive("saturation_limit_s", options.saturation_limit_s)?;
+        for (field, v) in [
+            (
+                "swing_stiffness_nm_per_rad",
+                options.swing_stiffness_nm_per_rad,
+            ),
+            ("extend_stiffness_n_per_m", options.extend_stiffness_n_per_m),
+        ] {
+            positive(field, v)?;
+        }
+        if !(options.swing_armature_kg_m2.is_finite() && options.swing_armature_kg_m2 >= 0.0) {
+            return Err(TwinError::InvalidOption {
+                field: "swing_armature_kg_m2",
+                value: options.swing_armature_kg_m2,
+            });
+        }
+        if let Some(p) = options.pin_compliance {
+            positive("pin_compliance.stiffness_n_per_m", p.stiffness_n_per_m)?;
+            positive(
+                "pin_compliance.rotational_stiffness_nm_per_rad",
+                p.rotational_stiffness_nm_per_rad,
+            )?;
+            positive(
+                "pin_compliance.anchor_from_fracture_m",
+                p.anchor_from_fracture_m,
+            )?;
+        }
+        let base_from_distal = anatomy.base_from_proximal * anatomy.proximal_from_distal_start;
+        let ring_from_distal = base_from_ring_start.inverse() * base_from_distal;
+        Ok(Self {
+            robot,
+            anatomy,
+            ring_from_distal,
+            options,
+            faults: FaultSchedule::default(),
+            safety: None,
+        })
+    }
+
+    /// This model with `faults` injected and the monitor watching with `safety`.
+    pub fn with_supervision(mut self, faults: FaultSchedule, safety: Option<SafetyLimits>) -> Self {
+        self.faults = faults;
+        self.safety = safety;
+        self
+    }
+
+    /// The brakes' holding effort, times the ratings (the monitor's, else its default).
+    pub(crate) fn brake_holding_ratio(&self) -> f64 {
+        self.safety.map_or_else(
+            || SafetyLimits::of(&crate::twin::spec::SafetySection::default()).brake_holding_ratio,
+            |s| s.brake_holding_ratio,
+        )
+    }
+
+    /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium
+    /// against the muscles and gravity on the ring and the distal fragment (the statics of the
+    /// start pose, the arms' weight included, over each servo's stiffness; rad or m); zeros
+    /// where the statics cannot be solved.
+    pub fn servo_preload(&self, base_from_ring_start: &Isometry3<f64>) -> [f64; ACTUATOR_COUNT] {
+        let anatomy = &self.anatomy;
+        let mut integral = [0.0; ACTUATOR_COUNT];
+        let Ok(ik) = self.robot.inverse_kinematics(base_from_ring_start) else {
+            return integral;
+        };
+        let load = crate::plan::checks::ring_load_at(
+            &self.robot,
+            anatomy,
+            &anatomy.base_from_proximal,
+            &(anatomy.base_from_proximal.inverse() * base_from_ring_start * self.ring_from_distal),
+            None,
+            base_from_ring_start,
+            &mut MuscleState::default(),
+        );
+        if let Ok(statics) =
+            self.robot
+                .statics_with_arm_weight(&ik, &load, &anatomy.gravity_in_base)
+        {
+            for ((i, effort), joint) in integral
+                .iter_mut()
+                .zip(statics.actuator_efforts)
+                .zip(self.robot.actuators())
+            {
+                *i = effort / self.servo_gains(joint.kind).0;
+            }
+        }
+        integral
+    }
+
+    /// What the controller runs with: the integral rate and each drive's gains and rating.
+    pub fn servo_settings(&self) -> ServoSettings {
+        ServoSettings {
+            integral_rate_per_s: self.options.integral_rate_per_s,
+            gains: std::array::from_fn(|k| {
+                self.servo_gains(self.robot.actuator(ActuatorId::ALL[k]).kind)
+            }),
+            max_effort: std::array::from_fn(|k| {
+                self.robot.actuator(ActuatorId::ALL[k]).effort_rating
+            }),
+        }
+    }
+
+    /// What the safety monitor knows of the robot besides its sensors.
+    pub fn watched(&self) -> Watched<'_> {
+        Watched {
+            robot: &self.robot,
+            gravity_in_base: self.anatomy.gravity_in_base,
+            distal_mass_kg: self.anatomy.distal.mass_kg,
+        }
+    }
+
+    /// The servo stiffness and damping of an actuator kind: (N·m/rad, N·m·s/rad) or (N/m, N·s/m).
+    pub fn servo_gains(&self, kind: JointKind) -> (f64, f64) {
+        match kind {
+            JointKind::Revolute => (
+                self.options.swing_stiffness_nm_per_rad,
+                self.options.swing_damping_nm_s_per_rad,
+            ),
+            JointKind::Prismatic => (
+                self.options.extend_stiffness_n_per_m,
+                self.options.extend_damping_n_s_per_m,
+            ),
+        }
+    }
+}

@@ -1,0 +1,494 @@
+//! `robossis fault-sweep`: faults of every kind injected at random times over a scenario's
+//! plan, each run through the twin with the safety monitor, to measure how often the monitor
+//! stops the robot before an actuator reaches its rating or the bone force passes its limit,
+//! how long the stop takes, how far the efforts overshoot after it, and why each miss is missed.
+//! The cases are drawn from the seed before anything runs, so the sweep is the same whatever
+//! the thread count.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use sim::twin::{ActuatorChoice, FaultEntry, FaultKindChoice, PushTarget};
+
+use crate::error::{Error, Result, ResultExt};
+use crate::pipeline;
+
+/// A fault-sweep file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSweepFile {
+    /// What the sweep asks (free text).
+    #[serde(default)]
+    pub description: String,
+    /// Base scenario, relative to the sweep file (default: the built-in default scenario).
+    pub base: Option<String>,
+    /// How many faults to inject, one per case (1 to 1000).
+    pub cases: usize,
+    /// Seed of the draws (default 1).
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// The kinds to draw from, in turn (default: all seven).
+    pub kinds: Option<Vec<FaultKindChoice>>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+/// How one injected fault ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The monitor stopped the robot, and held it, before any rating or the bone-force limit
+    /// was reached.
+    Caught,
+    /// Nothing reached a rating or the bone-force limit, the monitor did not stop, and the
+    /// reduction still ended within tolerance.
+    Harmless,
+    /// A rating or the bone-force limit was reached first, the robot could not be stopped, or
+    /// the reduction ended beyond tolerance with nothing tripped.
+    Missed,
+}
+
+/// One case: the fault and what came of it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultCase {
+    /// Its number.
+    pub index: usize,
+    /// The fault, as a scenario entry.
+    pub fault: FaultEntry,
+    /// Caught, harmless or missed.
+    pub verdict: Verdict,
+    /// Why (for a miss), or what happened.
+    pub why: String,
+    /// When the monitor tripped, s.
+    pub tripped_s: Option<f64>,
+    /// From the fault to the end of the stop, s.
+    pub fault_to_stop_s: Option<f64>,
+    /// When an effort first reached its rating, s.
+    pub at_rating_s: Option<f64>,
+    /// When the bone force first passed the limit, s.
+    pub over_bone_limit_s: Option<f64>,
+    /// Largest |effort| / rating after the stop ended.
+    pub overshoot_after_stop: Option<f64>,
+    /// The final translation error, mm (at the end of the simulation).
+    pub final_translation_mm: Option<f64>,
+}
+
+/// Draw the faults: kinds in turn, start uniform over the plan, parameters from each kind's
+/// range of plausible severities.
+pub fn draw_faults(file: &FaultSweepFile, plan_s: f64) -> Vec<FaultEntry> {
+    let kinds = file
+        .kinds
+        .clone()
+        .unwrap_or_else(|| FaultKindChoice::ALL.to_vec());
+    let mut rng = ChaCha8Rng::seed_from_u64(file.seed);
+    let actuators = robot_model::ActuatorId::ALL.map(ActuatorChoice::of);
+    (0..file.cases)
+        .map(|i| {
+            let kind = kinds[i % kinds.len()];
+            let mut e = FaultEntry::new(kind, rng.random_range(0.0..plan_s.max(0.01)));
+            let actuator = actuators[rng.random_range(0..actuators.len())];
+            match kind {
+                FaultKindChoice::ActuatorStall => e.actuator = Some(actuator),
+                FaultKindChoice::ActuatorWeak => {
+                    e.actuator = Some(actuator);
+                    e.fraction = Some(rng.random_range(0.05..0.5));
+                }
+                FaultKindChoice::EncoderOffset => {
+                    e.actuator = Some(actuator);
+                    let swing = actuator.id().kind == robot_model::ActuatorKind::Swing;
+                    let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                    // Half jumps, half slow drifts.
+                    match (rng.random_bool(0.5), swing) {
+                        (true, true) => e.offset_deg = Some(sign * rng.random_range(0.2..3.0)),
+                        (true, false) => e.offset_mm = Some(sign * rng.random_range(0.5..5.0)),
+                        (false, true) => {
+                            e.drift_deg_per_s = Some(sign * rng.random_range(0.05..1.0));
+                        }
+                        (false, false) => {
+                            e.drift_mm_per_s = Some(sign * rng.random_range(0.1..2.0));
+                        }
+                    }
+                }
+                FaultKindChoice::MuscleSpasm => {
+                    e.factor = Some(rng.random_range(1.5..4.0));
+                    e.ramp_s = Some(rng.random_range(0.1..1.0));
+                }
+                FaultKindChoice::PinLoosening => {
+                    e.fraction = Some(rng.random_range(0.02..0.3));
+                    e.ramp_s = Some(rng.random_range(0.1..1.0));
+                }
+                FaultKindChoice::ExternalPush => {
+                    let magnitude = rng.random_range(100.0..500.0);
+                    let direction = nalgebra::Vector3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    )
+                    .try_normalize(1e-6)
+                    .unwrap_or_else(nalgebra::Vector3::x);
+                    let f = direction * magnitude;
+                    e.force_n = Some([f.x, f.y, f.z]);
+                    e.on = Some(if rng.random_bool(0.5) {
+                        PushTarget::Ring
+                    } else {
+                        PushTarget::Fragment
+                    });
+                    e.duration_s = Some(rng.random_range(0.05..0.5));
+                }
+                FaultKindChoice::PowerLoss => e.brakes = Some(rng.random_bool(0.7)),
+            }
+            e
+        })
+        .collect()
+}
+
+/// Judge one simulated case.
+fn judge(
+    index: usize,
+    fault: FaultEntry,
+    scenario: &sim::scenario::Scenario,
+    simulated: &pipeline::Simulated,
+) -> FaultCase {
+    let summary = &simulated.summary;
+    let safety = summary.safety.clone().unwrap_or_default();
+    let fault_s = summary.faults.first().map_or(0.0, |f| f.time_s);
+    let tripped_s = safety.events.first().map(|e| e.time_s);
+    let stopped_s = safety.stop_completed_s;
+    let held = safety.held_at_stop.unwrap_or(false);
+    let exceeded = [
+        summary
+            .first_at_rating_s
+            .map(|t| (t, "an actuator reached its rating")),
+        summary
+            .first_over_bone_limit_s
+            .map(|t| (t, "the bone force passed its limit")),
+    ]
+    .into_iter()
+    .flatten()
+    .filter(|(t, _)| *t >= fault_s)
+    .min_by(|a, b| a.0.total_cmp(&b.0));
+    let (verdict, why) = match (tripped_s, stopped_s, exceeded) {
+        (Some(_), Some(_), _) if !held => (
+            Verdict::Missed,
+            "the monitor tripped, but with neither power nor brakes nothing could stop the robot"
+                .to_string(),
+        ),
+        (Some(_), Some(stop), Some((t, what))) if t < stop => (
+            Verdict::Missed,
+            format!(
+                "{what} {:.0} ms after the fault, before the stop ended ({:.0} ms): the overload came faster than the stop",
+                (t - fault_s) * 1e3,
+                (stop - fault_s) * 1e3
+            ),
+        ),
+        (Some(trip), _, _) => (
+            Verdict::Caught,
+            format!(
+                "{} of {} tripped {:.0} ms after the fault",
+                safety.events[0].trigger.name(),
+                safety.events[0].subject,
+                (trip - fault_s) * 1e3
+            ),
+        ),
+        (None, _, Some((t, what))) => (
+            Verdict::Missed,
+            format!(
+                "{what} {:.0} ms after the fault with no monitored value over its limit",
+                (t - fault_s) * 1e3
+            ),
+        ),
+        (None, _, None) => match &simulated.failure {
+            Some(e) => (
+                Verdict::Missed,
+                format!("the twin stopped: {}", e.chain().replace('\n', " ")),
+            ),
+            None => match summary.final_state.as_ref().map(|s| s.alignment) {
+                Some(e) if !pipeline::within_tolerance(scenario, &e) => (
+                    Verdict::Missed,
+                    format!(
+                        "nothing the robot senses crossed a limit, but the reduction ended {:.2} mm / {:.2} deg off (beyond the tolerance)",
+                        e.translation_m * 1e3,
+                        e.angulation_rad.to_degrees()
+                    ),
+                ),
+                _ => (
+                    Verdict::Harmless,
+                    "no rating or bone-force limit reached, no limit crossed, and the reduction ended within tolerance".into(),
+                ),
+            },
+        },
+    };
+    FaultCase {
+        index,
+        fault,
+        verdict,
+        why,
+        tripped_s,
+        fault_to_stop_s: stopped_s.map(|s| s - fault_s),
+        at_rating_s: summary.first_at_rating_s,
+        over_bone_limit_s: summary.first_over_bone_limit_s,
+        overshoot_after_stop: stopped_s.map(|_| safety.peak_effort_ratio_after_stop),
+        final_translation_mm: summary
+            .final_state
+            .as_ref()
+            .map(|s| s.alignment.translation_m * 1e3),
+    }
+}
+
+/// What `robossis fault-sweep` needs.
+pub struct FaultSweepArgs {
+    /// The sweep file.
+    pub file: PathBuf,
+    /// Output folder (default: the base scenario's `outputs.dir`).
+    pub out: Option<PathBuf>,
+    /// Worker threads (default one per core).
+    pub threads: Option<usize>,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// The median of `values` (NaN when empty).
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    match values.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => values[n / 2],
+        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
+}
+
+/// Run the sweep and write `<out>/<name>.json` and `<out>/<name>.csv`; returns the summary.
+pub fn run(args: &FaultSweepArgs) -> Result<String> {
+    let text = std::fs::read_to_string(&args.file)
+        .bad_input(format!("cannot read {}", args.file.display()))?;
+    let origin = args.file.display().to_string();
+    let file: FaultSweepFile = crate::pipeline::scenario_file::parse_toml(&text, &origin)?;
+    if !(1..=1000).contains(&file.cases) {
+        return Err(Error::bad_input(format!(
+            "{origin}: cases = {}: allowed is 1 to 1000",
+            file.cases
+        )));
+    }
+    if file.kinds.as_ref().is_some_and(Vec::is_empty) {
+        return Err(Error::bad_input(format!(
+            "{origin}: kinds is empty; leave it out for all seven"
+        )));
+    }
+    let dir = args.file.parent();
+    let base_path = file
+        .base
+        .as_ref()
+        .map(|b| crate::pipeline::scenario_file::resolve(dir, b));
+    let (base, _) = crate::pipeline::scenario_file::load(base_path.as_deref())?;
+    let base_dir = base_path
+        .as_deref()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf);
+    let prep = pipeline::prepare(base.clone(), base_dir.as_deref())?;
+    let (proximal, distal) = pipeline::true_poses(&prep);
+    let (plan, _) = pipeline::plan(&prep, &proximal, &distal)?;
+    let faults = draw_faults(&file, plan.duration_s());
+    let name = args
+        .file
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("fault_sweep")
+        .to_string();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .environment("cannot start the worker threads")?;
+    let bar = indicatif::ProgressBar::new(faults.len() as u64);
+    if args.progress {
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} faults {elapsed_precise} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+    } else {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let results: Vec<Result<FaultCase>> = pool.install(|| {
+        faults
+            .par_iter()
+            .enumerate()
+            .map(|(index, fault)| {
+                let mut scenario = base.clone();
+                scenario.faults = vec![fault.clone()];
+                // Loosening needs pins that can give way.
+                if fault.kind == FaultKindChoice::PinLoosening {
+                    scenario.pins.compliant = true;
+                }
+                let prep = pipeline::prepare(scenario, base_dir.as_deref())?;
+                let (plan, _) = pipeline::plan(&prep, &proximal, &distal)?;
+                let simulated = pipeline::simulate(&prep, &plan, false, false)?;
+                bar.inc(1);
+                Ok(judge(index, fault.clone(), &prep.scenario, &simulated))
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let cases: Vec<FaultCase> = results.into_iter().collect::<Result<_>>()?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&prep.scenario.outputs.dir));
+    std::fs::create_dir_all(&out_dir)
+        .environment(format!("cannot create {}", out_dir.display()))?;
+    let summary = summarize(&file, &cases);
+    let json_path = out_dir.join(format!("{name}.json"));
+    let report = json!({ "description": file.description, "seed": file.seed, "summary": summary, "cases": cases });
+    let bytes = serde_json::to_vec_pretty(&report).environment("cannot serialize the sweep")?;
+    imaging::io::write_atomic(&json_path, &bytes)
+        .environment(format!("cannot write {}", json_path.display()))?;
+    let csv_path = out_dir.join(format!("{name}.csv"));
+    imaging::io::write_atomic(&csv_path, csv(&cases).as_bytes())
+        .environment(format!("cannot write {}", csv_path.display()))?;
+    Ok(format!(
+        "{}\n  results: {} and {}",
+        table(&file, &cases, &summary),
+        json_path.display(),
+        csv_path.display()
+    ))
+}
+
+/// Per kind and overall: counts, the share caught of those that threatened a limit, the
+/// median time from fault to stop and the largest overshoot after a stop.
+fn summarize(file: &FaultSweepFile, cases: &[FaultCase]) -> serde_json::Value {
+    let kinds = file
+        .kinds
+        .clone()
+        .unwrap_or_else(|| FaultKindChoice::ALL.to_vec());
+    let of = |pick: &dyn Fn(&FaultCase) -> bool| {
+        let chosen: Vec<&FaultCase> = cases.iter().filter(|c| pick(c)).collect();
+        let count = |v: Verdict| chosen.iter().filter(|c| c.verdict == v).count();
+        let (caught, missed) = (count(Verdict::Caught), count(Verdict::Missed));
+        json!({
+            "cases": chosen.len(),
+            "caught": caught,
+            "harmless": count(Verdict::Harmless),
+            "missed": missed,
+            "caught_share_of_threatening": if caught + missed > 0 { json!(caught as f64 / (caught + missed) as f64) } else { json!(null) },
+            "median_fault_to_stop_s": median(chosen.iter().filter_map(|c| c.fault_to_stop_s).collect()),
+            "max_overshoot_after_stop": chosen.iter().filter_map(|c| c.overshoot_after_stop).fold(0.0, f64::max),
+        })
+    };
+    let per_kind: serde_json::Map<String, serde_json::Value> = kinds
+        .iter()
+        .map(|k| {
+            (
+                k.name().to_string(),
+                of(&|c: &FaultCase| c.fault.kind == *k),
+            )
+        })
+        .collect();
+    json!({ "all": of(&|_| true), "per_kind": per_kind })
+}
+
+fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value) -> String {
+    let mut s = format!(
+        "fault sweep: {} ({} faults, seed {})\n\n  kind              cases  caught  harmless  missed  caught share  fault to stop (median)  overshoot after stop (max)\n",
+        file.description,
+        cases.len(),
+        file.seed
+    );
+    let row = |s: &mut String, name: &str, v: &serde_json::Value| {
+        let share = v["caught_share_of_threatening"]
+            .as_f64()
+            .map_or_else(|| "-".to_string(), |x| format!("{:.0} %", 100.0 * x));
+        let n = |k: &str| v[k].as_u64().unwrap_or(0);
+        let _ = writeln!(
+            s,
+            "  {name:<16} {:>6} {:>7} {:>9} {:>7} {share:>13} {:>19.1} ms {:>24.1} %",
+            n("cases"),
+            n("caught"),
+            n("harmless"),
+            n("missed"),
+            v["median_fault_to_stop_s"].as_f64().unwrap_or(f64::NAN) * 1e3,
+            v["max_overshoot_after_stop"].as_f64().unwrap_or(f64::NAN) * 100.0
+        );
+    };
+    if let Some(per) = summary["per_kind"].as_object() {
+        for (k, v) in per {
+            row(&mut s, k, v);
+        }
+    }
+    row(&mut s, "all", &summary["all"]);
+    let missed: Vec<&FaultCase> = cases
+        .iter()
+        .filter(|c| c.verdict == Verdict::Missed)
+        .collect();
+    if !missed.is_empty() {
+        let _ = writeln!(s, "\n  missed:");
+        for c in missed {
+            let _ = writeln!(
+                s,
+                "    #{} {} at {:.2} s: {}",
+                c.index,
+                c.fault.kind.name(),
+                c.fault.at_s.unwrap_or(f64::NAN),
+                c.why
+            );
+        }
+    }
+    s
+}
+
+fn csv(cases: &[FaultCase]) -> String {
+    let mut out = String::from(
+        "index,kind,at_s,verdict,tripped_s,fault_to_stop_s,at_rating_s,over_bone_limit_s,overshoot_after_stop,final_translation_mm,why\n",
+    );
+    let opt = |v: Option<f64>| v.map_or_else(String::new, |x| x.to_string());
+    for c in cases {
+        let _ = writeln!(
+            out,
+            "{},{},{},{:?},{},{},{},{},{},{},\"{}\"",
+            c.index,
+            c.fault.kind.name(),
+            opt(c.fault.at_s),
+            c.verdict,
+            opt(c.tripped_s),
+            opt(c.fault_to_stop_s),
+            opt(c.at_rating_s),
+            opt(c.over_bone_limit_s),
+            opt(c.overshoot_after_stop),
+            opt(c.final_translation_mm),
+            c.why.replace('"', "'")
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_draws_depend_only_on_the_seed_and_cover_every_kind_in_turn() {
+        let file = FaultSweepFile {
+            description: String::new(),
+            base: None,
+            cases: 14,
+            seed: 7,
+            kinds: None,
+        };
+        let a = draw_faults(&file, 40.0);
+        assert_eq!(a, draw_faults(&file, 40.0));
+        for (i, f) in a.iter().enumerate() {
+            assert_eq!(f.kind, FaultKindChoice::ALL[i % 7]);
+            f.check(i)
+                .unwrap_or_else(|e| panic!("draw {i} is malformed: {e}"));
+            assert!((0.0..40.0).contains(&f.at_s.unwrap_or(-1.0)));
+        }
+        let other = draw_faults(&FaultSweepFile { seed: 8, ..file }, 40.0);
+        assert_ne!(a, other);
+    }
+}

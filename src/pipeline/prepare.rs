@@ -1,0 +1,203 @@
+//! Stage 1, prepare: the scenario (ranges checked) to the models it describes: the robot with
+//! its overrides, the anatomy from the femur mesh or cylinder, the plan's target from the
+//! template, and the settings of every later stage.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use imaging::Method;
+use nalgebra::Isometry3;
+use robot_model::RobotModel;
+use sim::anatomy::FemurShape;
+use sim::scenario::{FemurShapeChoice, PlanTarget, RotationSource, Scenario, TriangulationChoice};
+use sim::{Anatomy, CheckOptions, PinCompliance, PlanOptions, TwinOptions};
+
+use crate::error::{Error, Result, ResultExt};
+
+/// The models a scenario describes.
+pub struct Prepared {
+    /// The scenario as resolved.
+    pub scenario: Scenario,
+    /// The robot.
+    pub robot: Arc<RobotModel>,
+    /// The true anatomy.
+    pub anatomy: Arc<Anatomy>,
+    /// The marker's pose in the base frame.
+    pub base_from_marker: Isometry3<f64>,
+    /// Planner settings.
+    pub plan_options: PlanOptions,
+    /// Check settings.
+    pub check_options: CheckOptions,
+    /// Twin settings.
+    pub twin_options: TwinOptions,
+    /// Triangulation method.
+    pub method: Method,
+    /// Where the plan puts the distal fragment's estimated frame in the proximal one's: the
+    /// identity (coaxial) or the template's intact relation.
+    pub proximal_from_distal_target: Isometry3<f64>,
+}
+
+/// Stage 1: scenario -> models, every number checked.
+pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepared> {
+    // Every number in range first (a sweep's cases come here without the file loader).
+    if let Some(e) = scenario.out_of_range() {
+        return Err(Error::bad_input(e));
+    }
+    for (index, fault) in scenario.faults.iter().enumerate() {
+        fault.check(index).map_err(Error::bad_input)?;
+    }
+    let urdf_robot = match &scenario.robot.urdf {
+        None => RobotModel::robossis().bad_input("the built-in URDF")?,
+        Some(path) => {
+            let full = crate::pipeline::scenario_file::resolve(scenario_dir, path);
+            RobotModel::from_urdf(&full).bad_input("robot.urdf")?
+        }
+    };
+    let overrides = scenario.robot.overrides().map_err(Error::bad_input)?;
+    let robot = urdf_robot
+        .with_overrides(&overrides)
+        .bad_input("robot overrides")?;
+    let shape = crate::pipeline::prepare::load_femur_shape(&scenario, scenario_dir)?;
+    let spec = scenario.anatomy_spec(shape);
+    let anatomy = Anatomy::new(&spec).bad_input("the scenario's anatomy")?;
+    let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
+    let p = &scenario.plan;
+    let plan_options = PlanOptions {
+        distraction_margin_m: p.distraction_margin_mm * 1e-3,
+        compression_m: p.compression_mm * 1e-3,
+        max_speed_m_per_s: p.max_speed_mm_per_s * 1e-3,
+        max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),
+        sample_rate_hz: p.sample_rate_hz,
+        max_samples: (crate::pipeline::budget::MEMORY_BUDGET_BYTES
+            / crate::pipeline::budget::SAMPLE_BYTES) as usize,
+    };
+    let method = match p.triangulation {
+        TriangulationChoice::Perspective => Method::Perspective,
+        TriangulationChoice::Paper => Method::Paper,
+    };
+    if p.rotation_from == RotationSource::Pins && !scenario.pins.in_view {
+        return Err(Error::bad_input(
+            "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true",
+        ));
+    }
+    let proximal_from_distal_target = match p.target {
+        PlanTarget::Coaxial => Isometry3::identity(),
+        PlanTarget::Template => {
+            let template = crate::pipeline::prepare::load_template_shape(
+                &scenario,
+                scenario_dir,
+                &spec.shape,
+            )?;
+            let f = &spec.femur;
+            sim::FemurModel::template_relation(
+                &sim::anatomy::FemurSpec {
+                    shape: &spec.shape,
+                    length_m: f.length_m,
+                    outer_radius_m: f.outer_radius_m,
+                    canal_radius_m: f.canal_radius_m,
+                    level: spec.fracture.level,
+                    obliquity_rad: spec.fracture.obliquity_rad,
+                    axis_fit_length_m: f.axis_fit_length_m,
+                },
+                &sim::anatomy::TemplateSpec {
+                    shape: &template,
+                    scale: p.template_scale,
+                    extra_bow_rad: p.template_extra_bow_deg.to_radians(),
+                },
+            )
+            .bad_input("plan.template_mesh: the template femur")?
+        }
+    };
+    let s = &scenario.simulation;
+    let twin_options = TwinOptions {
+        dt_s: s.step_ms * 1e-3,
+        substeps: s.substeps,
+        pgs_iterations: s.pgs_iterations,
+        pin_compliance: if scenario.pins.compliant {
+            PinCompliance::of_pins(&anatomy.distal_pins)
+        } else {
+            None
+        },
+        ..TwinOptions::default()
+    };
+    Ok(Prepared {
+        proximal_from_distal_target,
+        check_options: CheckOptions {
+            min_inverse_condition: p.min_inverse_condition,
+            ..CheckOptions::default()
+        },
+        scenario,
+        robot: Arc::new(robot),
+        anatomy: Arc::new(anatomy),
+        base_from_marker,
+        plan_options,
+        twin_options,
+        method,
+    })
+}
+
+/// The true fragment poses in the marker frame (what a perfect imaging stage would give).
+pub fn true_poses(prep: &Prepared) -> (Isometry3<f64>, Isometry3<f64>) {
+    let marker_from_proximal = prep.base_from_marker.inverse() * prep.anatomy.base_from_proximal;
+    (
+        marker_from_proximal,
+        marker_from_proximal * prep.anatomy.proximal_from_distal_start,
+    )
+}
+
+/// Read a closed STL mesh named by scenario field `field` (relative to `scenario_dir`).
+fn read_mesh(
+    field: &str,
+    file: &str,
+    scenario_dir: Option<&Path>,
+) -> Result<(imaging::TriangleMesh, String)> {
+    let path = crate::pipeline::scenario_file::resolve(scenario_dir, file);
+    let bytes = std::fs::read(&path).bad_input(format!(
+        "{field} = \"{file}\": cannot read {}",
+        path.display()
+    ))?;
+    let origin = path.display().to_string();
+    let mesh = imaging::TriangleMesh::from_stl(&bytes, &origin)
+        .bad_input(format!("{field} = \"{file}\""))?;
+    Ok((mesh, origin))
+}
+
+/// The femur shape of a scenario: the cylinder, the built-in gait2392 femur, or `femur.mesh`.
+pub fn load_femur_shape(scenario: &Scenario, scenario_dir: Option<&Path>) -> Result<FemurShape> {
+    match (scenario.femur.shape, &scenario.femur.mesh) {
+        (FemurShapeChoice::Cylinder, None) => Ok(FemurShape::Cylinder),
+        (FemurShapeChoice::Cylinder, Some(_)) => Err(Error::bad_input(
+            "femur.mesh is given but femur.shape = \"cylinder\": set femur.shape = \"mesh\" or leave femur.mesh out",
+        )),
+        (FemurShapeChoice::Mesh, None) => {
+            FemurShape::gait2392().bad_input("the built-in gait2392 femur")
+        }
+        (FemurShapeChoice::Mesh, Some(file)) => {
+            let (mesh, origin) = read_mesh("femur.mesh", file, scenario_dir)?;
+            Ok(FemurShape::Mesh {
+                mesh: Arc::new(mesh),
+                origin,
+            })
+        }
+    }
+}
+
+/// The template femur of `plan.target = "template"`: `plan.template_mesh` (a contralateral
+/// femur, mirrored into the patient's side), or the patient's own femur (the contralateral side
+/// mirrored back).
+pub fn load_template_shape(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+    own: &FemurShape,
+) -> Result<FemurShape> {
+    match &scenario.plan.template_mesh {
+        None => Ok(own.clone()),
+        Some(file) => {
+            let (mesh, origin) = read_mesh("plan.template_mesh", file, scenario_dir)?;
+            Ok(FemurShape::Mesh {
+                mesh: Arc::new(mesh.mirrored_z()),
+                origin,
+            })
+        }
+    }
+}

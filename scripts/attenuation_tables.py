@@ -1,10 +1,10 @@
-"""Write imaging/src/attenuation_data.rs: the mass attenuation coefficients (total, with
+"""Write imaging/src/scene/attenuation_data.rs: the mass attenuation coefficients (total, with
 coherent scattering) of the renderer's materials, 10 to 150 keV in 1 keV steps, from xraylib
 (Schoonjans et al. 2011; pip install xraylib). The renderer takes each material's energy
 dependence from these tables and its level at 60 keV from DESIGN §5; the tables are checked
 against gVirtualXray's own database in tests/gvxr.
 
-Run: .venv/bin/python scripts/attenuation_tables.py > imaging/src/attenuation_data.rs
+Run: .venv/bin/python scripts/attenuation_tables.py > imaging/src/scene/attenuation_data.rs
 """
 # (Rust name, description, density g/cm^3, weight fractions). Tissues from ICRU Report 44.
 MATERIALS = [

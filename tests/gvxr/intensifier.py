@@ -13,7 +13,7 @@ nor the calibration's polynomial has:
 
 The calibration grid shot is drawn here too (steel beads on the input face, exact chords at
 4 x 4 sub-samples per seen pixel), and the project's calibration file (a polynomial map of the
-lattice as seen, `imaging/src/polynomial_map.rs`) is evaluated here from its coefficients, so
+lattice as seen, `imaging/src/calibrate/polynomial_map.rs`) is evaluated here from its coefficients, so
 the comparison of the fitted correction with this truth is the project's numbers against
 numbers it did not make.
 """

@@ -3,7 +3,7 @@
 - The materials: each one's attenuation against energy, as the renderer's tables hold it,
   against gVirtualXray's database over the tube's bins. gVXR's data are xraylib's, the tables'
   source, so this checks the generated tables and their energy grid, not the data: the data are
-  checked against NIST's tables by hand in `imaging/src/materials.rs`.
+  checked against NIST's tables by hand in `imaging/src/scene/materials.rs`.
 - The tube: the renderer's Kramers spectrum (80 kVp, 2.5 mm Al) against SpekPy's tungsten-tube
   model, as the detector sees them: the mean energy, and the beam hardening through the coin and
   through bone in the thigh.

@@ -152,7 +152,7 @@ fn a_refused_plan_exits_1_and_names_the_violation() {
     );
     let ok = robossis()
         .arg("check")
-        .arg(scenario("default.toml"))
+        .arg(scenario("cylinder_shaft.toml"))
         .output()
         .unwrap();
     assert!(
@@ -164,6 +164,27 @@ fn a_refused_plan_exits_1_and_names_the_violation() {
         String::from_utf8(ok.stdout)
             .unwrap()
             .contains("checks passed")
+    );
+}
+
+#[test]
+fn the_default_views_are_refused_by_their_consequence_naming_the_distal_centreline() {
+    // On the bowed gait2392 shaft the distal centreline's direction in view 2 is loose (its
+    // residuals are the bow's): the 95 % bound of the angulation it leaves exceeds the 1 deg
+    // tolerance, and the run, which ends 1.05 deg off, is refused before a robot would move.
+    let out = robossis()
+        .arg("check")
+        .arg(scenario("default.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("refused by consequence")
+            && err.contains("angulation")
+            && err.contains("distal centreline's direction in view 2")
+            && err.contains("femur.axis_fit_length_mm"),
+        "{err}"
     );
 }
 

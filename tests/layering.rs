@@ -6,6 +6,8 @@
 //! Imports are read from the source text (`crate::a::b` and `super::a` paths, comments and
 //! the `#[cfg(test)]` module left out), resolved to the longest prefix that is a module file.
 
+#![allow(clippy::expect_used)]
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 

@@ -174,6 +174,11 @@ pub fn check(path: Option<&Path>) -> Result<String> {
     let acq = pipeline::acquire(&prep)?;
     let est = pipeline::estimate(&prep, &acq)?;
     let (plan, report) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
+    if let Some(refusal) = est.alignment_uncertainty.refusal() {
+        return Err(Error::check_failed(format!(
+            "refused by consequence: {refusal}"
+        )));
+    }
     let mut out = format!(
         "scenario {name}: {}\n\nplan ({:.1} s):\n{}",
         prep.scenario.description,
@@ -223,6 +228,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
         "imaging": report::imaging_json(&acq, &est, &prep),
         "plan": plan.record().steps,
         "checks": report::checks_json(&checks),
+        "refused_by_consequence": est.alignment_uncertainty.refusal(),
     });
     let write = |report: &serde_json::Value| -> Result<()> {
         if let Some(dir) = report_path.parent() {
@@ -441,6 +447,11 @@ pub fn run(args: &RunArgs) -> Result<String> {
     );
     let _ = writeln!(
         s,
+        "  {}",
+        report::consequence_line(&est.alignment_uncertainty)
+    );
+    let _ = writeln!(
+        s,
         "  checks passed ({} samples); report: {}",
         checks.samples_checked,
         report_path.display()
@@ -475,6 +486,18 @@ pub fn run(args: &RunArgs) -> Result<String> {
     }
     if let Some(e) = truth_failure {
         return Err(e.context(s));
+    }
+    if let Some(refusal) = est.alignment_uncertainty.refusal() {
+        // The twin rehearsed the plan to show what it would do; the robot would not run it.
+        let outcome = if ok {
+            "the rehearsal ended within the tolerance all the same"
+        } else {
+            "the rehearsal ended beyond the tolerance"
+        };
+        return Err(Error::check_failed(format!(
+            "{s}
+refused by consequence: {refusal} ({outcome})"
+        )));
     }
     if ok {
         Ok(s)

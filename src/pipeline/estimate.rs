@@ -2,12 +2,13 @@
 //! triangulation of the shaft axes, and the fragments' poses with their axial rotation as the
 //! scenario says; and the axes against the truth.
 
-use imaging::{Detection, Triangulation};
+use imaging::{Detection, Triangulation, ViewGeometry};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sim::scenario::RotationSource;
 
 use crate::error::{Error, Result, ResultExt};
 use crate::pipeline::acquire::Acquired;
+use crate::pipeline::consequence::{AlignmentUncertainty, FragmentFrames, alignment_uncertainty};
 use crate::pipeline::prepare::Prepared;
 
 /// Stage 3's output.
@@ -22,6 +23,8 @@ pub struct Estimated {
     pub marker_from_proximal: Isometry3<f64>,
     /// The estimated fragment poses handed to the planner (marker frame).
     pub marker_from_distal: Isometry3<f64>,
+    /// What the views' uncertainty does to the alignment the plan leaves.
+    pub alignment_uncertainty: AlignmentUncertainty,
 }
 
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
@@ -58,6 +61,37 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     )
     // Views that cannot be triangulated (too close in angle) are degenerate input.
     .bad_input("triangulation")?;
+    let pairs = [
+        (&views.geometries[0], &detections[0]),
+        (&views.geometries[1], &detections[1]),
+    ];
+    let (marker_from_proximal, marker_from_distal) =
+        fragment_frames(prep, acq, pairs, &triangulation)?;
+    let alignment_uncertainty = consequence(
+        prep,
+        acq,
+        pairs,
+        (&marker_from_proximal, &marker_from_distal),
+    )?;
+    Ok(Estimated {
+        views,
+        detections,
+        triangulation,
+        marker_from_proximal,
+        marker_from_distal,
+        alignment_uncertainty,
+    })
+}
+
+/// Each fragment's frame in the marker frame from its triangulated axis, with its rotation
+/// about the axis as the scenario says: from the pins in both views, from the patient's
+/// position, or measured clinically.
+fn fragment_frames(
+    prep: &Prepared,
+    acq: &Acquired,
+    pairs: [(&ViewGeometry, &Detection); 2],
+    triangulation: &Triangulation,
+) -> Result<FragmentFrames> {
     // Without the pins, each fragment's rotation about its axis is taken from the patient's
     // position: the proximal fragment is held by the fixed ring with its anterior side towards
     // the ring's open side (base +x), and so is the distal one before the clinical twist below.
@@ -75,11 +109,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     if prep.scenario.plan.rotation_from == RotationSource::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).
-        let pairs = [
-            (&views.geometries[0], &detections[0]),
-            (&views.geometries[1], &detections[1]),
-        ];
-        let [p, d] = imaging::pin_directions(pairs, &triangulation);
+        let [p, d] = imaging::pin_directions(pairs, triangulation);
         let a = prep.scenario.pins.direction_deg.to_radians();
         for (frame, pin, axis, holder) in [
             (
@@ -96,7 +126,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             ),
         ] {
             let pin = pin.ok_or_else(|| {
-                let seen = |k: usize| detections[k].pins.iter().filter(|q| q.holder == holder).count();
+                let seen = |k: usize| pairs[k].1.pins.iter().filter(|q| q.holder == holder).count();
                 let name = holder.name();
                 Error::check_failed(format!(
                     "plan.rotation_from = \"pins\": no pin of the {name} fragment is seen in both views ({} and {} seen, none in the same place along the shaft)",
@@ -119,13 +149,48 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
         marker_from_distal.rotation *=
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
     }
-    Ok(Estimated {
-        views,
-        detections,
-        triangulation,
-        marker_from_proximal,
-        marker_from_distal,
-    })
+    Ok((marker_from_proximal, marker_from_distal))
+}
+
+/// What the views' uncertainty does to the alignment: every input moved in turn through the
+/// triangulation and the fragments' frames (see `consequence`).
+fn consequence(
+    prep: &Prepared,
+    acq: &Acquired,
+    pairs: [(&ViewGeometry, &Detection); 2],
+    nominal: (&Isometry3<f64>, &Isometry3<f64>),
+) -> Result<AlignmentUncertainty> {
+    let moved = match imaging::locate::moved_inputs(pairs) {
+        Ok(moved) => moved,
+        Err(e) => return Ok(AlignmentUncertainty::unbounded(e.to_string())),
+    };
+    let mut carried = Vec::with_capacity(moved.len());
+    for input in moved {
+        let moved_pairs = [
+            (pairs[0].0, &input.detections[0]),
+            (pairs[1].0, &input.detections[1]),
+        ];
+        let frames = imaging::triangulate(moved_pairs, prep.method)
+            .map_err(|e| Error::check_failed(e.to_string()))
+            .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t));
+        match frames {
+            Ok(frames) => carried.push((input, frames)),
+            Err(e) => {
+                return Ok(AlignmentUncertainty::unbounded(format!(
+                    "view {}'s input moved by its standard uncertainty: {}",
+                    input.view + 1,
+                    e.chain()
+                )));
+            }
+        }
+    }
+    Ok(alignment_uncertainty(
+        nominal,
+        &carried,
+        &prep.proximal_from_distal_target,
+        &prep.scenario.tolerance,
+        [pairs[0].1.marker.theta_deg, pairs[1].1.marker.theta_deg],
+    ))
 }
 
 /// Each estimated shaft axis against the truth: (direction error deg, point distance from the

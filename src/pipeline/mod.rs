@@ -13,6 +13,7 @@
 
 pub mod acquire;
 pub mod budget;
+pub mod consequence;
 pub mod estimate;
 pub mod intensifier;
 pub mod plan;

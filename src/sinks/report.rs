@@ -92,3 +92,44 @@ pub fn intensifier_json(
 pub fn checks_json(report: &sim::CheckReport) -> serde_json::Value {
     json!({ "passed": report.passed(), "samples_checked": report.samples_checked, "violations": report.violations })
 }
+
+/// One line of the run summary: each alignment component's 95 % bound from the images'
+/// uncertainty against its tolerance, and what dominates the tightest.
+pub fn consequence_line(u: &crate::pipeline::consequence::AlignmentUncertainty) -> String {
+    if let Some(why) = &u.unbounded {
+        return format!("alignment from the images' uncertainty: not bounded ({why})");
+    }
+    let parts: Vec<String> = u
+        .components
+        .iter()
+        .map(|c| {
+            format!(
+                "{} {:.2} / {} {}",
+                c.component, c.bound_95, c.tolerance, c.unit
+            )
+        })
+        .collect();
+    let tightest = u
+        .components
+        .iter()
+        .max_by(|a, b| (a.bound_95 / a.tolerance).total_cmp(&(b.bound_95 / b.tolerance)));
+    let led = tightest
+        .and_then(|c| c.dominant.as_ref().map(|d| (c.component, d)))
+        .map(|(name, d)| {
+            format!(
+                "; {:.0} % of the {name}'s comes from the {}{} in view {}",
+                100.0 * d.share,
+                d.fragment.map(|f| format!("{f} ")).unwrap_or_default(),
+                serde_json::to_value(d.input)
+                    .ok()
+                    .and_then(|v| v.as_str().map(|t| t.replace('_', " ")))
+                    .unwrap_or_default(),
+                d.view,
+            )
+        })
+        .unwrap_or_default();
+    format!(
+        "alignment from the images' uncertainty (95 % bound / tolerance): {}{led}",
+        parts.join(", ")
+    )
+}

@@ -15,6 +15,7 @@ use serde::Serialize;
 use crate::detect::centreline::Centreline;
 use crate::detect::chain::Detection;
 use crate::detect::marker::pose_from;
+use crate::detect::pins::Holder;
 use crate::error::ImagingError;
 use crate::geometry::view::{Projection, ViewGeometry};
 use crate::locate::triangulate::{
@@ -264,4 +265,127 @@ pub fn propagate(
             Fragment::Distal,
         )),
     })
+}
+
+/// What one moved input is, in a person's terms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputKind {
+    /// The coin's pose along a principal direction of its covariance that moves mostly its
+    /// angle: the view angle the coin's outline gives.
+    CoinAngle,
+    /// The same, moving mostly the coin's place across the beam.
+    CoinPlace,
+    /// The same, moving mostly the coin's depth along the beam (its scale).
+    CoinDepth,
+    /// A fragment's centreline moved across itself.
+    CentrelineOffset,
+    /// A fragment's centreline turned about its fit's centre.
+    CentrelineTurn,
+    /// A fragment's fracture end moved along its centreline.
+    FractureEnd,
+}
+
+/// One view's input moved by its standard uncertainty, with the pair of detections it gives.
+#[derive(Debug, Clone)]
+pub struct MovedInput {
+    /// The view it belongs to, 0 or 1.
+    pub view: usize,
+    /// What it is.
+    pub kind: InputKind,
+    /// The fragment it belongs to (`None` for the coin).
+    pub fragment: Option<Holder>,
+    /// Its standard uncertainty in its own unit: deg for the coin's angle and a centreline's
+    /// turn, mm for the coin's place and depth, px for an offset or an end.
+    pub sigma: f64,
+    /// Both views' detections with this input moved.
+    pub detections: [Detection; 2],
+}
+
+fn name(fragment: Fragment) -> &'static str {
+    match fragment {
+        Fragment::Proximal => "proximal",
+        Fragment::Distal => "distal",
+    }
+}
+
+/// Every input of both views moved by its standard uncertainty in turn, each with the pair of
+/// detections it gives, so that a later stage can carry each through its own computation (the
+/// fragments' frames, the alignment) and add the changes in quadrature. Inputs with a zero
+/// uncertainty are left out; a non-finite one is an error.
+pub fn moved_inputs(
+    views: [(&ViewGeometry, &Detection); 2],
+) -> Result<Vec<MovedInput>, ImagingError> {
+    let mut out = Vec::new();
+    for k in 0..2 {
+        let covariance = &views[k].1.marker.pose_covariance;
+        for input in inputs(views[k].1) {
+            let (kind, fragment, sigma) = match input {
+                Input::Pose { delta } => {
+                    // The parameter this direction moves by the most of its own standard
+                    // uncertainty names it.
+                    let share =
+                        |i: usize| delta[i].powi(2) / covariance[i][i].max(f64::MIN_POSITIVE);
+                    let (kind, sigma) = if share(0) >= share(1).max(share(2)).max(share(3)) {
+                        (InputKind::CoinAngle, delta[0].abs().to_degrees())
+                    } else if share(3) >= share(1).max(share(2)) {
+                        (InputKind::CoinDepth, 1e3 * delta[3].abs())
+                    } else {
+                        (InputKind::CoinPlace, 1e3 * delta[1].hypot(delta[2]))
+                    };
+                    (kind, None, sigma)
+                }
+                Input::Offset { fragment, sigma_px } => {
+                    (InputKind::CentrelineOffset, Some(fragment), sigma_px)
+                }
+                Input::Turn {
+                    fragment,
+                    sigma_rad,
+                } => (
+                    InputKind::CentrelineTurn,
+                    Some(fragment),
+                    sigma_rad.to_degrees(),
+                ),
+                Input::End { fragment, sigma_px } => {
+                    (InputKind::FractureEnd, Some(fragment), sigma_px)
+                }
+            };
+            if !sigma.is_finite() {
+                let what = match (kind, fragment) {
+                    (InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth, _) => {
+                        "the coin's pose".to_string()
+                    }
+                    (InputKind::FractureEnd, Some(f)) => format!("the {} fracture end", name(f)),
+                    (_, Some(f)) => format!("the {} centreline", name(f)),
+                    (_, None) => "an input".to_string(),
+                };
+                return Err(ImagingError::Refused {
+                    item: format!("{what} in view {}", k + 1),
+                    figure: "its standard uncertainty is not finite (its fit has no residual \
+                             degrees of freedom, or its profile no fall)"
+                        .into(),
+                });
+            }
+            if sigma == 0.0 {
+                continue;
+            }
+            let moved = perturbed(views[k].0, views[k].1, input);
+            let detections = if k == 0 {
+                [moved, views[1].1.clone()]
+            } else {
+                [views[0].1.clone(), moved]
+            };
+            out.push(MovedInput {
+                view: k,
+                kind,
+                fragment: fragment.map(|f| match f {
+                    Fragment::Proximal => Holder::Proximal,
+                    Fragment::Distal => Holder::Distal,
+                }),
+                sigma,
+                detections,
+            });
+        }
+    }
+    Ok(out)
 }

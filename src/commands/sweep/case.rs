@@ -94,6 +94,7 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
     let scenario = sweep.scenario(&r.case)?;
     let prep = pipeline::prepare(scenario, sweep.base_dir.as_deref()).map_err(|e| reason(&e))?;
     r.ratings = Some(prep.robot.actuators().map(|j| j.effort_rating));
+    let mut refusal = None;
     let (proximal, distal) = match sweep.file.estimate_from {
         EstimateFrom::Truth => pipeline::true_poses(&prep),
         EstimateFrom::Imaging => {
@@ -101,6 +102,7 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
             let est = pipeline::estimate(&prep, &acq).map_err(|e| reason(&e))?;
             let [(a, b), (c, d)] = pipeline::axis_errors(&acq, &est);
             r.imaging = Some([a, b, c, d]);
+            refusal = est.alignment_uncertainty.refusal();
             (est.marker_from_proximal, est.marker_from_distal)
         }
     };
@@ -155,6 +157,12 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
             );
             return Ok(());
         }
+    }
+    // Refused by consequence: the twin rehearsed the plan all the same (as `run` does); the
+    // robot would not have run it.
+    if let Some(refusal) = &refusal {
+        r.reason = format!("refused by consequence: {refusal}");
+        return Ok(());
     }
     if let Some((e, from)) = r.final_error
         && !pipeline::within_tolerance(&prep.scenario, &e)

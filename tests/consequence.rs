@@ -1,0 +1,121 @@
+//! Refusal by consequence (issue 28), checked against the truth: the alignment's uncertainty
+//! propagated from one pair's fit residuals is compared with the spread of the alignment the
+//! plan would leave over renders that differ only in their noise.
+//!
+//! Measured (16 seeds, the cylinder): the propagation gives 0.25 (translation), 0.41 (length),
+//! 0.37 (angulation) and 0.66 (rotation) of the spread. It is optimistic: the fits' residuals
+//! understate their inputs' uncertainty (the coin's pose most). So a refusal is never a false
+//! alarm of the noise, but a pair can pass whose true bound exceeds the tolerance; the README
+//! says by how much.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use nalgebra::{Isometry3, Matrix2, Vector2};
+use robossis::pipeline;
+
+fn scenario(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
+}
+
+/// The alignment change the plan leaves when the fragments' estimated relation is `estimated`
+/// and the true one `truth`, towards `target`: (across the axis m, along m, tilt rad, twist
+/// rad), to first order the same parts as the propagation's.
+fn change(
+    estimated: &Isometry3<f64>,
+    truth: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+) -> (Vector2<f64>, f64, Vector2<f64>, f64) {
+    let achieved = target * estimated.inverse() * truth;
+    let d = achieved.translation.vector - target.translation.vector;
+    let w = (achieved.rotation * target.rotation.inverse()).scaled_axis();
+    (Vector2::new(d.x, d.y), d.z, Vector2::new(w.x, w.y), w.z)
+}
+
+/// Largest standard deviation of 2D samples along any direction.
+fn planar_sd(samples: &[Vector2<f64>]) -> f64 {
+    let n = samples.len() as f64;
+    let mean = samples.iter().sum::<Vector2<f64>>() / n;
+    let c = samples
+        .iter()
+        .map(|v| (v - mean) * (v - mean).transpose())
+        .fold(Matrix2::zeros(), |a, b| a + b)
+        / (n - 1.0);
+    c.symmetric_eigen().eigenvalues.max().max(0.0).sqrt()
+}
+
+fn scalar_sd(samples: &[f64]) -> f64 {
+    let n = samples.len() as f64;
+    let mean = samples.iter().sum::<f64>() / n;
+    (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+}
+
+#[test]
+fn the_propagated_alignment_uncertainty_is_no_wider_than_the_spread_over_noise_seeds() {
+    // The idealized cylinder (no bow, so the fits' residuals are noise): 16 renders that differ
+    // in their noise seed. The propagated standard uncertainty of each component (from one
+    // render, seed 1) against the seeds' standard deviation.
+    let (base, _) = pipeline::scenario_file::load(Some(&scenario("cylinder_shaft.toml"))).unwrap();
+    let seeds = 16;
+    let mut across = Vec::new();
+    let mut along = Vec::new();
+    let mut tilt = Vec::new();
+    let mut twist = Vec::new();
+    let mut propagated = None;
+    for seed in 1..=seeds {
+        let mut s = base.clone();
+        s.carm.seed = seed;
+        let prep = pipeline::prepare(s, None).unwrap();
+        let acq = pipeline::acquire(&prep).unwrap();
+        let est = pipeline::estimate(&prep, &acq).unwrap();
+        let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
+        let estimated = est.marker_from_proximal.inverse() * est.marker_from_distal;
+        let (a, l, t, w) = change(&estimated, &truth, &prep.proximal_from_distal_target);
+        across.push(a);
+        along.push(l);
+        tilt.push(t);
+        twist.push(w);
+        if seed == 1 {
+            propagated = Some(est.alignment_uncertainty.clone());
+        }
+    }
+    let u = propagated.unwrap();
+    let sigma = |name: &str| {
+        let c = u.components.iter().find(|c| c.component == name).unwrap();
+        // The bound is sqrt(chi2_95) standard uncertainties: 2 degrees of freedom for the
+        // planar parts, 1 for the scalar ones.
+        let chi2: f64 = if name == "translation" || name == "angulation" {
+            5.991_464_547_107_979
+        } else {
+            3.841_458_820_694_124
+        };
+        c.bound_95 / chi2.sqrt()
+    };
+    let measured = [
+        ("translation", 1e3 * planar_sd(&across)),
+        ("length", 1e3 * scalar_sd(&along)),
+        ("angulation", planar_sd(&tilt).to_degrees()),
+        ("rotation", scalar_sd(&twist).to_degrees()),
+    ];
+    let mut report = Vec::new();
+    for (name, sd) in measured {
+        let ratio = sigma(name) / sd;
+        report.push(format!(
+            "{name}: propagated {:.4}, over seeds {sd:.4} (ratio {ratio:.2})",
+            sigma(name)
+        ));
+    }
+    eprintln!("{}", report.join("\n"));
+    // One-sided: the propagated uncertainty must not exceed the spread it stands for (a
+    // refusal by consequence must not be a false alarm of the noise). 16 samples give the
+    // spread to 18 % at one sigma; two sigmas of that is the margin.
+    let margin = 1.0 + 2.0 / (2.0 * (seeds as f64 - 1.0)).sqrt();
+    for (name, sd) in measured {
+        let ratio = sigma(name) / sd;
+        assert!(
+            ratio <= margin,
+            "{name}: the propagated uncertainty is {ratio:.2} times the spread over seeds\n{}",
+            report.join("\n")
+        );
+    }
+}

@@ -101,6 +101,16 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
         "{} cases: {} passed, {} failed",
         summary["cases"], summary["passed"], summary["failed"]
     );
+    if let Some(causes) = summary["failures_by_cause"].as_array() {
+        for c in causes {
+            let _ = writeln!(
+                s,
+                "  {:>5}  {}",
+                c["cases"].as_u64().unwrap_or(0),
+                c["cause"].as_str().unwrap_or("")
+            );
+        }
+    }
     for (_, name) in FIDELITIES {
         let Some(actuators) = summary["fidelities"][name]["actuators"].as_object() else {
             continue;

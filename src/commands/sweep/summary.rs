@@ -18,6 +18,45 @@ fn stats(values: &[f64]) -> Value {
     })
 }
 
+/// The cause of a case's failure, for counting: its reason without the view it names and cut
+/// before its figures (`refused by consequence` keeps the component it names).
+pub fn cause_of(reason: &str) -> String {
+    let mut r = reason.trim();
+    // "view 2: ..." names where, not what.
+    if let Some(rest) = r.strip_prefix("view ")
+        && let Some((number, after)) = rest.split_once(": ")
+        && number.chars().all(|c| c.is_ascii_digit())
+    {
+        r = after;
+    }
+    if let Some(rest) = r.strip_prefix("refused by consequence: ") {
+        let component = rest
+            .split_once("bound of its ")
+            .and_then(|(_, after)| after.split_whitespace().next())
+            .unwrap_or("unbounded");
+        return format!("refused by consequence ({component})");
+    }
+    if r.starts_with("safety stop") {
+        return "safety stop".into();
+    }
+    r.split(':').next().unwrap_or(r).trim().to_string()
+}
+
+/// How many failed cases each cause has, most first (ties by name).
+fn by_cause(reasons: &[&str]) -> Value {
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    for r in reasons.iter().filter(|r| !r.is_empty()) {
+        *counts.entry(cause_of(r)).or_default() += 1;
+    }
+    let mut list: Vec<(String, usize)> = counts.into_iter().collect();
+    list.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    Value::Array(
+        list.into_iter()
+            .map(|(cause, cases)| json!({ "cause": cause, "cases": cases }))
+            .collect(),
+    )
+}
+
 /// The summary of a table: per fidelity and actuator the distribution of peaks and the share of
 /// cases over the rating; the per-step envelope; the headline; how the fidelities compare.
 pub fn summary(table: &Table) -> Value {
@@ -130,6 +169,7 @@ pub fn summary(table: &Table) -> Value {
         "passed": passed,
         "failed": table.rows.len() - passed,
         "failures_first_20": failures,
+        "failures_by_cause": by_cause(&table.texts("reason")),
         "fidelities": fidelities,
         "headline": headline,
         "quasi_static_vs_dynamic": compare(table),
@@ -169,4 +209,33 @@ fn compare(table: &Table) -> Value {
         );
     }
     Value::Object(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failures_are_counted_by_their_cause_not_their_figures() {
+        let reasons = [
+            "view 2: the distal fragment's fracture end was not found: the bone is one shape",
+            "view 1: the distal fragment's fracture end was not found: the bone is one shape",
+            "refused by consequence: the views do not fix the alignment within the tolerance: \
+             the 95 % bound of its angulation from the images' uncertainty is 1.20 deg",
+            "refused by consequence: the views do not bound the alignment, so nothing says it",
+            "plan refused: step translate, t = 22.99 s: the fragments interpenetrate by 0.129 mm",
+            "safety stop at 5.750 s: tracking_error of arm2_extend over its limit",
+            "",
+        ];
+        assert_eq!(
+            by_cause(&reasons),
+            json!([
+                { "cause": "the distal fragment's fracture end was not found", "cases": 2 },
+                { "cause": "plan refused", "cases": 1 },
+                { "cause": "refused by consequence (angulation)", "cases": 1 },
+                { "cause": "refused by consequence (unbounded)", "cases": 1 },
+                { "cause": "safety stop", "cases": 1 },
+            ])
+        );
+    }
 }

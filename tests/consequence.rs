@@ -119,3 +119,33 @@ fn the_propagated_alignment_uncertainty_is_no_wider_than_the_spread_over_noise_s
         );
     }
 }
+
+#[test]
+fn views_near_ap_are_judged_by_their_consequence_and_land_within_the_tolerance() {
+    // The cylinder with view 1 at 2, 10 and 20 deg from face-on (view 2 at 45 deg). A share of
+    // the angle refused all three before (0.1 % of 20 deg is 0.02 deg); what the angle costs
+    // the alignment is small: none is refused and each plan lands within the tolerance.
+    let (base, _) = pipeline::scenario_file::load(Some(&scenario("cylinder_shaft.toml"))).unwrap();
+    for theta in [-2.0, -10.0, -20.0] {
+        let mut s = base.clone();
+        s.carm.view_angles_deg = [theta, 45.0];
+        let prep = pipeline::prepare(s, None).unwrap();
+        let acq = pipeline::acquire(&prep).unwrap();
+        let est = pipeline::estimate(&prep, &acq).unwrap_or_else(|e| panic!("{theta} deg: {e}"));
+        assert!(
+            est.alignment_uncertainty.refusal().is_none(),
+            "{theta} deg: {:?}",
+            est.alignment_uncertainty.refusal()
+        );
+        let (plan, checks) =
+            pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal).unwrap();
+        assert!(checks.passed(), "{theta} deg: {:?}", checks.violations);
+        let error = prep
+            .anatomy
+            .alignment_error(&pipeline::planned_end(&prep, &plan));
+        assert!(
+            pipeline::within_tolerance(&prep.scenario, &error),
+            "{theta} deg: {error:?}"
+        );
+    }
+}

@@ -1,6 +1,7 @@
-//! The marker from face-on to beyond 80 degrees (issue 13): within 1 % wherever it answers, and
-//! refused, never misread, where the coin cannot fix the angle. On the project's own renders of
-//! the cylinder phantom with noise and blur.
+//! The marker from face-on to beyond 80 degrees (issues 13 and 28): within 1 % from 28 to 80
+//! degrees, answered with its uncertainty nearer face-on (its consequence is judged with both
+//! views), refused beyond 80. On the project's own renders of the cylinder phantom with noise
+//! and blur.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -40,47 +41,44 @@ fn the_marker_reads_30_to_80_degrees_within_one_percent() {
 }
 
 #[test]
-fn near_face_on_and_past_80_degrees_the_coin_is_refused_with_its_figure() {
-    for (theta, figure) in [
-        (0.0, "face-on"),
-        (1.0, "face-on"),
-        (10.0, "face-on"),
-        (84.0, "deg"),
-    ] {
-        match marker_at(theta, 3) {
-            Err(ImagingError::Refused { item, figure: text }) => {
-                assert_eq!(item, "coin");
-                assert!(text.contains(figure), "{theta} deg: {text}");
-            }
-            other => panic!("{theta} deg: expected a refusal, got {other:?}"),
+fn near_face_on_the_coin_answers_with_its_uncertainty_and_past_80_degrees_it_is_refused() {
+    // No share of the angle refuses a view (issue 28): 1 and 10 degrees from face-on are read
+    // with a finite standard uncertainty, and what that costs the alignment is judged with both
+    // views (tests/consequence.rs). Beyond the marker's 80 degrees the coin is refused.
+    for theta in [1.0, 10.0] {
+        let m = marker_at(theta, 3).unwrap_or_else(|e| panic!("{theta} deg: {e}"));
+        assert!(
+            m.theta_sigma_deg.is_finite() && m.theta_sigma_deg > 0.0,
+            "{theta} deg: sigma {}",
+            m.theta_sigma_deg
+        );
+        assert_eq!(m.theta_deg.signum(), theta.signum());
+    }
+    match marker_at(84.0, 3) {
+        Err(ImagingError::Refused { item, figure: text }) => {
+            assert_eq!(item, "coin");
+            assert!(text.contains("deg"), "84 deg: {text}");
         }
+        other => panic!("84 deg: expected a refusal, got {other:?}"),
     }
 }
 
 #[test]
-fn from_face_on_to_88_degrees_the_angle_is_within_one_percent_or_refused() {
-    // Never a wrong angle with an answer: every 4 degrees, each read within the 1 % target or
-    // refused.
-    let mut answered = 0;
-    for k in 0..=22 {
+fn from_28_to_80_degrees_the_angle_is_within_one_percent() {
+    // Where the coin's outline fixes the angle well, every 4 degrees: within 1 %. Nearer
+    // face-on the reading is answered and judged by its consequence (the cylinder's pairs with
+    // one view 2 to 30 degrees from face-on land within the tolerance: tests/consequence.rs).
+    for k in 7..=20 {
         let theta = 4.0 * f64::from(k);
-        match marker_at(theta, 11 + k as u64) {
-            Ok(m) => {
-                let error = relative_error(&m, theta);
-                assert!(
-                    error < 0.01,
-                    "{theta} deg read {} ({:.2} %)",
-                    m.theta_deg,
-                    100.0 * error
-                );
-                answered += 1;
-            }
-            Err(ImagingError::Refused { .. }) => {}
-            Err(e) => panic!("{theta} deg: {e}"),
-        }
+        let m = marker_at(theta, 11 + k as u64).unwrap_or_else(|e| panic!("{theta} deg: {e}"));
+        let error = relative_error(&m, theta);
+        assert!(
+            error < 0.01,
+            "{theta} deg read {} ({:.2} %)",
+            m.theta_deg,
+            100.0 * error
+        );
     }
-    // 28 to 80 degrees answer at least.
-    assert!(answered >= 14, "answered {answered} of 23");
 }
 
 #[test]

@@ -37,10 +37,6 @@ const OUTLIER_PX: f64 = 1.0;
 const MAX_PROFILES: usize = 60;
 /// The least share of the outline rays that must find the coin's edge (the arc coverage).
 pub const MIN_ARC_COVERAGE: f64 = 0.5;
-/// The largest relative standard uncertainty of the view angle that is given as an answer: a
-/// tenth of the issue's 1 % target, so that a given angle is within the target at 10 sigma of
-/// the fit's own noise (the residual-based uncertainty knows nothing of model error).
-pub const MAX_ANGLE_UNCERTAINTY: f64 = 0.001;
 
 /// The thinnest the coin's silhouette gets within `MAX_VIEW_DEG` of face-on: minor over major
 /// axis, `cos(theta) + (thickness / diameter) sin(theta)`.
@@ -482,27 +478,21 @@ pub fn fit_marker(
             ),
         });
     }
-    let relative = theta_sigma / params[0].abs().max(1e-9);
-    if relative.is_nan() || relative > MAX_ANGLE_UNCERTAINTY {
-        // Near face-on the outline barely changes with the angle (its minor axis goes as
-        // cos(theta)); elsewhere a loose fit means the outline is not the coin's alone.
-        let hint = if magnitude_deg < 20.0 {
-            "a view this close to face-on does not fix its angle: turn the C-arm further".into()
-        } else {
-            format!(
-                "the outline does not fix the angle (fit RMS {:.3} px: occluded, nearly edge-on, \
-                 or not a clean ellipse)",
-                fit_rms_px
-            )
-        };
+    // The angle is answered with its standard uncertainty, however close to face-on: what it
+    // costs the alignment is judged once both views are located (refusal by consequence,
+    // `src/pipeline/consequence.rs`), not by a share of the angle. Only a fit that does not fix
+    // the angle at all is refused here.
+    if !theta_sigma.is_finite() {
         return Err(ImagingError::Refused {
             item: "coin".into(),
             figure: format!(
-                "the view angle {magnitude_deg:.2} deg has a standard uncertainty of {:.3} deg \
-                 ({:.2} %), more than {:.1} %: {hint}",
-                theta_sigma.to_degrees(),
-                100.0 * relative,
-                100.0 * MAX_ANGLE_UNCERTAINTY
+                "the outline does not fix the view angle at all (its standard uncertainty is not \
+                 finite; fit RMS {fit_rms_px:.3} px): {}",
+                if magnitude_deg < 20.0 {
+                    "a view this close to face-on: turn the C-arm further"
+                } else {
+                    "the coin is occluded, nearly edge-on, or not a clean ellipse"
+                }
             ),
         });
     }

@@ -150,43 +150,37 @@ fn alignment_change(
     }
 }
 
-/// What would bring a dominant input down, from what it is and where its view stands.
+/// What would bring a dominant input down, from what it is and where its view stands; `ratio`
+/// is the bound over the tolerance.
 fn fix_for(k: usize, kind: InputKind, theta_deg: [f64; 2], ratio: f64) -> String {
     let theta = theta_deg[k].abs();
+    // Two views `apart` degrees apart fix an axis with an error that grows as 1 / sin(apart):
+    // spreading them to 90 deg apart would shrink the bound by that factor at most, so it is
+    // worth saying when that alone could bring the bound within the tolerance.
     let apart = (theta_deg[0] - theta_deg[1]).abs();
-    let spread = if apart < 30.0 {
+    let gain = 1.0 / apart.to_radians().sin().abs().max(1e-9);
+    let spread = if gain >= ratio {
         format!(
-            "; the views are only {apart:.0} deg apart: spread them further (near 90 deg apart \
-             fixes the axes best)"
+            "; the views are {apart:.0} deg apart: spread them towards 90 deg apart, which \
+             fixes the axes up to {gain:.1} times better"
         )
     } else {
         String::new()
     };
     let view = k + 1;
+    // The outline's minor axis changes as sin(theta) with the angle, so the angle's
+    // uncertainty falls as 1 / sin(theta): the bound falls below the tolerance at
+    // sin(theta') = ratio sin(theta).
+    let wanted = (ratio * theta.to_radians().sin()).asin().to_degrees();
     let main = match kind {
-        InputKind::CoinAngle if theta < 30.0 => {
-            // The outline's minor axis changes as sin(theta) with the angle, so the angle's
-            // uncertainty falls as 1 / sin(theta): the bound falls below the tolerance at
-            // sin(theta') = ratio sin(theta).
-            let wanted = (ratio * theta.to_radians().sin())
-                .min(1.0)
-                .asin()
-                .to_degrees();
-            if wanted <= MAX_VIEW_DEG {
-                format!(
-                    "view {view} is {theta:.1} deg from face-on, where the coin's outline barely \
-                     changes with the angle: turn the C-arm to at least {:.0} deg from face-on",
-                    wanted.ceil()
-                )
-            } else {
-                format!(
-                    "view {view} is {theta:.1} deg from face-on: take it further from face-on \
-                     (up to {MAX_VIEW_DEG} deg), or mount the coin obliquely"
-                )
-            }
-        }
+        InputKind::CoinAngle if wanted.is_finite() && wanted <= MAX_VIEW_DEG => format!(
+            "view {view} is {theta:.1} deg from face-on, where the coin's outline changes little \
+             with the angle: turn the C-arm to at least {:.0} deg from face-on",
+            wanted.ceil()
+        ),
         InputKind::CoinAngle => format!(
-            "the coin's outline in view {view} is disturbed: keep pins and bone clear of the coin"
+            "turning view {view} (at {theta:.1} deg) up to the marker's {MAX_VIEW_DEG} deg cannot \
+             fix it: keep pins and bone clear of the coin, or use a larger coin"
         ),
         InputKind::CoinPlace | InputKind::CoinDepth => format!(
             "the coin's scale in view {view} is loosely fixed: place the coin nearer the field's \
@@ -368,7 +362,15 @@ mod tests {
             text.contains(&format!("at least {wanted:.0} deg")),
             "{text}"
         );
-        assert!(!text.contains("spread"));
-        assert!(fix_for(0, InputKind::CoinAngle, [10.0, 25.0], 2.0).contains("only 15 deg apart"));
+        // 45 deg apart: spreading them could gain 1.41 at most, short of the 2 needed.
+        assert!(!text.contains("spread"), "{text}");
+        // 15 deg apart: it could gain 3.9.
+        let near = fix_for(0, InputKind::CoinAngle, [10.0, 25.0], 2.0);
+        assert!(
+            near.contains("15 deg apart") && near.contains("3.9 times"),
+            "{near}"
+        );
+        // At 60 deg a bound twice the tolerance cannot be turned away.
+        assert!(fix_for(1, InputKind::CoinAngle, [10.0, 60.0], 2.0).contains("cannot"));
     }
 }

@@ -1,6 +1,7 @@
 //! Stage 3, estimate: detection in both views (after the intensifier's correction),
-//! triangulation of the shaft axes, and the fragments' poses with their axial rotation as the
-//! scenario says; and the axes against the truth.
+//! triangulation of the shaft axes, the fragments' poses with their axial rotation as the
+//! scenario says, and what the views' uncertainty does to the alignment (`consequence`); and
+//! the axes against the truth.
 
 use imaging::{Detection, Triangulation, ViewGeometry};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};

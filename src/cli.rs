@@ -20,8 +20,9 @@ use robossis::error::{Error, Result, ResultExt};
     version,
     about,
     long_about = None,
-    after_help = "Exit codes: 0 success; 1 a check failed (plan refused, final error beyond the \
-                  scenario's tolerance) or the simulation stopped; 2 bad input (a scenario, \
+    after_help = "Exit codes: 0 success; 1 a check failed (plan refused, views refused by the \
+                  consequence of their uncertainty, final error beyond the scenario's tolerance) \
+                  or the simulation stopped; 2 bad input (a scenario, \
                   image, mesh or URDF that is malformed or out of range); 3 an environment or \
                   I/O failure (a file that cannot be written, a viewer that is not there)."
 )]

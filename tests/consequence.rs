@@ -9,27 +9,14 @@
 //! says by how much.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use nalgebra::{Isometry3, Matrix2, Vector2};
+use nalgebra::{Matrix2, Vector2};
 use robossis::pipeline;
+use robossis::pipeline::consequence::alignment_change;
 
 fn scenario(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("scenarios")
         .join(name)
-}
-
-/// The alignment change the plan leaves when the fragments' estimated relation is `estimated`
-/// and the true one `truth`, towards `target`: (across the axis m, along m, tilt rad, twist
-/// rad), to first order the same parts as the propagation's.
-fn change(
-    estimated: &Isometry3<f64>,
-    truth: &Isometry3<f64>,
-    target: &Isometry3<f64>,
-) -> (Vector2<f64>, f64, Vector2<f64>, f64) {
-    let achieved = target * estimated.inverse() * truth;
-    let d = achieved.translation.vector - target.translation.vector;
-    let w = (achieved.rotation * target.rotation.inverse()).scaled_axis();
-    (Vector2::new(d.x, d.y), d.z, Vector2::new(w.x, w.y), w.z)
 }
 
 /// Largest standard deviation of 2D samples along any direction.
@@ -70,26 +57,23 @@ fn the_propagated_alignment_uncertainty_is_no_wider_than_the_spread_over_noise_s
         let est = pipeline::estimate(&prep, &acq).unwrap();
         let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
         let estimated = est.marker_from_proximal.inverse() * est.marker_from_distal;
-        let (a, l, t, w) = change(&estimated, &truth, &prep.proximal_from_distal_target);
-        across.push(a);
-        along.push(l);
-        tilt.push(t);
-        twist.push(w);
+        // The alignment the plan leaves when the estimate is `estimated` and the truth `truth`.
+        let c = alignment_change(&truth, &estimated, &prep.proximal_from_distal_target);
+        across.push(c.across);
+        along.push(c.along);
+        tilt.push(c.tilt);
+        twist.push(c.twist);
         if seed == 1 {
             propagated = Some(est.alignment_uncertainty.clone());
         }
     }
     let u = propagated.unwrap();
     let sigma = |name: &str| {
-        let c = u.components.iter().find(|c| c.component == name).unwrap();
-        // The bound is sqrt(chi2_95) standard uncertainties: 2 degrees of freedom for the
-        // planar parts, 1 for the scalar ones.
-        let chi2: f64 = if name == "translation" || name == "angulation" {
-            5.991_464_547_107_979
-        } else {
-            3.841_458_820_694_124
-        };
-        c.bound_95 / chi2.sqrt()
+        u.components
+            .iter()
+            .find(|c| c.component == name)
+            .unwrap()
+            .sigma
     };
     let measured = [
         ("translation", 1e3 * planar_sd(&across)),

@@ -1,6 +1,7 @@
 //! `robossis run` and `robossis check`: the whole pipeline on one scenario, a summary table, and
-//! the JSON report (written atomically). Exit 1 when the plan is refused, the twin diverges or
-//! the final error is beyond the scenario's tolerance.
+//! the JSON report (written atomically). Exit 1 when the plan is refused, the views are refused
+//! by consequence (after the twin has rehearsed the plan), the twin diverges or the final error
+//! is beyond the scenario's tolerance.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -31,6 +31,8 @@ pub struct Dominant {
     pub input: InputKind,
     /// The fragment it belongs to (`None`: the coin).
     pub fragment: Option<&'static str>,
+    /// What it is, for a person ("distal centreline's direction").
+    pub name: String,
     /// Its standard uncertainty, in `unit`.
     pub sigma: f64,
     /// The unit of `sigma`.
@@ -46,8 +48,12 @@ pub struct Dominant {
 pub struct ComponentBound {
     /// `translation`, `length`, `angulation` or `rotation` (as the tolerance names them).
     pub component: &'static str,
-    /// The 95 % bound of the alignment error the images' uncertainty alone leaves, in `unit`
-    /// (for the two-dimensional translation and angulation, along their worst direction).
+    /// The standard uncertainty of the alignment error the images' uncertainty alone leaves,
+    /// in `unit` (for the two-dimensional translation and angulation, along their worst
+    /// direction).
+    pub sigma: f64,
+    /// Its 95 % bound, in `unit`: `sigma` times the square root of chi-square's 95 % quantile
+    /// with 2 degrees of freedom (translation, angulation) or 1 (length, rotation).
     pub bound_95: f64,
     /// The scenario's tolerance, in `unit`.
     pub tolerance: f64,
@@ -70,12 +76,25 @@ pub struct AlignmentUncertainty {
 }
 
 impl AlignmentUncertainty {
-    /// The component furthest beyond its tolerance (by bound over tolerance), if any is.
-    pub fn beyond_tolerance(&self) -> Option<&ComponentBound> {
+    /// The views do not bound the alignment, for the reason given.
+    pub fn unbounded(why: String) -> Self {
+        Self {
+            components: Vec::new(),
+            inputs: 0,
+            unbounded: Some(why),
+        }
+    }
+
+    /// The component nearest to (or furthest beyond) its tolerance, by bound over tolerance.
+    pub fn tightest(&self) -> Option<&ComponentBound> {
         self.components
             .iter()
-            .filter(|c| c.bound_95 > c.tolerance)
             .max_by(|a, b| (a.bound_95 / a.tolerance).total_cmp(&(b.bound_95 / b.tolerance)))
+    }
+
+    /// The component furthest beyond its tolerance, if any is.
+    pub fn beyond_tolerance(&self) -> Option<&ComponentBound> {
+        self.tightest().filter(|c| c.bound_95 > c.tolerance)
     }
 
     /// The refusal of a pair whose uncertainty carries the alignment beyond the tolerance: one
@@ -94,19 +113,10 @@ impl AlignmentUncertainty {
             c.component, c.bound_95, c.unit, c.tolerance, c.unit
         );
         if let Some(d) = &c.dominant {
-            let what = match (d.input, d.fragment) {
-                (InputKind::CoinAngle, _) => "coin's view angle".to_string(),
-                (InputKind::CoinPlace, _) => "coin's place across the beam".to_string(),
-                (InputKind::CoinDepth, _) => "coin's depth (its scale)".to_string(),
-                (InputKind::CentrelineOffset, Some(f)) => format!("{f} centreline's offset"),
-                (InputKind::CentrelineTurn, Some(f)) => format!("{f} centreline's direction"),
-                (InputKind::FractureEnd, Some(f)) => format!("{f} fracture end"),
-                (_, None) => "input".to_string(),
-            };
             text.push_str(&format!(
-                "; {:.0} % of it comes from the {what} in view {} (standard uncertainty {:.3} \
-                 {}): {}",
+                "; {:.0} % of it comes from the {} in view {} (standard uncertainty {:.3} {}): {}",
                 100.0 * d.share,
+                d.name,
                 d.view,
                 d.sigma,
                 d.unit,
@@ -119,20 +129,21 @@ impl AlignmentUncertainty {
 
 /// The change one moved input makes to the alignment the plan leaves, in the proximal frame.
 #[derive(Debug, Clone, Copy)]
-struct Change {
+pub struct Change {
     /// The distal fracture end across the proximal axis, m.
-    across: Vector2<f64>,
+    pub across: Vector2<f64>,
     /// Along it, m.
-    along: f64,
+    pub along: f64,
     /// The tilt of the distal axis (rotation vector's x and y), rad.
-    tilt: Vector2<f64>,
+    pub tilt: Vector2<f64>,
     /// The twist about the axis, rad.
-    twist: f64,
+    pub twist: f64,
 }
 
 /// The change of the alignment when the estimated relation of the fragments is `moved`
-/// instead of `nominal`, for a plan towards `target`.
-fn alignment_change(
+/// instead of `nominal`, for a plan towards `target` (every relation the distal fragment in
+/// the proximal frame).
+pub fn alignment_change(
     nominal: &Isometry3<f64>,
     moved: &Isometry3<f64>,
     target: &Isometry3<f64>,
@@ -240,7 +251,7 @@ pub fn alignment_uncertainty(
                 }
             })
             .collect();
-        ((CHI2_2_95 * lambda).sqrt(), shares)
+        (lambda.sqrt(), CHI2_2_95.sqrt(), shares)
     };
     let scalar = |pick: &dyn Fn(&Change) -> f64| {
         let var: f64 = changes.iter().map(|v| pick(v).powi(2)).sum();
@@ -254,81 +265,83 @@ pub fn alignment_uncertainty(
                 }
             })
             .collect();
-        ((CHI2_1_95 * var).sqrt(), shares)
+        (var.sqrt(), CHI2_1_95.sqrt(), shares)
     };
-    let (translation, t_shares) = planar(&|v| v.across);
-    let (length, l_shares) = scalar(&|v| v.along);
-    let (angulation, a_shares) = planar(&|v| v.tilt);
-    let (rotation, r_shares) = scalar(&|v| v.twist);
-    let component =
-        |name: &'static str, bound: f64, tolerance: f64, unit: &'static str, shares: &[f64]| {
-            let dominant = shares
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.total_cmp(b.1))
-                .filter(|(_, s)| **s > 0.0)
-                .map(|(k, &share)| {
-                    let input = &moved[k].0;
-                    Dominant {
-                        view: input.view + 1,
-                        input: input.kind,
-                        fragment: input.fragment.map(|f| f.name()),
-                        sigma: input.sigma,
-                        unit: match input.kind {
-                            InputKind::CoinAngle | InputKind::CentrelineTurn => "deg",
-                            InputKind::CoinPlace | InputKind::CoinDepth => "mm",
-                            InputKind::CentrelineOffset | InputKind::FractureEnd => "px",
-                        },
-                        share,
-                        fix: fix_for(input.view, input.kind, theta_deg, bound / tolerance),
-                    }
-                });
-            ComponentBound {
-                component: name,
-                bound_95: bound,
-                tolerance,
-                unit,
-                dominant,
-            }
-        };
+    // Each component: (its standard uncertainty in SI, the bound's multiple of it, each input's
+    // share), and the factor to its unit.
+    let parts = [
+        (
+            "translation",
+            planar(&|v| v.across),
+            1e3,
+            tolerance.translation_mm,
+            "mm",
+        ),
+        (
+            "length",
+            scalar(&|v| v.along),
+            1e3,
+            tolerance.length_mm,
+            "mm",
+        ),
+        (
+            "angulation",
+            planar(&|v| v.tilt),
+            1f64.to_degrees(),
+            tolerance.angulation_deg,
+            "deg",
+        ),
+        (
+            "rotation",
+            scalar(&|v| v.twist),
+            1f64.to_degrees(),
+            tolerance.rotation_deg,
+            "deg",
+        ),
+    ];
+    let component = |name: &'static str,
+                     sigma: f64,
+                     bound: f64,
+                     tolerance: f64,
+                     unit: &'static str,
+                     shares: &[f64]| {
+        let dominant = shares
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .filter(|(_, s)| **s > 0.0)
+            .map(|(k, &share)| {
+                let input = &moved[k].0;
+                Dominant {
+                    view: input.view + 1,
+                    input: input.kind,
+                    fragment: input.fragment.map(|f| f.name()),
+                    name: input.kind.name(input.fragment),
+                    sigma: input.sigma,
+                    unit: input.kind.unit(),
+                    share,
+                    fix: fix_for(input.view, input.kind, theta_deg, bound / tolerance),
+                }
+            });
+        ComponentBound {
+            component: name,
+            sigma,
+            bound_95: bound,
+            tolerance,
+            unit,
+            dominant,
+        }
+    };
     AlignmentUncertainty {
-        components: vec![
-            component(
-                "translation",
-                1e3 * translation,
-                tolerance.translation_mm,
-                "mm",
-                &t_shares,
-            ),
-            component("length", 1e3 * length, tolerance.length_mm, "mm", &l_shares),
-            component(
-                "angulation",
-                angulation.to_degrees(),
-                tolerance.angulation_deg,
-                "deg",
-                &a_shares,
-            ),
-            component(
-                "rotation",
-                rotation.to_degrees(),
-                tolerance.rotation_deg,
-                "deg",
-                &r_shares,
-            ),
-        ],
+        components: parts
+            .iter()
+            .map(|(name, (sigma, k, shares), to_unit, tolerance, unit)| {
+                let sigma = to_unit * sigma;
+                component(name, sigma, k * sigma, *tolerance, unit, shares)
+            })
+            .collect(),
         inputs: moved.len(),
         unbounded: None,
-    }
-}
-
-impl AlignmentUncertainty {
-    /// The views do not bound the alignment, for the reason given.
-    pub fn unbounded(why: String) -> Self {
-        Self {
-            components: Vec::new(),
-            inputs: 0,
-            unbounded: Some(why),
-        }
     }
 }
 

@@ -53,19 +53,12 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             })?,
         );
     }
-    let triangulation = imaging::triangulate(
-        [
-            (&views.geometries[0], &detections[0]),
-            (&views.geometries[1], &detections[1]),
-        ],
-        prep.method,
-    )
-    // Views that cannot be triangulated (too close in angle) are degenerate input.
-    .bad_input("triangulation")?;
     let pairs = [
         (&views.geometries[0], &detections[0]),
         (&views.geometries[1], &detections[1]),
     ];
+    // Views that cannot be triangulated (too close in angle) are degenerate input.
+    let triangulation = imaging::triangulate(pairs, prep.method).bad_input("triangulation")?;
     let (marker_from_proximal, marker_from_distal) =
         fragment_frames(prep, acq, pairs, &triangulation)?;
     let alignment_uncertainty = consequence(

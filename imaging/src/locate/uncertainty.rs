@@ -223,35 +223,16 @@ pub fn propagate(
     triangulation: &Triangulation,
 ) -> Result<TriangulationUncertainty, ImagingError> {
     let (mut proximal, mut distal) = (Spread::default(), Spread::default());
-    for k in 0..2 {
-        for input in inputs(views[k].1) {
-            let sigma = match input {
-                Input::Pose { delta } => delta.iter().map(|v| v * v).sum::<f64>().sqrt(),
-                Input::Offset { sigma_px, .. } | Input::End { sigma_px, .. } => sigma_px,
-                Input::Turn { sigma_rad, .. } => sigma_rad,
-            };
-            if !sigma.is_finite() {
-                return Err(ImagingError::Degenerate {
-                    reason: format!(
-                        "view {}: an input's uncertainty is not finite (a fit without residual \
-                         degrees of freedom)",
-                        k + 1
-                    ),
-                });
-            }
-            if sigma == 0.0 {
-                continue;
-            }
-            let moved = perturbed(views[k].0, views[k].1, input);
-            let pair = if k == 0 {
-                [(views[0].0, &moved), views[1]]
-            } else {
-                [views[0], (views[1].0, &moved)]
-            };
-            let t = triangulate(pair, method)?;
-            proximal.add(&triangulation.proximal, &t.proximal);
-            distal.add(&triangulation.distal, &t.distal);
-        }
+    for input in moved_inputs(views)? {
+        let t = triangulate(
+            [
+                (views[0].0, &input.detections[0]),
+                (views[1].0, &input.detections[1]),
+            ],
+            method,
+        )?;
+        proximal.add(&triangulation.proximal, &t.proximal);
+        distal.add(&triangulation.distal, &t.distal);
     }
     Ok(TriangulationUncertainty {
         proximal: proximal.finish(end_disagreement(
@@ -286,6 +267,30 @@ pub enum InputKind {
     FractureEnd,
 }
 
+impl InputKind {
+    /// The unit of its standard uncertainty ([`MovedInput::sigma`]).
+    pub fn unit(self) -> &'static str {
+        match self {
+            InputKind::CoinAngle | InputKind::CentrelineTurn => "deg",
+            InputKind::CoinPlace | InputKind::CoinDepth => "mm",
+            InputKind::CentrelineOffset | InputKind::FractureEnd => "px",
+        }
+    }
+
+    /// What it is, for a person, with the fragment it belongs to (`None` for the coin).
+    pub fn name(self, fragment: Option<Holder>) -> String {
+        let of = fragment.map_or(String::new(), |f| format!("{} ", f.name()));
+        match self {
+            InputKind::CoinAngle => "coin's view angle".into(),
+            InputKind::CoinPlace => "coin's place across the beam".into(),
+            InputKind::CoinDepth => "coin's depth (its scale)".into(),
+            InputKind::CentrelineOffset => format!("{of}centreline's offset"),
+            InputKind::CentrelineTurn => format!("{of}centreline's direction"),
+            InputKind::FractureEnd => format!("{of}fracture end"),
+        }
+    }
+}
+
 /// One view's input moved by its standard uncertainty, with the pair of detections it gives.
 #[derive(Debug, Clone)]
 pub struct MovedInput {
@@ -302,10 +307,10 @@ pub struct MovedInput {
     pub detections: [Detection; 2],
 }
 
-fn name(fragment: Fragment) -> &'static str {
+fn holder(fragment: Fragment) -> Holder {
     match fragment {
-        Fragment::Proximal => "proximal",
-        Fragment::Distal => "distal",
+        Fragment::Proximal => Holder::Proximal,
+        Fragment::Distal => Holder::Distal,
     }
 }
 
@@ -320,6 +325,13 @@ pub fn moved_inputs(
     for k in 0..2 {
         let covariance = &views[k].1.marker.pose_covariance;
         for input in inputs(views[k].1) {
+            // The size of the move in its own units: zero moves nothing, a non-finite one is no
+            // uncertainty at all.
+            let size = match input {
+                Input::Pose { delta } => delta.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                Input::Offset { sigma_px, .. } | Input::End { sigma_px, .. } => sigma_px,
+                Input::Turn { sigma_rad, .. } => sigma_rad,
+            };
             let (kind, fragment, sigma) = match input {
                 Input::Pose { delta } => {
                     // The parameter this direction moves by the most of its own standard
@@ -350,14 +362,12 @@ pub fn moved_inputs(
                     (InputKind::FractureEnd, Some(fragment), sigma_px)
                 }
             };
-            if !sigma.is_finite() {
-                let what = match (kind, fragment) {
-                    (InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth, _) => {
+            if !size.is_finite() {
+                let what = match kind {
+                    InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth => {
                         "the coin's pose".to_string()
                     }
-                    (InputKind::FractureEnd, Some(f)) => format!("the {} fracture end", name(f)),
-                    (_, Some(f)) => format!("the {} centreline", name(f)),
-                    (_, None) => "an input".to_string(),
+                    _ => format!("the {}", kind.name(fragment.map(holder))),
                 };
                 return Err(ImagingError::Refused {
                     item: format!("{what} in view {}", k + 1),
@@ -366,7 +376,7 @@ pub fn moved_inputs(
                         .into(),
                 });
             }
-            if sigma == 0.0 {
+            if size == 0.0 {
                 continue;
             }
             let moved = perturbed(views[k].0, views[k].1, input);
@@ -378,10 +388,7 @@ pub fn moved_inputs(
             out.push(MovedInput {
                 view: k,
                 kind,
-                fragment: fragment.map(|f| match f {
-                    Fragment::Proximal => Holder::Proximal,
-                    Fragment::Distal => Holder::Distal,
-                }),
+                fragment: fragment.map(holder),
                 sigma,
                 detections,
             });

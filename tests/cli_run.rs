@@ -119,6 +119,33 @@ fn run_writes_the_full_report() {
         "{template}"
     );
     assert_eq!(r["within_tolerance"], false);
+    // Regression: the alignment's uncertainty was missing from the report (only the refusal
+    // was there). Each component with its standard uncertainty, its bound at 2.45 (2 degrees
+    // of freedom) or 1.96 (1) of it, its tolerance and the input that carries it.
+    let bounds = r["imaging"]["alignment_uncertainty"]["components"]
+        .as_array()
+        .expect("imaging.alignment_uncertainty.components");
+    assert_eq!(bounds.len(), 4);
+    for c in bounds {
+        let (sigma, bound) = (
+            c["sigma"].as_f64().unwrap(),
+            c["bound_95"].as_f64().unwrap(),
+        );
+        let k = if c["component"] == "translation" || c["component"] == "angulation" {
+            5.991_464_547_107_979_f64.sqrt()
+        } else {
+            3.841_458_820_694_124_f64.sqrt()
+        };
+        assert!((bound - k * sigma).abs() < 1e-9 * bound.max(1.0), "{c}");
+        assert!(c["dominant"]["name"].is_string(), "{c}");
+    }
+    assert!(
+        r["refused_by_consequence"]
+            .as_str()
+            .is_some_and(|t| t.contains("angulation")),
+        "{}",
+        r["refused_by_consequence"]
+    );
     // The 12 deg malrotation is read from the pins on the real bone: the rotation target holds.
     let e = &r["final_error"];
     assert!(e["rotation_deg"].as_f64().unwrap().abs() < 2.0, "{e}");

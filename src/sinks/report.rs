@@ -43,7 +43,8 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
             ],
             &est.triangulation,
         ),
-        "intensifier": crate::sinks::report::intensifier_json(prep, acq, &est.views),
+        "alignment_uncertainty": est.alignment_uncertainty,
+        "intensifier": intensifier_json(prep, acq, &est.views),
         "rotation_from": prep.scenario.plan.rotation_from,
         "shaft_half_width_px": est.detections.iter().map(|d| [d.proximal.half_width_px, d.distal.half_width_px]).collect::<Vec<_>>(),
     })
@@ -109,21 +110,14 @@ pub fn consequence_line(u: &crate::pipeline::consequence::AlignmentUncertainty) 
             )
         })
         .collect();
-    let tightest = u
-        .components
-        .iter()
-        .max_by(|a, b| (a.bound_95 / a.tolerance).total_cmp(&(b.bound_95 / b.tolerance)));
-    let led = tightest
+    let led = u
+        .tightest()
         .and_then(|c| c.dominant.as_ref().map(|d| (c.component, d)))
         .map(|(name, d)| {
             format!(
-                "; {:.0} % of the {name}'s comes from the {}{} in view {}",
+                "; {:.0} % of the {name}'s comes from the {} in view {}",
                 100.0 * d.share,
-                d.fragment.map(|f| format!("{f} ")).unwrap_or_default(),
-                serde_json::to_value(d.input)
-                    .ok()
-                    .and_then(|v| v.as_str().map(|t| t.replace('_', " ")))
-                    .unwrap_or_default(),
+                d.name,
                 d.view,
             )
         })

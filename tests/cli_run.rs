@@ -63,11 +63,10 @@ fn run_writes_the_full_report() {
         .arg(&rrd)
         .output()
         .unwrap();
-    // The default scenario (the gait2392 femur) ends beyond its tolerance today (the imaging
-    // chain on the real bone, see the README): exit 1, with everything written.
+    // The default scenario (the gait2392 femur, registered): exit 0, with everything written.
     assert_eq!(
         out.status.code(),
-        Some(1),
+        Some(0),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
@@ -195,15 +194,17 @@ fn a_refused_plan_exits_1_and_names_the_violation() {
 }
 
 #[test]
-fn the_default_views_are_refused_by_their_consequence_naming_the_distal_centreline() {
-    // On the bowed gait2392 shaft the distal centreline's direction in view 2 is loose (its
-    // residuals are the bow's): the 95 % bound of the angulation it leaves exceeds the 1 deg
-    // tolerance, and the run, which ends 1.05 deg off, is refused before a robot would move.
-    let out = robossis()
-        .arg("check")
-        .arg(scenario("default.toml"))
-        .output()
-        .unwrap();
+fn the_edge_methods_default_views_are_refused_by_their_consequence_naming_the_distal_centreline() {
+    // The default with the paper's edge method (imaging.method = "edges"): on the bowed gait2392
+    // shaft the distal centreline's direction in view 2 is loose (its residuals are the bow's):
+    // the 95 % bound of the angulation it leaves exceeds the 1 deg tolerance, and the run, which
+    // ends 1.05 deg off, is refused before a robot would move.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario("default.toml")).unwrap()
+        + "\n[imaging]\nmethod = \"edges\"\n";
+    let file = dir.path().join("edges.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = robossis().arg("check").arg(&file).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(
@@ -212,6 +213,39 @@ fn the_default_views_are_refused_by_their_consequence_naming_the_distal_centreli
             && err.contains("distal centreline's direction in view 2")
             && err.contains("femur.axis_fit_length_mm"),
         "{err}"
+    );
+}
+
+#[test]
+fn regression_the_default_run_ended_beyond_its_tolerance() {
+    // With the edge method the default ended 1.08 mm / 1.05 deg from the intact pose against
+    // the 1 mm / 1 deg tolerance (exit 1). Registered it must land within the target,
+    // 0.5 mm / 0.5 deg / 1 deg, and exit 0.
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_in(&scenario("default.toml"), dir.path());
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let e = &r["final_error"];
+    let (t, a, rot) = (
+        e["translation_mm"].as_f64().unwrap(),
+        e["angulation_deg"].as_f64().unwrap(),
+        e["rotation_deg"].as_f64().unwrap().abs(),
+    );
+    assert!(
+        t <= 0.5 && a <= 0.5 && rot <= 1.0,
+        "{t} mm, {a} deg, {rot} deg"
+    );
+    assert_eq!(r["imaging"]["method"], "registration");
+    assert!(
+        r["imaging"]["registration"]["levels"][1]["converged"]
+            .as_bool()
+            .unwrap()
     );
 }
 

@@ -2,8 +2,11 @@
 //! propagated from one pair's fit residuals is compared with the spread of the alignment the
 //! plan would leave over renders that differ only in their noise.
 //!
-//! Measured (16 seeds, the cylinder): the propagation gives 0.25 (translation), 0.41 (length),
-//! 0.37 (angulation) and 0.66 (rotation) of the spread. It is optimistic: the fits' residuals
+//! The claim is the edge method's (`imaging.method = "edges"`), whose inputs' uncertainties come
+//! from noise-limited fits. Measured (16 seeds, the cylinder): the propagation gives 0.25
+//! (translation), 0.41 (length), 0.37 (angulation) and 0.66 (rotation) of the spread.
+//! Registration's covariance comes from its residuals, which hold the model's mismatch as well
+//! as the noise (the README gives its coverage of the true error). It is optimistic: the fits' residuals
 //! understate their inputs' uncertainty (the coin's pose most). So a refusal is never a false
 //! alarm of the noise, but a pair can pass whose true bound exceeds the tolerance; the README
 //! says by how much.
@@ -38,11 +41,14 @@ fn scalar_sd(samples: &[f64]) -> f64 {
 }
 
 #[test]
-fn the_propagated_alignment_uncertainty_is_no_wider_than_the_spread_over_noise_seeds() {
-    // The idealized cylinder (no bow, so the fits' residuals are noise): 16 renders that differ
+fn the_edge_methods_propagated_uncertainty_is_no_wider_than_the_spread_over_noise_seeds() {
+    // The idealized cylinder (no bow, so the fits' residuals are noise), the edge method: 16
+    // renders that differ
     // in their noise seed. The propagated standard uncertainty of each component (from one
     // render, seed 1) against the seeds' standard deviation.
-    let (base, _) = pipeline::scenario_file::load(Some(&scenario("cylinder_shaft.toml"))).unwrap();
+    let (mut base, _) =
+        pipeline::scenario_file::load(Some(&scenario("cylinder_shaft.toml"))).unwrap();
+    base.imaging.method = sim::scenario::ImagingMethod::Edges;
     let seeds = 16;
     let mut across = Vec::new();
     let mut along = Vec::new();

@@ -44,6 +44,7 @@ const CRATES: [(&str, &[&str]); 4] = [
             "calibrate",
             "detect",
             "locate",
+            "register",
         ],
     ),
     (

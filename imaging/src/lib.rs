@@ -13,7 +13,9 @@
 //! - [`detect`]: one view: the coin's pose (ellipse, outline synthesis, edge profiles), the
 //!   fragments' centrelines and fracture ends, the pins, a scatter estimate, overlays;
 //! - [`locate`]: two views: the shaft axes triangulated in the marker frame, the pins in 3D that
-//!   fix each fragment's axial rotation, and the propagated uncertainty.
+//!   fix each fragment's axial rotation, and the propagated uncertainty;
+//! - [`register`]: each fragment's mesh, resampled as a CT would give it, posed in six degrees
+//!   of freedom against both views (DRRs, gradient correlation, a joint Levenberg-Marquardt).
 //!
 //! No physics here. SI inside except where a name carries its unit (`_mm`, `_px`, `_deg`).
 
@@ -24,6 +26,7 @@ pub mod geometry;
 pub mod image;
 pub mod io;
 pub mod locate;
+pub mod register;
 pub mod render;
 pub mod scene;
 

@@ -439,7 +439,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
     let _ = writeln!(
         s,
         "  axes ({}): proximal {:.2} deg / {:.2} mm, distal {:.2} deg / {:.2} mm off the truth; rotation from: {}",
-        json!(prep.scenario.plan.triangulation),
+        json!(prep.scenario.imaging.method),
         f(&img["proximal_axis_error"], "direction_deg"),
         f(&img["proximal_axis_error"], "point_mm"),
         f(&img["distal_axis_error"], "direction_deg"),

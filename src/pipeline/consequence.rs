@@ -170,7 +170,7 @@ fn fix_for(k: usize, kind: InputKind, theta_deg: [f64; 2], ratio: f64) -> String
     // worth saying when that alone could bring the bound within the tolerance.
     let apart = (theta_deg[0] - theta_deg[1]).abs();
     let gain = 1.0 / apart.to_radians().sin().abs().max(1e-9);
-    let spread = if gain >= ratio {
+    let spread = if gain >= ratio && ratio > 1.0 {
         format!(
             "; the views are {apart:.0} deg apart: spread them towards 90 deg apart, which \
              fixes the axes up to {gain:.1} times better"
@@ -201,6 +201,10 @@ fn fix_for(k: usize, kind: InputKind, theta_deg: [f64; 2], ratio: f64) -> String
             "show more of that fragment's shaft in view {view} (femur.axis_fit_length_mm), clear \
              of the other fragment and the pins"
         ),
+        InputKind::BoneRegistration => "the fragment's DRR matches the views loosely: show more \
+             of it in both views, clear of the other fragment and the pins, or use a finer CT \
+             (imaging.ct_voxel_mm)"
+            .to_string(),
         InputKind::FractureEnd => format!(
             "in view {view} the fracture end is not sharply seen: a view with the fracture line \
              nearer edge-on"

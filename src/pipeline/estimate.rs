@@ -3,14 +3,17 @@
 //! scenario says, and what the views' uncertainty does to the alignment (`consequence`); and
 //! the axes against the truth.
 
+use imaging::image::attenuation::Attenuation;
+use imaging::locate::{InputKind, MovedInput};
 use imaging::{Detection, Triangulation, ViewGeometry};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use sim::scenario::RotationSource;
+use sim::scenario::{ImagingMethod, RotationReading};
 
 use crate::error::{Error, Result, ResultExt};
 use crate::pipeline::acquire::Acquired;
 use crate::pipeline::consequence::{AlignmentUncertainty, FragmentFrames, alignment_uncertainty};
 use crate::pipeline::prepare::Prepared;
+use crate::pipeline::register;
 
 /// Stage 3's output.
 pub struct Estimated {
@@ -26,6 +29,34 @@ pub struct Estimated {
     pub marker_from_distal: Isometry3<f64>,
     /// What the views' uncertainty does to the alignment the plan leaves.
     pub alignment_uncertainty: AlignmentUncertainty,
+    /// How the registration went (`imaging.method = "registration"`).
+    pub registration: Option<RegistrationReport>,
+}
+
+/// How the registration went.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RegistrationReport {
+    /// Triangles of each fragment's CT surface.
+    pub triangles: [usize; 2],
+    /// Per pyramid level, coarse to fine.
+    pub levels: Vec<imaging::register::LevelReport>,
+    /// How far the edge method's frames were from the registered ones: (axis angle deg,
+    /// origin distance mm), proximal then distal.
+    pub edges_from_registered: [[f64; 2]; 2],
+    /// Wall-clock seconds: the CT resampling, the registration's solve, the propagation of the
+    /// inputs' uncertainty.
+    pub seconds: RegistrationSeconds,
+}
+
+/// Wall-clock seconds of the registration's parts.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct RegistrationSeconds {
+    /// Both fragments resampled as a CT.
+    pub ct: f64,
+    /// Both fragments registered in both views.
+    pub solve: f64,
+    /// Every input's uncertainty carried to the alignment.
+    pub propagation: f64,
 }
 
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
@@ -59,14 +90,62 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     ];
     // Views that cannot be triangulated (too close in angle) are degenerate input.
     let triangulation = imaging::triangulate(pairs, prep.method).bad_input("triangulation")?;
-    let (marker_from_proximal, marker_from_distal) =
-        fragment_frames(prep, acq, pairs, &triangulation)?;
-    let alignment_uncertainty = consequence(
-        prep,
-        acq,
-        pairs,
-        (&marker_from_proximal, &marker_from_distal),
-    )?;
+    let edges = fragment_frames(prep, acq, pairs, &triangulation)?;
+    let (frames, alignment_uncertainty, registration) = match prep.scenario.imaging.method {
+        ImagingMethod::Edges => (
+            edges,
+            consequence(prep, acq, pairs, (&edges.0, &edges.1))?,
+            None,
+        ),
+        ImagingMethod::Registration => {
+            let clock = std::time::Instant::now();
+            let ct = register::ct_fragments(prep)?;
+            let ct_s = clock.elapsed().as_secs_f64();
+            let attenuations: Vec<Attenuation> = views
+                .images
+                .iter()
+                .zip(&detections)
+                .map(|(image, d)| Attenuation::new(image, d.field))
+                .collect();
+            let reach = prep.anatomy.model.shaft_radius_m;
+            let rviews = register::registration_views(
+                &views.geometries,
+                &attenuations,
+                &[&detections[0], &detections[1]],
+                reach,
+            );
+            let clock = std::time::Instant::now();
+            let registered = register::register(&ct, &rviews, &edges)?;
+            let solve_s = clock.elapsed().as_secs_f64();
+            let clock = std::time::Instant::now();
+            let frames = registered_frames(prep, acq, &registered.frames, &edges);
+            let uncertainty = registered_consequence(
+                prep,
+                acq,
+                pairs,
+                &ct,
+                &registered,
+                &edges,
+                (&attenuations, reach),
+            )?;
+            let propagation_s = clock.elapsed().as_secs_f64();
+            let report = RegistrationReport {
+                seconds: RegistrationSeconds {
+                    ct: ct_s,
+                    solve: solve_s,
+                    propagation: propagation_s,
+                },
+                triangles: ct.triangles,
+                levels: registered.solved.levels.clone(),
+                edges_from_registered: [
+                    pose_difference(&frames.0, &edges.0),
+                    pose_difference(&frames.1, &edges.1),
+                ],
+            };
+            (frames, uncertainty, Some(report))
+        }
+    };
+    let (marker_from_proximal, marker_from_distal) = frames;
     Ok(Estimated {
         views,
         detections,
@@ -74,7 +153,155 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
         marker_from_proximal,
         marker_from_distal,
         alignment_uncertainty,
+        registration,
     })
+}
+
+/// How far one frame is from another: (axis angle, deg; origin distance, mm).
+fn pose_difference(a: &Isometry3<f64>, b: &Isometry3<f64>) -> [f64; 2] {
+    [
+        (a.rotation * Vector3::z())
+            .angle(&(b.rotation * Vector3::z()))
+            .to_degrees(),
+        (a.translation.vector - b.translation.vector).norm() * 1e3,
+    ]
+}
+
+/// The registered frames with their rotation about the axis as the scenario says: the bone's
+/// own (the registration's), or, from the edge method's frames turned onto the registered
+/// axes, the pins' or the patient's position; or measured clinically.
+fn registered_frames(
+    prep: &Prepared,
+    acq: &Acquired,
+    registered: &FragmentFrames,
+    edges: &FragmentFrames,
+) -> FragmentFrames {
+    let mut frames = *registered;
+    match prep
+        .scenario
+        .plan
+        .rotation_from
+        .reading(prep.scenario.pins.in_view)
+    {
+        RotationReading::Bone => {}
+        RotationReading::Pins | RotationReading::PatientPosition => {
+            frames.0 = twist_like(&frames.0, &edges.0);
+            frames.1 = twist_like(&frames.1, &edges.1);
+        }
+        RotationReading::Clinical => frames.1 = clinical_twist(prep, acq, &frames),
+    }
+    frames
+}
+
+/// `frame` turned about its own z so that its x lies as near `reference`'s x as it can.
+fn twist_like(frame: &Isometry3<f64>, reference: &Isometry3<f64>) -> Isometry3<f64> {
+    let x = frame.rotation.inverse() * (reference.rotation * Vector3::x());
+    let turn = x.y.atan2(x.x);
+    let mut out = *frame;
+    out.rotation *= UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn);
+    out
+}
+
+/// The distal frame given the true relative twist (plus the stated measurement error) against
+/// the proximal one: the clinical measurement of the rotation.
+fn clinical_twist(prep: &Prepared, acq: &Acquired, frames: &FragmentFrames) -> Isometry3<f64> {
+    let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
+    let estimated = frames.0.inverse() * frames.1;
+    let wanted = sim::anatomy::twist_about(&truth.rotation, &Vector3::z())
+        + prep.scenario.plan.rotation_error_deg.to_radians();
+    let have = sim::anatomy::twist_about(&estimated.rotation, &Vector3::z());
+    let mut distal = frames.1;
+    distal.rotation *= UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
+    distal
+}
+
+/// What the inputs' uncertainty does to the registered alignment: each coin's pose moved in
+/// turn (its view's pose with it; the fragments follow to first order, and the pins' rotation
+/// with the moved detection), and the registration's own fit along each principal direction
+/// of its covariance.
+fn registered_consequence(
+    prep: &Prepared,
+    acq: &Acquired,
+    pairs: [(&ViewGeometry, &Detection); 2],
+    ct: &register::CtFragments,
+    registered: &register::Registered,
+    edges: &FragmentFrames,
+    (attenuations, reach): (&[Attenuation], f64),
+) -> Result<AlignmentUncertainty> {
+    let moved = match imaging::locate::moved_inputs(pairs) {
+        Ok(moved) => moved,
+        Err(e) => return Ok(AlignmentUncertainty::unbounded(e.to_string())),
+    };
+    let geometries = [pairs[0].0.clone(), pairs[1].0.clone()];
+    let mut carried = Vec::new();
+    for input in moved.into_iter().filter(|m| {
+        matches!(
+            m.kind,
+            InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth
+        )
+    }) {
+        let views = register::registration_views(
+            &geometries,
+            attenuations,
+            &[&input.detections[0], &input.detections[1]],
+            reach,
+        );
+        let poses = registered.solved.with_views_moved(&views);
+        let moved_pairs = [
+            (pairs[0].0, &input.detections[0]),
+            (pairs[1].0, &input.detections[1]),
+        ];
+        let edges = imaging::triangulate(moved_pairs, prep.method)
+            .map_err(|e| Error::check_failed(e.to_string()))
+            .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t));
+        let frames = match edges {
+            Ok(edges) => registered_frames(prep, acq, &register::frames_of(ct, &poses), &edges),
+            Err(e) => {
+                return Ok(AlignmentUncertainty::unbounded(format!(
+                    "view {}'s coin moved by its standard uncertainty: {}",
+                    input.view + 1,
+                    e.chain()
+                )));
+            }
+        };
+        if !frames
+            .0
+            .translation
+            .vector
+            .iter()
+            .chain(frames.1.translation.vector.iter())
+            .all(|v| v.is_finite())
+        {
+            return Ok(AlignmentUncertainty::unbounded(format!(
+                "view {}'s coin moved by its standard uncertainty changes which pixels registration compares",
+                input.view + 1
+            )));
+        }
+        carried.push((input, frames));
+    }
+    let lever = imaging::register::SolverOptions::default().lever_m;
+    for (frames, size, fragment) in register::fit_moves(ct, &registered.solved, lever) {
+        // The pins fix the rotation whatever the fit does: the fit's moves keep the pins' twist.
+        let frames = registered_frames(prep, acq, &frames, edges);
+        carried.push((
+            MovedInput {
+                view: 0,
+                kind: InputKind::BoneRegistration,
+                fragment: Some([imaging::Holder::Proximal, imaging::Holder::Distal][fragment]),
+                sigma: 1e3 * size,
+                detections: [pairs[0].1.clone(), pairs[1].1.clone()],
+            },
+            frames,
+        ));
+    }
+    let nominal = registered_frames(prep, acq, &registered.frames, edges);
+    Ok(alignment_uncertainty(
+        (&nominal.0, &nominal.1),
+        &carried,
+        &prep.proximal_from_distal_target,
+        &prep.scenario.tolerance,
+        [pairs[0].1.marker.theta_deg, pairs[1].1.marker.theta_deg],
+    ))
 }
 
 /// Each fragment's frame in the marker frame from its triangulated axis, with its rotation
@@ -100,7 +327,12 @@ fn fragment_frames(
     };
     let mut marker_from_proximal = facing_anterior(&triangulation.proximal);
     let mut marker_from_distal = facing_anterior(&triangulation.distal);
-    if prep.scenario.plan.rotation_from == RotationSource::Pins {
+    let reading = prep
+        .scenario
+        .plan
+        .rotation_from
+        .reading(prep.scenario.pins.in_view);
+    if reading == RotationReading::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).
         let [p, d] = imaging::pin_directions(pairs, triangulation);
@@ -123,7 +355,8 @@ fn fragment_frames(
                 let seen = |k: usize| pairs[k].1.pins.iter().filter(|q| q.holder == holder).count();
                 let name = holder.name();
                 Error::check_failed(format!(
-                    "plan.rotation_from = \"pins\": no pin of the {name} fragment is seen in both views ({} and {} seen, none in the same place along the shaft)",
+                    "plan.rotation_from = {}: no pin of the {name} fragment is seen in both views ({} and {} seen, none in the same place along the shaft)",
+                    serde_json::json!(prep.scenario.plan.rotation_from),
                     seen(0),
                     seen(1)
                 ))
@@ -131,17 +364,9 @@ fn fragment_frames(
             frame.rotation = imaging::fragment_frame(axis, &pin, a).rotation;
         }
     }
-    if prep.scenario.plan.rotation_from == RotationSource::Clinical {
-        // The images do not show the rotation about the shaft: take the true relative twist
-        // (plus the stated measurement error) and give the distal estimate that twist relative
-        // to the proximal estimate.
-        let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
-        let estimated = marker_from_proximal.inverse() * marker_from_distal;
-        let wanted = sim::anatomy::twist_about(&truth.rotation, &Vector3::z())
-            + prep.scenario.plan.rotation_error_deg.to_radians();
-        let have = sim::anatomy::twist_about(&estimated.rotation, &Vector3::z());
-        marker_from_distal.rotation *=
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), wanted - have);
+    if reading == RotationReading::Clinical {
+        // The images do not show the rotation about the shaft.
+        marker_from_distal = clinical_twist(prep, acq, &(marker_from_proximal, marker_from_distal));
     }
     Ok((marker_from_proximal, marker_from_distal))
 }
@@ -187,19 +412,16 @@ fn consequence(
     ))
 }
 
-/// Each estimated shaft axis against the truth: (direction error deg, point distance from the
-/// true fracture end mm), proximal then distal.
+/// Each estimated fragment frame handed to the planner against the truth: (axis direction
+/// error deg, origin's distance from the true fracture end mm), proximal then distal. With the
+/// edge method the frames' axes are the triangulated ones.
 pub fn axis_errors(acq: &Acquired, est: &Estimated) -> [(f64, f64); 2] {
-    let error = |axis: &imaging::ShaftAxis, truth: &Isometry3<f64>| {
-        (
-            axis.direction
-                .angle(&(truth.rotation * Vector3::z()))
-                .to_degrees(),
-            (axis.point_in_marker.coords - truth.translation.vector).norm() * 1e3,
-        )
+    let error = |frame: &Isometry3<f64>, truth: &Isometry3<f64>| {
+        let [deg, mm] = pose_difference(frame, truth);
+        (deg, mm)
     };
     [
-        error(&est.triangulation.proximal, &acq.marker_from_proximal),
-        error(&est.triangulation.distal, &acq.marker_from_distal),
+        error(&est.marker_from_proximal, &acq.marker_from_proximal),
+        error(&est.marker_from_distal, &acq.marker_from_distal),
     ]
 }

@@ -18,6 +18,7 @@ pub mod estimate;
 pub mod intensifier;
 pub mod plan;
 pub mod prepare;
+pub mod register;
 pub mod scenario_file;
 pub mod simulate;
 pub mod timings;

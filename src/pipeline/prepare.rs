@@ -9,7 +9,10 @@ use imaging::Method;
 use nalgebra::Isometry3;
 use robot_model::RobotModel;
 use sim::anatomy::FemurShape;
-use sim::scenario::{FemurShapeChoice, PlanTarget, RotationSource, Scenario, TriangulationChoice};
+use sim::scenario::{
+    FemurShapeChoice, ImagingMethod, PlanTarget, RotationReading, RotationSource, Scenario,
+    TriangulationChoice,
+};
 use sim::{Anatomy, CheckOptions, PinCompliance, PlanOptions, TwinOptions};
 
 use crate::error::{Error, Result, ResultExt};
@@ -79,6 +82,22 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         return Err(Error::bad_input(
             "plan.rotation_from = \"pins\" needs the pins in the X-rays: set pins.in_view = true",
         ));
+    }
+    if p.rotation_from.reading(scenario.pins.in_view) == RotationReading::Bone
+        && scenario.imaging.method == ImagingMethod::Edges
+    {
+        return Err(Error::bad_input(format!(
+            "plan.rotation_from = {}{}: the edge method (imaging.method = \"edges\") sees only \
+             the shaft's axis, not the bone's rotation about it: use imaging.method = \
+             \"registration\", put the pins in view (pins.in_view = true), or take the rotation \
+             from \"clinical\" or \"none\"",
+            serde_json::json!(p.rotation_from),
+            if p.rotation_from == RotationSource::Images {
+                " with the pins out of view"
+            } else {
+                ""
+            }
+        )));
     }
     let proximal_from_distal_target = match p.target {
         PlanTarget::Coaxial => Isometry3::identity(),

@@ -32,7 +32,9 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
     let [proximal, distal] =
         axis_errors(acq, est).map(|(deg, mm)| json!({ "direction_deg": deg, "point_mm": mm }));
     json!({
-        "method": est.triangulation.method,
+        "method": prep.scenario.imaging.method,
+        "triangulation": est.triangulation.method,
+        "registration": est.registration,
         "views": views,
         "proximal_axis_error": proximal,
         "distal_axis_error": distal,

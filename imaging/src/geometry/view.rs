@@ -75,6 +75,30 @@ pub struct ViewGeometry {
 }
 
 impl ViewGeometry {
+    /// The scenarios' default C-arm, for tests and examples: 1024 x 1024 pixels of 0.3 mm,
+    /// 1000 mm source to detector and 650 mm to the isocentre, the default coin, no field
+    /// given.
+    pub fn example(projection: Projection) -> Self {
+        Self {
+            projection,
+            source_to_detector_mm: 1000.0,
+            source_to_isocenter_mm: 650.0,
+            pixel_pitch_mm: 0.3,
+            width_px: 1024,
+            height_px: 1024,
+            principal_point_px: [512.0, 512.0],
+            field_of_view_diameter_mm: None,
+            angle_sign: 1,
+            marker: MarkerSize {
+                diameter_mm: 24.26,
+                thickness_mm: 1.75,
+            },
+            proximal_side: ProximalSide::Top,
+            intensity: "transmission".into(),
+            pixel_center_convention: "i+0.5".into(),
+        }
+    }
+
     /// Check the fields against what is allowed; `Err` names the field.
     pub fn validate(&self) -> Result<(), (String, String)> {
         let positive = |name: &str, v: f64| {
@@ -215,14 +239,27 @@ impl ViewPose {
     /// The ray through continuous pixel coordinates `(x, y)`: origin and unit direction, marker
     /// frame.
     pub fn ray(&self, geometry: &ViewGeometry, x: f64, y: f64) -> (Point3<f64>, Vector3<f64>) {
+        let (o, d) = self.ray_to_detector(geometry, x, y);
+        (o, d.normalize())
+    }
+
+    /// The ray through continuous pixel coordinates `(x, y)`: origin and the direction from it to
+    /// the pixel on the detector (perspective; its length is the source-to-pixel distance, m),
+    /// or the unit central-ray direction (parallel), marker frame.
+    pub fn ray_to_detector(
+        &self,
+        geometry: &ViewGeometry,
+        x: f64,
+        y: f64,
+    ) -> (Point3<f64>, Vector3<f64>) {
         let p = geometry.pitch_m();
         let a = (x - geometry.principal_point_px[0]) * p;
         let b = (y - geometry.principal_point_px[1]) * p;
         match geometry.projection {
-            Projection::Perspective => {
-                let d = self.w * geometry.sid_m() + self.u * a + self.v * b;
-                (self.origin_in_marker, d.normalize())
-            }
+            Projection::Perspective => (
+                self.origin_in_marker,
+                self.w * geometry.sid_m() + self.u * a + self.v * b,
+            ),
             Projection::Parallel => {
                 // Start well behind the object so that every body lies ahead of the ray.
                 let o = self.origin_in_marker + self.u * a + self.v * b - self.w * 2.0;

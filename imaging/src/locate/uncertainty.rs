@@ -265,6 +265,9 @@ pub enum InputKind {
     CentrelineTurn,
     /// A fragment's fracture end moved along its centreline.
     FractureEnd,
+    /// A fragment's registration to both views, moved along a principal direction of its
+    /// covariance (its size: the move as a displacement at the bone's lever arm).
+    BoneRegistration,
 }
 
 impl InputKind {
@@ -272,7 +275,7 @@ impl InputKind {
     pub fn unit(self) -> &'static str {
         match self {
             InputKind::CoinAngle | InputKind::CentrelineTurn => "deg",
-            InputKind::CoinPlace | InputKind::CoinDepth => "mm",
+            InputKind::CoinPlace | InputKind::CoinDepth | InputKind::BoneRegistration => "mm",
             InputKind::CentrelineOffset | InputKind::FractureEnd => "px",
         }
     }
@@ -287,6 +290,7 @@ impl InputKind {
             InputKind::CentrelineOffset => format!("{of}centreline's offset"),
             InputKind::CentrelineTurn => format!("{of}centreline's direction"),
             InputKind::FractureEnd => format!("{of}fracture end"),
+            InputKind::BoneRegistration => format!("{of}fragment's registration to both views"),
         }
     }
 }

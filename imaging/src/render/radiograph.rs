@@ -263,7 +263,7 @@ pub(crate) fn scatter_background(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::geometry::view::{MarkerSize, Projection, ProximalSide, ViewPose};
+    use crate::geometry::view::{Projection, ViewPose};
     use crate::scene::bodies::{Body, Cylinder};
     use crate::scene::materials::Attenuator;
     use nalgebra::{Point3, Vector3};
@@ -273,22 +273,11 @@ mod tests {
         // A slab far wider than the detector's view: the primary is exp(-1) everywhere, so the
         // detected transmission is exp(-1) (1 + SPR) away from any edge.
         let geometry = ViewGeometry {
-            projection: Projection::Parallel,
-            source_to_detector_mm: 1000.0,
-            source_to_isocenter_mm: 650.0,
             pixel_pitch_mm: 1.0,
             width_px: 128,
             height_px: 128,
             principal_point_px: [64.0, 64.0],
-            field_of_view_diameter_mm: None,
-            angle_sign: 1,
-            marker: MarkerSize {
-                diameter_mm: 24.26,
-                thickness_mm: 1.75,
-            },
-            proximal_side: ProximalSide::Top,
-            intensity: "transmission".into(),
-            pixel_center_convention: "i+0.5".into(),
+            ..ViewGeometry::example(Projection::Parallel)
         };
         let slab = Body {
             name: "slab".into(),

@@ -271,24 +271,29 @@ pub fn mesh_line_integrals(
         rows: (usize, usize),
     }
     let mut projected = Vec::new();
+    // Pixel coordinates to sample units: sample k sits at (k + 0.5) / n pixels.
+    let to_samples = |p: [f64; 2]| [p[0] * n as f64 - 0.5, p[1] * n as f64 - 0.5];
     for (b, body) in bodies.iter().enumerate() {
         if weights.get(b).copied().unwrap_or(0.0) == 0.0 {
             continue;
         }
+        // Each vertex posed and projected once, not once per triangle it belongs to.
+        let posed: Vec<Point3<f64>> = body
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| body.marker_from_mesh * v)
+            .collect();
+        let seen: Vec<Option<[f64; 2]>> = posed
+            .iter()
+            .map(|v| pose.project(geometry, v).map(to_samples))
+            .collect();
         for t in &body.mesh.triangles {
-            let v = t.map(|i| body.marker_from_mesh * body.mesh.vertices[i]);
-            let Some(p0) = pose.project(geometry, &v[0]) else {
+            let (Some(p0), Some(p1), Some(p2)) = (seen[t[0]], seen[t[1]], seen[t[2]]) else {
                 continue;
             };
-            let Some(p1) = pose.project(geometry, &v[1]) else {
-                continue;
-            };
-            let Some(p2) = pose.project(geometry, &v[2]) else {
-                continue;
-            };
-            // Pixel coordinates to sample units: sample k sits at (k + 0.5) / n pixels.
-            let s = |p: [f64; 2]| [p[0] * n as f64 - 0.5, p[1] * n as f64 - 0.5];
-            let mut p = [s(p0), s(p1), s(p2)];
+            let v = t.map(|i| posed[i]);
+            let mut p = [p0, p1, p2];
             let area = edge(p[0], p[1], p[2]);
             if area.abs() < 1e-12 {
                 continue; // seen edge-on
@@ -316,12 +321,17 @@ pub fn mesh_line_integrals(
             });
         }
     }
+    // Each row's triangles, in the triangles' order (so each sample's sum is the same as over
+    // all triangles in turn).
+    let mut by_row: Vec<Vec<u32>> = vec![Vec::new(); h];
+    for (k, t) in projected.iter().enumerate() {
+        for list in &mut by_row[t.rows.0..=t.rows.1] {
+            list.push(k as u32);
+        }
+    }
     out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
         let y = row as f64;
-        for t in projected
-            .iter()
-            .filter(|t| (t.rows.0..=t.rows.1).contains(&row))
-        {
+        for t in by_row[row].iter().map(|&k| &projected[k as usize]) {
             let xs = [t.p[0][0], t.p[1][0], t.p[2][0]];
             let xmin = xs
                 .iter()
@@ -344,7 +354,8 @@ pub fn mesh_line_integrals(
                 if !inside {
                     continue;
                 }
-                let (o, d) = pose.ray(
+                // Unnormalised: the hit's parameter and the cuts' are in units of |d|.
+                let (o, d) = pose.ray_to_detector(
                     geometry,
                     (col as f64 + 0.5) / n as f64,
                     (row as f64 + 0.5) / n as f64,
@@ -358,7 +369,7 @@ pub fn mesh_line_integrals(
                     continue;
                 };
                 let hit = t.normal.dot(&(t.a - o)) / dn;
-                *value += weights[t.body] * dn.signum() * hit.clamp(lo, hi);
+                *value += weights[t.body] * dn.signum() * hit.clamp(lo, hi) * d.norm();
             }
         }
     });

@@ -1,27 +1,14 @@
 //! A phantom and C-arm set-up shared by the imaging tests.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use imaging::{FragmentShape, MarkerSize, Phantom, Projection, ProximalSide, ViewGeometry};
+use imaging::{FragmentShape, MarkerSize, Phantom, Projection, ViewGeometry};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 
 pub fn geometry(projection: Projection, angle_sign: i8) -> ViewGeometry {
     ViewGeometry {
-        projection,
-        source_to_detector_mm: 1000.0,
-        source_to_isocenter_mm: 650.0,
-        pixel_pitch_mm: 0.3,
-        width_px: 1024,
-        height_px: 1024,
-        principal_point_px: [512.0, 512.0],
         field_of_view_diameter_mm: Some(300.0),
         angle_sign,
-        marker: MarkerSize {
-            diameter_mm: 24.26,
-            thickness_mm: 1.75,
-        },
-        proximal_side: ProximalSide::Top,
-        intensity: "transmission".into(),
-        pixel_center_convention: "i+0.5".into(),
+        ..ViewGeometry::example(projection)
     }
 }
 

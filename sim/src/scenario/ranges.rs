@@ -217,6 +217,12 @@ pub const RANGES: &[FieldRange] = &[
     ),
     range("carm.seed", 0.0, u64::MAX as f64, "any 64-bit seed"),
     range(
+        "imaging.ct_voxel_mm",
+        0.2,
+        3.0,
+        "a CT's voxels: 0.2 mm (cone-beam CT) to 3 mm (a thick-slice scan)",
+    ),
+    range(
         "marker.diameter_mm",
         5.0,
         60.0,
@@ -501,6 +507,7 @@ impl Scenario {
         one("carm.grid_bead_diameter_mm", c.grid_bead_diameter_mm);
         one("carm.seed", c.seed as f64);
         let k = &self.marker;
+        one("imaging.ct_voxel_mm", self.imaging.ct_voxel_mm);
         one("marker.diameter_mm", k.diameter_mm);
         one("marker.thickness_mm", k.thickness_mm);
         let r = &self.robot;

@@ -25,6 +25,8 @@ pub struct Scenario {
     pub carm: CarmSection,
     /// The coin marker.
     pub marker: MarkerSection,
+    /// How the fragments' poses are found in the views.
+    pub imaging: ImagingSection,
     /// The robot.
     pub robot: RobotSection,
     /// The distal half-pins.
@@ -205,20 +207,89 @@ pub enum DistortionCorrection {
     Uncorrected,
 }
 
+/// How the fragments' poses are found in the two views.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ImagingMethod {
+    /// Each fragment's mesh from the patient's CT posed in six degrees of freedom so that its
+    /// DRRs match both views, started from the edge method (default).
+    #[default]
+    Registration,
+    /// The paper's approach: each fragment's shaft centreline and fracture end in both views,
+    /// triangulated.
+    Edges,
+}
+
+/// `[imaging]`: how the fragments' poses are found in the views.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImagingSection {
+    /// `"registration"` (default) or `"edges"`.
+    pub method: ImagingMethod,
+    /// The CT's voxel, mm (default 0.75): the fragments' meshes that registration poses are
+    /// the scenario's femur resampled on this grid and segmented again, never the rendered
+    /// mesh itself.
+    pub ct_voxel_mm: f64,
+}
+
+impl Default for ImagingSection {
+    fn default() -> Self {
+        Self {
+            method: ImagingMethod::default(),
+            ct_voxel_mm: 0.75,
+        }
+    }
+}
+
 /// Where the axial rotation of the fragments comes from.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
 )]
 #[serde(rename_all = "snake_case")]
 pub enum RotationSource {
-    /// From the half-pins in both views (needs `pins.in_view`; default).
+    /// From the images (default): the half-pins where both views show them (`pins.in_view`),
+    /// the bone's own registration where they are out of view (the edge method cannot read it
+    /// from the bone, so it needs the pins).
     #[default]
+    Images,
+    /// From the half-pins in both views (needs `pins.in_view`).
     Pins,
+    /// From the bone itself: the registration's rotation about the axis (needs
+    /// `imaging.method = "registration"`).
+    Bone,
     /// Measured outside the images (the clinical methods), as the true rotation plus
     /// `rotation_error_deg`.
     Clinical,
-    /// Not at all: the shaft axes alone do not show it.
+    /// Not at all: each fragment is taken to face the way the patient lies.
     None,
+}
+
+/// What the axial rotation is read from, once the scenario's choices are known.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RotationReading {
+    /// The half-pins' directions in both views.
+    Pins,
+    /// The bone's registration.
+    Bone,
+    /// The true relative rotation plus the stated error.
+    Clinical,
+    /// The patient's position: each fragment's anterior towards the fixed ring's open side.
+    PatientPosition,
+}
+
+impl RotationSource {
+    /// What this source reads with the pins in view or not.
+    pub fn reading(self, pins_in_view: bool) -> RotationReading {
+        match self {
+            RotationSource::Images if pins_in_view => RotationReading::Pins,
+            RotationSource::Images | RotationSource::Bone => RotationReading::Bone,
+            RotationSource::Pins => RotationReading::Pins,
+            RotationSource::Clinical => RotationReading::Clinical,
+            RotationSource::None => RotationReading::PatientPosition,
+        }
+    }
 }
 
 /// What the plan aligns the fragments to.

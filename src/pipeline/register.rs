@@ -1,0 +1,242 @@
+//! Stage 3, estimate by registration: each fragment's mesh as the patient's CT gives it (the
+//! scenario's fragment resampled on `imaging.ct_voxel_mm` voxels and segmented again), its
+//! anatomical frame defined on that CT mesh as the anatomy defines it, and both posed jointly
+//! against both views from the edge method's frames; and what each input's uncertainty (the
+//! coins' poses, the registration's own fit) does to the fragments' frames.
+
+use std::sync::Arc;
+
+use imaging::register::{RegistrationView, RigidBody, Solved, SolverOptions};
+use imaging::{Detection, ViewGeometry};
+use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
+
+use crate::error::{Error, Result};
+use crate::pipeline::consequence::FragmentFrames;
+use crate::pipeline::prepare::Prepared;
+
+/// Pixels kept clear around the coin and each pin, beyond their own extent (the detector's blur
+/// and the fits' uncertainty spread them by a pixel or two).
+const MASK_MARGIN_PX: f64 = 3.0;
+
+/// The fragments as the CT gives them.
+pub struct CtFragments {
+    /// Proximal then distal: bone (cortical over muscle) and canal (marrow over bone), in the
+    /// CT frame, at the CT's voxel.
+    pub bodies: [RigidBody; 2],
+    /// The same for each level of the registration's pyramid: the CT's surfaces resampled on
+    /// voxels of half the level's pixel at the isocentre where that is coarser than the CT.
+    pub by_level: Vec<[RigidBody; 2]>,
+    /// Each fragment's anatomical frame in its CT frame.
+    pub ct_from_fragment: [Isometry3<f64>; 2],
+    /// Triangles of each CT bone surface.
+    pub triangles: [usize; 2],
+}
+
+/// A frame with z along `axis` and x along `anterior` made orthogonal to it, at `origin`.
+fn frame(origin: &Vector3<f64>, axis: &Vector3<f64>, anterior: &Vector3<f64>) -> Isometry3<f64> {
+    let z = axis.normalize();
+    let x = (anterior - z * z.dot(anterior)).normalize();
+    Isometry3::from_parts(
+        Translation3::from(*origin),
+        UnitQuaternion::from_matrix(&Matrix3::from_columns(&[x, z.cross(&x), z])),
+    )
+}
+
+/// Both fragments resampled as a CT would give them, each with its anatomical frame fitted on
+/// the CT mesh: the shaft axis through the outline centroids over `femur.axis_fit_length_mm`
+/// from the fracture (clear of the fracture face's own extent), its origin where it meets the
+/// fracture level, x towards the CT's anterior.
+pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
+    let s = &prep.scenario;
+    let voxel = 1e-3 * s.imaging.ct_voxel_mm;
+    let model = &prep.anatomy.model;
+    let fit = 1e-3 * s.femur.axis_fit_length_mm;
+    // The fracture face spans this far along the axis either side of the fracture level.
+    let face = model.shaft_radius_m * prep.anatomy.fracture.obliquity_rad.tan().abs() + voxel;
+    let bone_weight =
+        imaging::Attenuator::displacing(imaging::Material::CorticalBone, imaging::Material::Muscle)
+            .mu_per_m();
+    let canal_weight =
+        imaging::Attenuator::displacing(imaging::Material::Marrow, imaging::Material::CorticalBone)
+            .mu_per_m();
+    let mut bodies = Vec::new();
+    let mut frames = Vec::new();
+    let mut triangles = Vec::new();
+    for (name, fragment, side) in [
+        ("proximal", &model.proximal, -1.0),
+        ("distal", &model.distal, 1.0),
+    ] {
+        let origin = format!("the {name} fragment's CT");
+        let bone = imaging::register::ct::resample(&fragment.mesh, voxel, &origin)
+            .map_err(|e| Error::bad_input(e.to_string()))?;
+        let mut parts = Vec::new();
+        if !fragment.canal.triangles.is_empty() {
+            let canal = imaging::register::ct::resample(
+                &fragment.canal,
+                voxel,
+                &format!("the {name} canal's CT"),
+            )
+            .map_err(|e| Error::bad_input(e.to_string()))?;
+            parts.push((Arc::new(canal), canal_weight));
+        }
+        let along = Vector3::z();
+        let (lo, hi) = bone.extent_along(&along);
+        let (a, b) = if side < 0.0 {
+            (-fit, -face)
+        } else {
+            (face, fit)
+        };
+        let fraction = |h: f64| ((h - lo) / (hi - lo)).clamp(0.0, 1.0);
+        let (point, axis) = bone
+            .shaft_axis(&along, fraction(a), fraction(b))
+            .ok_or_else(|| {
+                Error::bad_input(format!(
+                    "{origin}: no shaft axis could be fitted near the fracture"
+                ))
+            })?;
+        let at_level = point.coords - axis * (point.z / axis.z);
+        frames.push(frame(&at_level, &axis, &Vector3::x()));
+        triangles.push(bone.triangles.len());
+        parts.insert(0, (Arc::new(bone), bone_weight));
+        bodies.push(RigidBody { parts });
+    }
+    let [p, d]: [RigidBody; 2] = bodies
+        .try_into()
+        .map_err(|_| Error::check_failed("two fragments"))?;
+    let bodies = [p, d];
+    let c = &s.carm;
+    let magnification = c.source_to_detector_mm / c.source_to_isocenter_mm;
+    let mut by_level = Vec::new();
+    for &factor in &SolverOptions::default().levels {
+        // Vertices half a pixel apart hold everything the level's pixels can show (Nyquist).
+        let level_voxel = 0.5e-3 * c.pixel_pitch_mm * f64::from(factor) / magnification;
+        if level_voxel <= voxel {
+            by_level.push(bodies.clone());
+            continue;
+        }
+        let coarser = |body: &RigidBody| -> Result<RigidBody> {
+            let mut parts = Vec::new();
+            for (mesh, weight) in &body.parts {
+                let mesh = imaging::register::ct::resample(mesh, level_voxel, "a CT surface")
+                    .map_err(|e| Error::bad_input(e.to_string()))?;
+                parts.push((Arc::new(mesh), *weight));
+            }
+            Ok(RigidBody { parts })
+        };
+        by_level.push([coarser(&bodies[0])?, coarser(&bodies[1])?]);
+    }
+    Ok(CtFragments {
+        by_level,
+        bodies,
+        ct_from_fragment: [frames[0], frames[1]],
+        triangles: [triangles[0], triangles[1]],
+    })
+}
+
+/// Registration's views from the detector views and their detections (the coin's pose gives
+/// each view's pose); a pin is masked from its free end to `reach_m` past the shaft's
+/// centreline (a half-pin crosses the far cortex: the shaft's radius).
+pub fn registration_views<'a>(
+    geometries: &'a [ViewGeometry],
+    attenuations: &'a [imaging::image::attenuation::Attenuation],
+    detections: &[&Detection],
+    reach_m: f64,
+) -> Vec<RegistrationView<'a>> {
+    geometries
+        .iter()
+        .zip(attenuations)
+        .zip(detections)
+        .map(|((geometry, attenuation), d)| {
+            let through = reach_m * geometry.magnification() / geometry.pitch_m();
+            RegistrationView {
+                geometry,
+                pose: d.marker.pose,
+                attenuation,
+                masked: imaging::register::masked_from(d, MASK_MARGIN_PX, through),
+            }
+        })
+        .collect()
+}
+
+/// The registration's result, with what the propagation needs.
+pub struct Registered {
+    /// The solve.
+    pub solved: Solved,
+    /// Each fragment's anatomical frame in the marker frame.
+    pub frames: FragmentFrames,
+}
+
+/// Register both CT fragments in both views, started from the edge method's frames.
+pub fn register(
+    ct: &CtFragments,
+    views: &[RegistrationView<'_>],
+    edges: &FragmentFrames,
+) -> Result<Registered> {
+    let start = [
+        edges.0 * ct.ct_from_fragment[0].inverse(),
+        edges.1 * ct.ct_from_fragment[1].inverse(),
+    ];
+    let centre = |k: usize| {
+        imaging::register::centre_in_view(&ct.bodies[k], &start[k], views).ok_or_else(|| {
+            Error::check_failed(format!(
+                "registration: no part of the {} fragment is in both views",
+                ["proximal", "distal"][k]
+            ))
+        })
+    };
+    let centres = [centre(0)?, centre(1)?];
+    let solved = imaging::register::solve(
+        views,
+        &ct.by_level,
+        start,
+        centres,
+        &SolverOptions::default(),
+    )
+    .ok_or_else(|| {
+        Error::check_failed(
+            "registration: a view has no pixel to compare (the coin and pins cover the field)",
+        )
+    })?;
+    let frames = frames_of(ct, &solved.marker_from_body);
+    Ok(Registered { solved, frames })
+}
+
+/// The fragments' anatomical frames from their CT meshes' poses.
+pub fn frames_of(ct: &CtFragments, marker_from_ct: &[Isometry3<f64>; 2]) -> FragmentFrames {
+    (
+        marker_from_ct[0] * ct.ct_from_fragment[0],
+        marker_from_ct[1] * ct.ct_from_fragment[1],
+    )
+}
+
+/// The registration's own uncertainty as moves of the fragments' frames: along each principal
+/// direction of its covariance by its standard uncertainty, with that move's size as a
+/// displacement (m, the larger of its translation and its rotation at `lever_m`) and the
+/// fragment it moves most.
+pub fn fit_moves(
+    ct: &CtFragments,
+    solved: &Solved,
+    lever_m: f64,
+) -> Vec<(FragmentFrames, f64, usize)> {
+    let eigen = solved.covariance.symmetric_eigen();
+    let mut out = Vec::new();
+    for k in 0..12 {
+        let lambda = eigen.eigenvalues[k];
+        if lambda.is_nan() || lambda <= 0.0 {
+            continue;
+        }
+        let delta: SMatrix<f64, 12, 1> = eigen.eigenvectors.column(k) * lambda.sqrt();
+        let size = |b: usize| {
+            let r = Vector3::new(delta[6 * b], delta[6 * b + 1], delta[6 * b + 2]).norm() * lever_m;
+            let t = Vector3::new(delta[6 * b + 3], delta[6 * b + 4], delta[6 * b + 5]).norm();
+            r.max(t)
+        };
+        let (a, b) = (size(0), size(1));
+        out.push((
+            frames_of(ct, &solved.moved_by(&delta)),
+            a.max(b),
+            usize::from(b > a),
+        ));
+    }
+    out
+}

@@ -238,6 +238,18 @@ enum XrayCommand {
         /// `xray calibrate` wrote.
         #[arg(long, value_name = "CALIBRATION.json")]
         distortion: Option<PathBuf>,
+        /// A fragment's closed surface as segmented from the patient's CT (STL, any frame),
+        /// given twice: the proximal then the distal fragment. Each is registered to both views
+        /// and the JSON gains `registration` and `correction` (the rigid motion, marker frame,
+        /// that takes the distal fragment to the default scenario's target).
+        #[arg(long = "fragment-mesh", value_name = "FRAGMENT.stl")]
+        fragment_mesh: Vec<PathBuf>,
+        /// The unit of the STL files.
+        #[arg(long, value_enum, default_value = "mm")]
+        mesh_unit: MeshUnit,
+        /// The CT's voxel the meshes were segmented on, mm.
+        #[arg(long, value_name = "MM", default_value_t = 0.75)]
+        ct_voxel_mm: f64,
     },
     /// Fit an image intensifier's distortion (pincushion, S-distortion, their centre) to a shot
     /// of a calibration grid (steel beads on a square lattice on the input face, reads
@@ -302,6 +314,15 @@ enum MethodArg {
     Paper,
     /// Back-projected planes through each view's source.
     Perspective,
+}
+
+/// The length unit of STL files.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum MeshUnit {
+    /// Millimetres (what CT segmentation tools write).
+    Mm,
+    /// Metres.
+    M,
 }
 
 #[derive(Debug, Subcommand)]
@@ -548,7 +569,41 @@ fn xray(command: XrayCommand) -> Result<()> {
             json,
             axis_fit_mm,
             distortion,
+            fragment_mesh,
+            mesh_unit,
+            ct_voxel_mm,
         } => {
+            let meshes = match fragment_mesh.as_slice() {
+                [] => None,
+                [p, d] => {
+                    let voxel = (imaging::register::ct::VOXEL_RANGE_M.0 * 1e3
+                        ..=imaging::register::ct::VOXEL_RANGE_M.1 * 1e3)
+                        .contains(&ct_voxel_mm)
+                        .then_some(ct_voxel_mm * 1e-3)
+                        .ok_or_else(|| {
+                            Error::bad_input(format!(
+                                "--ct-voxel-mm {ct_voxel_mm}: allowed {} to {} mm",
+                                imaging::register::ct::VOXEL_RANGE_M.0 * 1e3,
+                                imaging::register::ct::VOXEL_RANGE_M.1 * 1e3
+                            ))
+                        })?;
+                    Some(robossis::commands::xray_meshes::FragmentMeshes {
+                        meshes: [p.as_path(), d.as_path()],
+                        metres_per_unit: match mesh_unit {
+                            MeshUnit::Mm => 1e-3,
+                            MeshUnit::M => 1.0,
+                        },
+                        ct_voxel_m: voxel,
+                        axis_fit_m: axis_fit_mm * 1e-3,
+                    })
+                }
+                other => {
+                    return Err(Error::bad_input(format!(
+                        "--fragment-mesh given {} times: give it twice, the proximal fragment's mesh then the distal one's",
+                        other.len()
+                    )));
+                }
+            };
             let options = detect_options(axis_fit_mm)?;
             let calibration = distortion
                 .as_deref()
@@ -564,6 +619,7 @@ fn xray(command: XrayCommand) -> Result<()> {
                 json.as_deref(),
                 &options,
                 calibration.as_ref(),
+                meshes.as_ref(),
             )?;
             if json.is_none() {
                 print_json(&value)

@@ -117,7 +117,7 @@ fn run_writes_the_full_report() {
         template["angulation_deg"].as_f64().unwrap() < 1e-6,
         "{template}"
     );
-    assert_eq!(r["within_tolerance"], false);
+    assert_eq!(r["within_tolerance"], true);
     // Regression: the alignment's uncertainty was missing from the report (only the refusal
     // was there). Each component with its standard uncertainty, its bound at 2.45 (2 degrees
     // of freedom) or 1.96 (1) of it, its tolerance and the input that carries it.
@@ -138,10 +138,9 @@ fn run_writes_the_full_report() {
         assert!((bound - k * sigma).abs() < 1e-9 * bound.max(1.0), "{c}");
         assert!(c["dominant"]["name"].is_string(), "{c}");
     }
+    // Registered, the default's views are not refused by their consequence.
     assert!(
-        r["refused_by_consequence"]
-            .as_str()
-            .is_some_and(|t| t.contains("angulation")),
+        r["refused_by_consequence"].is_null(),
         "{}",
         r["refused_by_consequence"]
     );
@@ -153,14 +152,9 @@ fn run_writes_the_full_report() {
         r["scenario"]["simulation"]["substeps"],
         sim::TwinOptions::default().substeps
     );
-    // Beyond tolerance, the summary comes with the error on standard error.
+    // Within tolerance under --quiet, standard error holds no error.
     let summary = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        summary.contains("final error")
-            && summary.contains("distract")
-            && summary.contains("recording:"),
-        "{summary}"
-    );
+    assert!(!summary.contains("error:"), "{summary}");
 }
 
 #[test]

@@ -100,3 +100,129 @@ fn registration_from_the_edges_or_two_degrees_and_two_millimetres_off_finds_the_
     eprintln!("worst over 3 starts: {:.3} deg, {:.3} mm", worst.0, worst.1);
     assert!(worst.0 < 0.3 && worst.1 < 0.3, "{worst:?}");
 }
+
+#[test]
+fn xray_locate_registers_ct_meshes_and_gives_a_rigid_correction_and_refuses_one_mesh() {
+    // The default scenario's views rendered by `xray render`; the fragments as a CT gives them
+    // (resampled on 0.75 mm voxels, segmented again), written in the CT's patient coordinates
+    // in millimetres. `xray locate --fragment-mesh` fits each mesh's anatomical frame,
+    // searches its rotation about the axis in the views and registers both. The interface is
+    // held here: exit 0, a proper rotation in the correction, one mesh refused as bad input.
+    // What the correction leaves against the truth is printed and reported in the README; it
+    // misses the 0.5 mm / 0.5 deg / 1 deg (the rotation about each axis is taken from
+    // the CT's patient axes, so the distal fragment's malrotation in the CT stays in it).
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_robossis");
+    let status = std::process::Command::new(bin)
+        .args(["xray", "render", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let prep = pipeline::prepare(sim::scenario::Scenario::default(), None).unwrap();
+    let acq = pipeline::acquire(&prep).unwrap();
+    let model = &prep.anatomy.model;
+    // The CT's patient coordinates (DICOM LPS: y posterior, z superior), the fragments as the
+    // CT shows them (displaced as in the views; registration uses only each one's shape).
+    let patient_from_proximal = Isometry3::from_parts(
+        Translation3::new(0.12, -0.03, 0.4),
+        UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[
+            -Vector3::y(),
+            -Vector3::x(),
+            -Vector3::z(),
+        ])),
+    );
+    let ct_frames = [
+        patient_from_proximal,
+        patient_from_proximal * prep.anatomy.proximal_from_distal_start,
+    ];
+    let mut paths = Vec::new();
+    for (k, fragment) in [&model.proximal, &model.distal].iter().enumerate() {
+        let ct = imaging::register::ct::resample(&fragment.mesh, 0.75e-3, "test").unwrap();
+        let bytes =
+            imaging::scene::scene_mesh::stl_bytes_mm(&ct.transformed(&ct_frames[k])).unwrap();
+        let path = dir.path().join(format!("fragment{k}.stl"));
+        std::fs::write(&path, bytes).unwrap();
+        paths.push(path);
+    }
+    let json = dir.path().join("locate.json");
+    let out = std::process::Command::new(bin)
+        .args(["xray", "locate"])
+        .arg(dir.path().join("view1.png"))
+        .arg(dir.path().join("view2.png"))
+        .arg("--fragment-mesh")
+        .arg(&paths[0])
+        .arg("--fragment-mesh")
+        .arg(&paths[1])
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let c = &v["correction"];
+    let r: Vec<f64> = (0..3)
+        .flat_map(|i| (0..3).map(move |j| (i, j)))
+        .map(|(i, j)| c["rotation_matrix"][i][j].as_f64().unwrap())
+        .collect();
+    let rotation = UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_row_slice(&r));
+    let t: Vec<f64> = (0..3)
+        .map(|i| c["translation_mm"][i].as_f64().unwrap() * 1e-3)
+        .collect();
+    let motion = Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), rotation);
+    let reduced = acq.marker_from_proximal.inverse() * motion * acq.marker_from_distal;
+    let left = prep.proximal_from_distal_target.inverse() * reduced;
+    let w = left.rotation.scaled_axis();
+    let (mm, tilt, twist) = (
+        left.translation.vector.norm() * 1e3,
+        w.xy().norm().to_degrees(),
+        w.z.abs().to_degrees(),
+    );
+    eprintln!("left after the correction: {mm:.3} mm, {tilt:.3} deg, {twist:.3} deg axial");
+    eprintln!(
+        "{}",
+        serde_json::to_string(&v["registration"]["twist_search_deg"]).unwrap()
+    );
+    for (name, truth) in [
+        ("proximal", acq.marker_from_proximal),
+        ("distal", acq.marker_from_distal),
+    ] {
+        let a: Vec<f64> = (0..3)
+            .map(|i| v["registration"][name]["axis"][i].as_f64().unwrap())
+            .collect();
+        let o: Vec<f64> = (0..3)
+            .map(|i| v["registration"][name]["origin_mm"][i].as_f64().unwrap())
+            .collect();
+        let z = truth.rotation * Vector3::z();
+        eprintln!(
+            "{name}: axis {:.3} deg, origin {:.3} mm off",
+            Vector3::new(a[0], a[1], a[2]).angle(&z).to_degrees(),
+            (Vector3::new(o[0], o[1], o[2]) * 1e-3 - truth.translation.vector).norm() * 1e3
+        );
+    }
+    let m = rotation.to_rotation_matrix();
+    let given = nalgebra::Matrix3::from_row_slice(&r);
+    assert!(
+        (given - m.matrix()).norm() < 1e-9,
+        "not a rotation: {given}"
+    );
+    assert!(mm.is_finite() && tilt.is_finite() && twist.is_finite());
+    let once = std::process::Command::new(bin)
+        .args(["xray", "locate"])
+        .arg(dir.path().join("view1.png"))
+        .arg(dir.path().join("view2.png"))
+        .arg("--fragment-mesh")
+        .arg(&paths[0])
+        .output()
+        .unwrap();
+    assert_eq!(once.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&once.stderr).contains("give it twice"));
+}

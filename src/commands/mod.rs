@@ -9,3 +9,4 @@ pub mod robot_info;
 pub mod run;
 pub mod sweep;
 pub mod xray;
+pub mod xray_meshes;

@@ -391,13 +391,15 @@ pub fn triangulation_json(
     })
 }
 
-/// `xray locate`.
+/// `xray locate`: the axes by the edge method; with the fragments' meshes, each registered to
+/// both views and the correction towards the default scenario's target.
 pub fn locate_command(
     views: [&Path; 2],
     method: Method,
     json_out: Option<&Path>,
     options: &imaging::DetectOptions,
     calibration: Option<&GridCalibration>,
+    meshes: Option<&crate::commands::xray_meshes::FragmentMeshes<'_>>,
 ) -> Result<serde_json::Value> {
     let a = detect_file(views[0], options, calibration)?;
     let b = detect_file(views[1], options, calibration)?;
@@ -414,6 +416,24 @@ pub fn locate_command(
     let pins = imaging::pin_directions(pairs, &t);
     let mut value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
     value["uncertainty"] = crate::sinks::report::uncertainty_json(pairs, &t);
+    if let Some(meshes) = meshes {
+        // The target: the default scenario's (its template's intact relation of the frames).
+        let target =
+            crate::pipeline::prepare(Scenario::default(), None)?.proximal_from_distal_target;
+        let edges = (
+            t.proximal.marker_from_fragment(),
+            t.distal.marker_from_fragment(),
+        );
+        let registered = crate::commands::xray_meshes::register_meshes(
+            [(&a.1.geometry, &a.2, &a.0), (&b.1.geometry, &b.2, &b.0)],
+            &edges,
+            meshes,
+            &target,
+        )?;
+        for key in ["registration", "target", "correction"] {
+            value[key] = registered[key].clone();
+        }
+    }
     if let Some(path) = json_out {
         write_json(path, &value)?;
     }

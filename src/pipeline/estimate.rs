@@ -115,7 +115,19 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                 reach,
             );
             let clock = std::time::Instant::now();
-            let registered = register::register(&ct, &rviews, &edges)?;
+            // Where the bone gives the rotation about the axis, the edge frames' (the patient's
+            // position) is only a guess: search it first.
+            let reading = prep
+                .scenario
+                .plan
+                .rotation_from
+                .reading(prep.scenario.pins.in_view);
+            let start = if reading == RotationReading::Bone {
+                register::with_twist_searched(&ct, &rviews, &edges)?
+            } else {
+                edges
+            };
+            let registered = register::register(&ct, &rviews, &start)?;
             let solve_s = clock.elapsed().as_secs_f64();
             let clock = std::time::Instant::now();
             let frames = registered_frames(prep, acq, &registered.frames, &edges);
@@ -228,18 +240,21 @@ fn registered_consequence(
     edges: &FragmentFrames,
     (attenuations, reach): (&[Attenuation], f64),
 ) -> Result<AlignmentUncertainty> {
-    let moved = match imaging::locate::moved_inputs(pairs) {
+    // Registration reads the views' poses from the coins and the fragments from the bone: the
+    // edge method's inputs (centrelines, fracture ends) are only its start.
+    let coin = |kind: InputKind| {
+        matches!(
+            kind,
+            InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth
+        )
+    };
+    let moved = match imaging::locate::moved_inputs_of(pairs, &coin) {
         Ok(moved) => moved,
         Err(e) => return Ok(AlignmentUncertainty::unbounded(e.to_string())),
     };
     let geometries = [pairs[0].0.clone(), pairs[1].0.clone()];
     let mut carried = Vec::new();
-    for input in moved.into_iter().filter(|m| {
-        matches!(
-            m.kind,
-            InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth
-        )
-    }) {
+    for input in moved {
         let views = register::registration_views(
             &geometries,
             attenuations,

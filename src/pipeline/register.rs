@@ -105,13 +105,26 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
         .map_err(|_| Error::check_failed("two fragments"))?;
     let bodies = [p, d];
     let c = &s.carm;
-    let magnification = c.source_to_detector_mm / c.source_to_isocenter_mm;
-    let mut by_level = Vec::new();
+    let pixel = 1e-3 * c.pixel_pitch_mm * c.source_to_isocenter_mm / c.source_to_detector_mm;
+    let by_level = pyramid(&bodies, voxel, pixel)?;
+    Ok(CtFragments {
+        by_level,
+        bodies,
+        ct_from_fragment: [frames[0], frames[1]],
+        triangles: [triangles[0], triangles[1]],
+    })
+}
+
+/// The bodies for each level of the registration's pyramid (`SolverOptions::default()`):
+/// resampled on voxels of half the level's pixel at the isocentre (`pixel_m` is the detector's
+/// pixel there) where that is coarser than the CT's `voxel_m`, else as they are. Vertices half
+/// a pixel apart hold everything the level's pixels can show (Nyquist).
+pub fn pyramid(bodies: &[RigidBody; 2], voxel_m: f64, pixel_m: f64) -> Result<Vec<[RigidBody; 2]>> {
+    let mut out = Vec::new();
     for &factor in &SolverOptions::default().levels {
-        // Vertices half a pixel apart hold everything the level's pixels can show (Nyquist).
-        let level_voxel = 0.5e-3 * c.pixel_pitch_mm * f64::from(factor) / magnification;
-        if level_voxel <= voxel {
-            by_level.push(bodies.clone());
+        let level_voxel = 0.5 * pixel_m * f64::from(factor);
+        if level_voxel <= voxel_m {
+            out.push(bodies.clone());
             continue;
         }
         let coarser = |body: &RigidBody| -> Result<RigidBody> {
@@ -123,14 +136,9 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
             }
             Ok(RigidBody { parts })
         };
-        by_level.push([coarser(&bodies[0])?, coarser(&bodies[1])?]);
+        out.push([coarser(&bodies[0])?, coarser(&bodies[1])?]);
     }
-    Ok(CtFragments {
-        by_level,
-        bodies,
-        ct_from_fragment: [frames[0], frames[1]],
-        triangles: [triangles[0], triangles[1]],
-    })
+    Ok(out)
 }
 
 /// Registration's views from the detector views and their detections (the coin's pose gives
@@ -164,6 +172,50 @@ pub struct Registered {
     pub solved: Solved,
     /// Each fragment's anatomical frame in the marker frame.
     pub frames: FragmentFrames,
+}
+
+/// Rotations about the axis tried before the registration when nothing else gives them.
+const TWIST_STEPS: usize = 24;
+
+/// `edges` (the fragments' frames, marker frame) each turned about its own axis to where its
+/// CT fragment best matches the views on the registration's finest level
+/// (`imaging::register::solve::search_twist`): the start when the rotation about the axis is
+/// the bone's to give (nothing in the views or the CT's frame gives it).
+pub fn with_twist_searched(
+    ct: &CtFragments,
+    views: &[RegistrationView<'_>],
+    edges: &FragmentFrames,
+) -> Result<FragmentFrames> {
+    let start = [
+        edges.0 * ct.ct_from_fragment[0].inverse(),
+        edges.1 * ct.ct_from_fragment[1].inverse(),
+    ];
+    let axes = [edges.0, edges.1].map(|f| {
+        (
+            nalgebra::Point3::from(f.translation.vector),
+            f.rotation * Vector3::z(),
+        )
+    });
+    // On the finest level: the coarse one's mesh and pixels blur the bone's own asymmetry.
+    let levels = SolverOptions::default().levels;
+    let finest = levels.len() - 1;
+    let twist = imaging::register::solve::search_twist(
+        views,
+        &ct.by_level[finest],
+        start,
+        axes,
+        levels[finest],
+        TWIST_STEPS,
+    )
+    .ok_or_else(|| Error::check_failed("registration: a view has no pixel to compare"))?;
+    let turned = [0, 1].map(|b| {
+        let (point, axis) = axes[b];
+        let rotation =
+            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), twist[b]);
+        let about = Translation3::from(point.coords - rotation * point.coords);
+        Isometry3::from_parts(about, rotation) * [edges.0, edges.1][b]
+    });
+    Ok((turned[0], turned[1]))
 }
 
 /// Register both CT fragments in both views, started from the edge method's frames.

@@ -10,5 +10,6 @@ pub mod uncertainty;
 pub use pins::{fragment_frame, pin_direction, pin_directions};
 pub use triangulate::{Method, ShaftAxis, Triangulation, triangulate};
 pub use uncertainty::{
-    AxisUncertainty, InputKind, MovedInput, TriangulationUncertainty, moved_inputs, propagate,
+    AxisUncertainty, InputKind, MovedInput, TriangulationUncertainty, moved_inputs,
+    moved_inputs_of, propagate,
 };

@@ -325,6 +325,14 @@ fn holder(fragment: Fragment) -> Holder {
 pub fn moved_inputs(
     views: [(&ViewGeometry, &Detection); 2],
 ) -> Result<Vec<MovedInput>, ImagingError> {
+    moved_inputs_of(views, &|_| true)
+}
+
+/// [`moved_inputs`] of the kinds `keep` takes only (the others neither moved nor checked).
+pub fn moved_inputs_of(
+    views: [(&ViewGeometry, &Detection); 2],
+    keep: &dyn Fn(InputKind) -> bool,
+) -> Result<Vec<MovedInput>, ImagingError> {
     let mut out = Vec::new();
     for k in 0..2 {
         let covariance = &views[k].1.marker.pose_covariance;
@@ -366,6 +374,9 @@ pub fn moved_inputs(
                     (InputKind::FractureEnd, Some(fragment), sigma_px)
                 }
             };
+            if !keep(kind) {
+                continue;
+            }
             if !size.is_finite() {
                 let what = match kind {
                     InputKind::CoinAngle | InputKind::CoinPlace | InputKind::CoinDepth => {

@@ -6,6 +6,7 @@
 
 pub mod ct;
 pub mod drr;
+pub mod frame;
 pub mod similarity;
 pub mod solve;
 

@@ -439,3 +439,67 @@ impl Solved {
         })
     }
 }
+
+/// The rotation of each body about its own axis (`axes`: a point and a unit direction each,
+/// marker frame) that best matches the views at pyramid level `factor`, searched on `steps`
+/// even angles and then a fifth of a step either side of the best, for one body at a time (the
+/// other held at its best so far): a start for
+/// [`solve`] when nothing else gives the rotation about the axis (a mesh in a CT's frame).
+/// The angles, rad, or `None` when the level has no pixel to compare.
+pub fn search_twist(
+    views: &[RegistrationView<'_>],
+    bodies: &[RigidBody; 2],
+    start: [Isometry3<f64>; 2],
+    axes: [(Point3<f64>, Vector3<f64>); 2],
+    factor: u32,
+    steps: usize,
+) -> Option<[f64; 2]> {
+    let levels: Vec<(ViewGeometry, ViewPose, Region, Vec<f64>)> =
+        views.iter().map(|v| at_level(v, factor)).collect();
+    if levels.iter().any(|v| v.2.pixels.is_empty()) {
+        return None;
+    }
+    let turned = |b: usize, angle: f64| {
+        let (point, axis) = axes[b];
+        let rotation = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+        let shift = point.coords - rotation * point.coords;
+        Isometry3::from_parts(Translation3::from(shift), rotation) * start[b]
+    };
+    let similarity = |poses: &[Isometry3<f64>; 2]| {
+        let level = Level {
+            views: levels.clone(),
+            bodies,
+            start: *poses,
+            centres: [Point3::origin(); 2],
+        };
+        level.similarity(&level.drrs(poses))
+    };
+    let mut best = [0.0; 2];
+    let step = std::f64::consts::TAU / steps as f64;
+    for b in 0..2 {
+        // Every `step` round the axis, then a fifth of it either side of the best.
+        let coarse: Vec<f64> = (0..steps).map(|k| step * k as f64).collect();
+        for angles in [coarse, Vec::new()] {
+            let angles = if angles.is_empty() {
+                (-4..=4)
+                    .map(|k| best[b] + step * f64::from(k) / 5.0)
+                    .collect()
+            } else {
+                angles
+            };
+            let scores: Vec<(f64, f64)> = angles
+                .into_par_iter()
+                .map(|angle| {
+                    let mut poses = [turned(0, best[0]), turned(1, best[1])];
+                    poses[b] = turned(b, angle);
+                    (angle, similarity(&poses))
+                })
+                .collect();
+            best[b] = scores
+                .iter()
+                .max_by(|a, c| a.1.total_cmp(&c.1))
+                .map_or(best[b], |s| s.0);
+        }
+    }
+    Some(best)
+}

@@ -47,6 +47,18 @@ impl TriangleMesh {
     /// (every edge shared by exactly two triangles, once in each direction); its winding is
     /// made outward (positive volume).
     pub fn from_stl(bytes: &[u8], origin: &str) -> Result<Self, ImagingError> {
+        Self::read_stl(bytes, origin, true)
+    }
+
+    /// Read an STL file as [`TriangleMesh::from_stl`] does, but allow edges shared by more than
+    /// two triangles as long as every edge is crossed as often in each direction (a closed,
+    /// consistently wound surface that touches itself, as marching cubes and surface nets
+    /// can give): enough for line integrals and registration, not for plane cuts.
+    pub fn from_stl_closed(bytes: &[u8], origin: &str) -> Result<Self, ImagingError> {
+        Self::read_stl(bytes, origin, false)
+    }
+
+    fn read_stl(bytes: &[u8], origin: &str, manifold: bool) -> Result<Self, ImagingError> {
         let bad = |problem: String| ImagingError::BadMesh {
             origin: origin.to_string(),
             problem,
@@ -80,7 +92,7 @@ impl TriangleMesh {
             vertices,
             triangles,
         };
-        out.check_closed().map_err(bad)?;
+        out.check_closed(manifold).map_err(bad)?;
         let volume = out.volume_m3();
         if volume.abs() < 1e-12 {
             return Err(bad("the surface encloses no volume".into()));
@@ -95,12 +107,12 @@ impl TriangleMesh {
 
     /// Whether every edge is shared by exactly two triangles, once in each direction.
     pub fn is_closed(&self) -> bool {
-        self.check_closed().is_ok()
+        self.check_closed(true).is_ok()
     }
 
-    /// Every edge must be shared by exactly two triangles, once in each direction (a closed,
-    /// consistently wound, edge-manifold surface).
-    fn check_closed(&self) -> Result<(), String> {
+    /// Every edge must be crossed as often in each direction (a closed, consistently wound
+    /// surface) and, if `manifold`, by exactly two triangles.
+    fn check_closed(&self, manifold: bool) -> Result<(), String> {
         // Per undirected edge: (uses, direction balance).
         let mut edges: HashMap<(usize, usize), (u32, i32)> = HashMap::new();
         for t in &self.triangles {
@@ -111,9 +123,12 @@ impl TriangleMesh {
                 e.1 += if a < b { 1 } else { -1 };
             }
         }
-        let open = edges.values().filter(|(n, d)| *n < 2 || *d != 0).count();
+        let open = edges
+            .values()
+            .filter(|(n, d)| *n < 2 || *d != 0 || (!manifold && n % 2 != 0))
+            .count();
         let shared = edges.values().filter(|(n, _)| *n > 2).count();
-        if shared > 0 {
+        if manifold && shared > 0 {
             return Err(format!(
                 "the surface is not manifold: {shared} of {} edges are shared by more than two triangles",
                 edges.len()

@@ -186,10 +186,7 @@ pub fn with_twist_searched(
     views: &[RegistrationView<'_>],
     edges: &FragmentFrames,
 ) -> Result<FragmentFrames> {
-    let start = [
-        edges.0 * ct.ct_from_fragment[0].inverse(),
-        edges.1 * ct.ct_from_fragment[1].inverse(),
-    ];
+    let start = marker_from_ct(ct, edges);
     let axes = [edges.0, edges.1].map(|f| {
         (
             nalgebra::Point3::from(f.translation.vector),
@@ -224,10 +221,7 @@ pub fn register(
     views: &[RegistrationView<'_>],
     edges: &FragmentFrames,
 ) -> Result<Registered> {
-    let start = [
-        edges.0 * ct.ct_from_fragment[0].inverse(),
-        edges.1 * ct.ct_from_fragment[1].inverse(),
-    ];
+    let start = marker_from_ct(ct, edges);
     let centre = |k: usize| {
         imaging::register::centre_in_view(&ct.bodies[k], &start[k], views).ok_or_else(|| {
             Error::check_failed(format!(
@@ -251,6 +245,14 @@ pub fn register(
     })?;
     let frames = frames_of(ct, &solved.marker_from_body);
     Ok(Registered { solved, frames })
+}
+
+/// The CT meshes' poses that put the fragments' anatomical frames at `frames`.
+fn marker_from_ct(ct: &CtFragments, frames: &FragmentFrames) -> [Isometry3<f64>; 2] {
+    [
+        frames.0 * ct.ct_from_fragment[0].inverse(),
+        frames.1 * ct.ct_from_fragment[1].inverse(),
+    ]
 }
 
 /// The fragments' anatomical frames from their CT meshes' poses.

@@ -88,7 +88,6 @@ pub fn register_meshes(
         });
     }
     let bodies: [RigidBody; 2] = [bodies[0].clone(), bodies[1].clone()];
-    let bodies_triangles = [0, 1].map(|k| bodies[k].parts[0].0.triangles.len());
     let ct = register::CtFragments {
         by_level: register::pyramid(
             &bodies,
@@ -97,7 +96,6 @@ pub fn register_meshes(
         )?,
         bodies,
         ct_from_fragment: [ct_from_fragment[0], ct_from_fragment[1]],
-        triangles: [0, 1].map(|k| bodies_triangles[k]),
     };
     let attenuations: Vec<Attenuation> = views
         .iter()

@@ -147,7 +147,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                     solve: solve_s,
                     propagation: propagation_s,
                 },
-                triangles: ct.triangles,
+                triangles: [0, 1].map(|k| ct.bodies[k].parts[0].0.triangles.len()),
                 levels: registered.solved.levels.clone(),
                 edges_from_registered: [
                     pose_difference(&frames.0, &edges.0),
@@ -262,14 +262,7 @@ fn registered_consequence(
             reach,
         );
         let poses = registered.solved.with_views_moved(&views);
-        let moved_pairs = [
-            (pairs[0].0, &input.detections[0]),
-            (pairs[1].0, &input.detections[1]),
-        ];
-        let edges = imaging::triangulate(moved_pairs, prep.method)
-            .map_err(|e| Error::check_failed(e.to_string()))
-            .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t));
-        let frames = match edges {
+        let frames = match moved_edge_frames(prep, acq, pairs, &input) {
             Ok(edges) => registered_frames(prep, acq, &register::frames_of(ct, &poses), &edges),
             Err(e) => {
                 return Ok(AlignmentUncertainty::unbounded(format!(
@@ -386,6 +379,23 @@ fn fragment_frames(
     Ok((marker_from_proximal, marker_from_distal))
 }
 
+/// The edge method's fragment frames with one input moved: its pair of detections
+/// triangulated, the rotation about the axes as the scenario says.
+fn moved_edge_frames(
+    prep: &Prepared,
+    acq: &Acquired,
+    pairs: [(&ViewGeometry, &Detection); 2],
+    input: &MovedInput,
+) -> Result<FragmentFrames> {
+    let moved_pairs = [
+        (pairs[0].0, &input.detections[0]),
+        (pairs[1].0, &input.detections[1]),
+    ];
+    imaging::triangulate(moved_pairs, prep.method)
+        .map_err(|e| Error::check_failed(e.to_string()))
+        .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t))
+}
+
 /// What the views' uncertainty does to the alignment: every input moved in turn through the
 /// triangulation and the fragments' frames (see `consequence`).
 fn consequence(
@@ -400,14 +410,7 @@ fn consequence(
     };
     let mut carried = Vec::with_capacity(moved.len());
     for input in moved {
-        let moved_pairs = [
-            (pairs[0].0, &input.detections[0]),
-            (pairs[1].0, &input.detections[1]),
-        ];
-        let frames = imaging::triangulate(moved_pairs, prep.method)
-            .map_err(|e| Error::check_failed(e.to_string()))
-            .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t));
-        match frames {
+        match moved_edge_frames(prep, acq, pairs, &input) {
             Ok(frames) => carried.push((input, frames)),
             Err(e) => {
                 return Ok(AlignmentUncertainty::unbounded(format!(

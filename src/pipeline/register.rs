@@ -28,8 +28,6 @@ pub struct CtFragments {
     pub by_level: Vec<[RigidBody; 2]>,
     /// Each fragment's anatomical frame in its CT frame.
     pub ct_from_fragment: [Isometry3<f64>; 2],
-    /// Triangles of each CT bone surface.
-    pub triangles: [usize; 2],
 }
 
 /// A frame with z along `axis` and x along `anterior` made orthogonal to it, at `origin`.
@@ -61,7 +59,6 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
             .mu_per_m();
     let mut bodies = Vec::new();
     let mut frames = Vec::new();
-    let mut triangles = Vec::new();
     for (name, fragment, side) in [
         ("proximal", &model.proximal, -1.0),
         ("distal", &model.distal, 1.0),
@@ -96,7 +93,6 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
             })?;
         let at_level = point.coords - axis * (point.z / axis.z);
         frames.push(frame(&at_level, &axis, &Vector3::x()));
-        triangles.push(bone.triangles.len());
         parts.insert(0, (Arc::new(bone), bone_weight));
         bodies.push(RigidBody { parts });
     }
@@ -111,7 +107,6 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
         by_level,
         bodies,
         ct_from_fragment: [frames[0], frames[1]],
-        triangles: [triangles[0], triangles[1]],
     })
 }
 

@@ -254,8 +254,12 @@ fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
             "did you mean `rotation_deg`?",
         ],
     );
-    // An out-of-range value.
-    std::fs::write(&scenario, "[carm]\nview_angles_deg = [0.0, 45.0]\n").unwrap();
+    // A face-on view with a C-arm that does not report its angle: the coin alone cannot give it.
+    std::fs::write(
+        &scenario,
+        "[carm]\nangle_readout = \"none\"\nview_angles_deg = [0.0, 45.0]\n",
+    )
+    .unwrap();
     fails_with(
         &[
             &os("xray"),
@@ -264,7 +268,7 @@ fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
             &os("--out"),
             dir.path().as_os_str(),
         ],
-        &["view_angles_deg[0]", "1 to 89"],
+        &["view_angles_deg[0]", "at least 1 degree", "angle_readout = \"reported\""],
     );
 }
 

@@ -226,3 +226,33 @@ fn xray_locate_registers_ct_meshes_and_gives_a_rigid_correction_and_refuses_one_
     assert_eq!(once.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&once.stderr).contains("give it twice"));
 }
+
+#[test]
+fn regression_pins_in_view_but_not_paired_across_the_views_stopped_the_run() {
+    // A Monte Carlo case (reduction_accuracy.toml, case 4): the pins are in view, but the views
+    // show no distal pin at the same place along the shaft (0 and 2 seen). With
+    // `plan.rotation_from = "images"` that was a check failure; the bone's registration now
+    // gives the rotation about both axes, within the tolerance's 2 deg of the truth.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("unpaired.toml");
+    std::fs::write(
+        &path,
+        "[fracture]\nlevel = 0.5498737136\nobliquity_deg = -9.549709007\n\
+         overlap_mm = 15.7912754\ntranslation_mm = [-10.87871404, 34.64444544]\n\
+         angulation_deg = [-4.052606428, -5.295911323]\nrotation_deg = 9.073287832\n\
+         [carm]\nview_angles_deg = [-39.97462386, 79.1786644]\n",
+    )
+    .unwrap();
+    let (s, _) = pipeline::scenario_file::load(Some(&path)).unwrap();
+    let prep = pipeline::prepare(s, None).unwrap();
+    let acq = pipeline::acquire(&prep).unwrap();
+    let est = pipeline::estimate(&prep, &acq).unwrap();
+    let report = est.registration.as_ref().unwrap();
+    assert_eq!(report.rotation_read_from, "bone");
+    let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
+    let got = est.marker_from_proximal.inverse() * est.marker_from_distal;
+    let twist = |r: &UnitQuaternion<f64>| sim::anatomy::twist_about(r, &Vector3::z());
+    let error = (twist(&got.rotation) - twist(&truth.rotation)).to_degrees();
+    eprintln!("relative twist off the truth: {error:.3} deg");
+    assert!(error.abs() < 2.0, "{error} deg");
+}

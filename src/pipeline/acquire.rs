@@ -8,7 +8,7 @@ use imaging::{
 };
 use nalgebra::{Isometry3, Point3, Vector3};
 use sim::Anatomy;
-use sim::scenario::{ProjectionChoice, Scenario};
+use sim::scenario::{AngleReadout, ProjectionChoice, Scenario};
 
 use crate::error::{Error, Result};
 use crate::pipeline::prepare::Prepared;
@@ -108,6 +108,9 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
         principal_point_px: [0.5 * f64::from(c.size_px[0]), 0.5 * f64::from(c.size_px[1])],
         field_of_view_diameter_mm: Some(c.field_of_view_diameter_mm),
         angle_sign: if c.view_angles_deg[k] < 0.0 { -1 } else { 1 },
+        reported_angle_deg: reported_angle_deg(c, k),
+        reported_angle_sigma_deg: (c.angle_readout == AngleReadout::Reported)
+            .then_some(c.reported_angle_sigma_deg),
         marker: MarkerSize {
             diameter_mm: scenario.marker.diameter_mm,
             thickness_mm: scenario.marker.thickness_mm,
@@ -118,13 +121,28 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
     };
     g.validate()
         .map_err(|(field, problem)| Error::bad_input(format!("carm/marker: {field}: {problem}")))?;
-    if !(1.0..=89.0).contains(&c.view_angles_deg[k].abs()) {
+    if c.angle_readout == AngleReadout::None && c.view_angles_deg[k].abs() < 1.0 {
         return Err(Error::bad_input(format!(
-            "carm.view_angles_deg[{k}] = {}: each view must be 1 to 89 degrees from face-on (the marker's angle is undefined at 0)",
+            "carm.view_angles_deg[{k}] = {}: with carm.angle_readout = \"none\" each view must be at least 1 degree from face-on (the coin's outline does not give the angle at 0); let the C-arm report its angle (carm.angle_readout = \"reported\") or turn it further",
             c.view_angles_deg[k]
         )));
     }
     Ok(g)
+}
+
+/// The angle the C-arm reports for view `k`, deg: the true angle plus a Gaussian error of
+/// `reported_angle_sigma_deg`, drawn from the scenario's seed on a stream of its own (the
+/// images' noise keeps its draws); `None` when the C-arm reports none.
+fn reported_angle_deg(c: &sim::scenario::CarmSection, k: usize) -> Option<f64> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    if c.angle_readout == AngleReadout::None {
+        return None;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(c.seed);
+    rng.set_stream(1 + k as u64);
+    let z: f64 = StandardNormal.sample(&mut rng);
+    Some(c.view_angles_deg[k] + c.reported_angle_sigma_deg * z)
 }
 
 /// View `k` of a scenario: its sidecar geometry and its true pose about `isocenter` (marker

@@ -38,6 +38,9 @@ pub struct Estimated {
 pub struct RegistrationReport {
     /// Triangles of each fragment's CT surface.
     pub triangles: [usize; 2],
+    /// What the rotation about each axis was read from: `pins`, `bone`, `clinical` or
+    /// `patient_position`.
+    pub rotation_read_from: &'static str,
     /// Per pyramid level, coarse to fine.
     pub levels: Vec<imaging::register::LevelReport>,
     /// How far the edge method's frames were from the registered ones: (axis angle deg,
@@ -90,11 +93,12 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     ];
     // Views that cannot be triangulated (too close in angle) are degenerate input.
     let triangulation = imaging::triangulate(pairs, prep.method).bad_input("triangulation")?;
-    let edges = fragment_frames(prep, acq, pairs, &triangulation)?;
+    let reading = rotation_reading(prep, pairs, &triangulation);
+    let edges = fragment_frames(prep, acq, pairs, &triangulation, reading)?;
     let (frames, alignment_uncertainty, registration) = match prep.scenario.imaging.method {
         ImagingMethod::Edges => (
             edges,
-            consequence(prep, acq, pairs, (&edges.0, &edges.1))?,
+            consequence(prep, acq, pairs, (&edges.0, &edges.1), reading)?,
             None,
         ),
         ImagingMethod::Registration => {
@@ -117,11 +121,6 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             let clock = std::time::Instant::now();
             // Where the bone gives the rotation about the axis, the edge frames' (the patient's
             // position) is only a guess: search it first.
-            let reading = prep
-                .scenario
-                .plan
-                .rotation_from
-                .reading(prep.scenario.pins.in_view);
             let start = if reading == RotationReading::Bone {
                 register::with_twist_searched(&ct, &rviews, &edges)?
             } else {
@@ -130,11 +129,11 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             let registered = register::register(&ct, &rviews, &start)?;
             let solve_s = clock.elapsed().as_secs_f64();
             let clock = std::time::Instant::now();
-            let frames = registered_frames(prep, acq, &registered.frames, &edges);
+            let frames = registered_frames(prep, acq, &registered.frames, &edges, reading);
             let uncertainty = registered_consequence(
                 prep,
                 acq,
-                pairs,
+                (pairs, reading),
                 &ct,
                 &registered,
                 &edges,
@@ -148,6 +147,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                     propagation: propagation_s,
                 },
                 triangles: [0, 1].map(|k| ct.bodies[k].parts[0].0.triangles.len()),
+                rotation_read_from: reading_name(reading),
                 levels: registered.solved.levels.clone(),
                 edges_from_registered: [
                     pose_difference(&frames.0, &edges.0),
@@ -169,6 +169,43 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     })
 }
 
+/// What the rotation about the axes is read from, now that the views are seen: with
+/// `plan.rotation_from = "images"` and registration, the pins where both views pair a pin of
+/// each fragment, the bone where they do not (the edge method keeps the pins, and says why it
+/// cannot when they are not paired).
+fn rotation_reading(
+    prep: &Prepared,
+    pairs: [(&ViewGeometry, &Detection); 2],
+    triangulation: &Triangulation,
+) -> RotationReading {
+    let plan = &prep.scenario.plan;
+    let reading = plan.rotation_from.reading(prep.scenario.pins.in_view);
+    let paired = || {
+        imaging::pin_directions(pairs, triangulation)
+            .iter()
+            .all(Option::is_some)
+    };
+    if plan.rotation_from == sim::scenario::RotationSource::Images
+        && reading == RotationReading::Pins
+        && prep.scenario.imaging.method == ImagingMethod::Registration
+        && !paired()
+    {
+        RotationReading::Bone
+    } else {
+        reading
+    }
+}
+
+/// The report's name of a reading.
+fn reading_name(reading: RotationReading) -> &'static str {
+    match reading {
+        RotationReading::Pins => "pins",
+        RotationReading::Bone => "bone",
+        RotationReading::Clinical => "clinical",
+        RotationReading::PatientPosition => "patient_position",
+    }
+}
+
 /// How far one frame is from another: (axis angle, deg; origin distance, mm).
 fn pose_difference(a: &Isometry3<f64>, b: &Isometry3<f64>) -> [f64; 2] {
     [
@@ -187,14 +224,10 @@ fn registered_frames(
     acq: &Acquired,
     registered: &FragmentFrames,
     edges: &FragmentFrames,
+    reading: RotationReading,
 ) -> FragmentFrames {
     let mut frames = *registered;
-    match prep
-        .scenario
-        .plan
-        .rotation_from
-        .reading(prep.scenario.pins.in_view)
-    {
+    match reading {
         RotationReading::Bone => {}
         RotationReading::Pins | RotationReading::PatientPosition => {
             frames.0 = twist_like(&frames.0, &edges.0);
@@ -234,7 +267,7 @@ fn clinical_twist(prep: &Prepared, acq: &Acquired, frames: &FragmentFrames) -> I
 fn registered_consequence(
     prep: &Prepared,
     acq: &Acquired,
-    pairs: [(&ViewGeometry, &Detection); 2],
+    (pairs, reading): ([(&ViewGeometry, &Detection); 2], RotationReading),
     ct: &register::CtFragments,
     registered: &register::Registered,
     edges: &FragmentFrames,
@@ -262,8 +295,10 @@ fn registered_consequence(
             reach,
         );
         let poses = registered.solved.with_views_moved(&views);
-        let frames = match moved_edge_frames(prep, acq, pairs, &input) {
-            Ok(edges) => registered_frames(prep, acq, &register::frames_of(ct, &poses), &edges),
+        let frames = match moved_edge_frames(prep, acq, pairs, &input, reading) {
+            Ok(edges) => {
+                registered_frames(prep, acq, &register::frames_of(ct, &poses), &edges, reading)
+            }
             Err(e) => {
                 return Ok(AlignmentUncertainty::unbounded(format!(
                     "view {}'s coin moved by its standard uncertainty: {}",
@@ -290,7 +325,7 @@ fn registered_consequence(
     let lever = imaging::register::SolverOptions::default().lever_m;
     for (frames, size, fragment) in register::fit_moves(ct, &registered.solved, lever) {
         // The pins fix the rotation whatever the fit does: the fit's moves keep the pins' twist.
-        let frames = registered_frames(prep, acq, &frames, edges);
+        let frames = registered_frames(prep, acq, &frames, edges, reading);
         carried.push((
             MovedInput {
                 view: 0,
@@ -302,7 +337,7 @@ fn registered_consequence(
             frames,
         ));
     }
-    let nominal = registered_frames(prep, acq, &registered.frames, edges);
+    let nominal = registered_frames(prep, acq, &registered.frames, edges, reading);
     Ok(alignment_uncertainty(
         (&nominal.0, &nominal.1),
         &carried,
@@ -320,6 +355,7 @@ fn fragment_frames(
     acq: &Acquired,
     pairs: [(&ViewGeometry, &Detection); 2],
     triangulation: &Triangulation,
+    reading: RotationReading,
 ) -> Result<FragmentFrames> {
     // Without the pins, each fragment's rotation about its axis is taken from the patient's
     // position: the proximal fragment is held by the fixed ring with its anterior side towards
@@ -335,11 +371,6 @@ fn fragment_frames(
     };
     let mut marker_from_proximal = facing_anterior(&triangulation.proximal);
     let mut marker_from_distal = facing_anterior(&triangulation.distal);
-    let reading = prep
-        .scenario
-        .plan
-        .rotation_from
-        .reading(prep.scenario.pins.in_view);
     if reading == RotationReading::Pins {
         // Each fragment's frame from its axis and its pins' direction across it (the pins sit
         // at the same angle in each fragment's own frame).
@@ -386,6 +417,7 @@ fn moved_edge_frames(
     acq: &Acquired,
     pairs: [(&ViewGeometry, &Detection); 2],
     input: &MovedInput,
+    reading: RotationReading,
 ) -> Result<FragmentFrames> {
     let moved_pairs = [
         (pairs[0].0, &input.detections[0]),
@@ -393,7 +425,7 @@ fn moved_edge_frames(
     ];
     imaging::triangulate(moved_pairs, prep.method)
         .map_err(|e| Error::check_failed(e.to_string()))
-        .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t))
+        .and_then(|t| fragment_frames(prep, acq, moved_pairs, &t, reading))
 }
 
 /// What the views' uncertainty does to the alignment: every input moved in turn through the
@@ -403,6 +435,7 @@ fn consequence(
     acq: &Acquired,
     pairs: [(&ViewGeometry, &Detection); 2],
     nominal: (&Isometry3<f64>, &Isometry3<f64>),
+    reading: RotationReading,
 ) -> Result<AlignmentUncertainty> {
     let moved = match imaging::locate::moved_inputs(pairs) {
         Ok(moved) => moved,
@@ -410,7 +443,7 @@ fn consequence(
     };
     let mut carried = Vec::with_capacity(moved.len());
     for input in moved {
-        match moved_edge_frames(prep, acq, pairs, &input) {
+        match moved_edge_frames(prep, acq, pairs, &input, reading) {
             Ok(frames) => carried.push((input, frames)),
             Err(e) => {
                 return Ok(AlignmentUncertainty::unbounded(format!(

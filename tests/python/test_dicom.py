@@ -58,7 +58,8 @@ def write(path, stored, side, bits, photometric, slope=1.0, intercept=0.0, synta
     ds.DistanceSourceToDetector = g["source_to_detector_mm"]
     ds.DistanceSourceToIsocenter = g["source_to_isocenter_mm"]
     ds.DistanceSourceToPatient = g["source_to_isocenter_mm"] - 75.0  # the skin, nearer
-    ds.PositionerPrimaryAngle = -45.0 if g["angle_sign"] < 0 else 45.0
+    # The C-arm's reported angle as the sidecar gives it (the render's readout).
+    ds.PositionerPrimaryAngle = g.get("reported_angle_deg", -45.0 if g["angle_sign"] < 0 else 45.0)
     ds.PixelData = pixel_data if pixel_data is not None else stored.astype("<u2").tobytes()
     if pixel_data is not None:
         ds["PixelData"].VR = "OB"

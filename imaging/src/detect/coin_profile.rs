@@ -67,6 +67,9 @@ pub struct PoseModel<'a> {
     pub coin_of: &'a dyn Fn(&[f64]) -> Cylinder,
     /// Whether the fourth parameter is a scale (parallel) rather than a depth (m).
     pub fourth_is_scale: bool,
+    /// A prior on the first parameter (the angle, rad): its value and standard uncertainty
+    /// (the C-arm's reported angle), or `None`.
+    pub angle_prior: Option<(f64, f64)>,
 }
 
 /// The profile fit's result.
@@ -169,7 +172,7 @@ pub fn fit_profiles(
     let centre = ellipse.centre_px;
     type Chords = Option<([f64; 4], Vec<Vec<f64>>)>;
     let chord_cache: std::cell::RefCell<Chords> = std::cell::RefCell::new(None);
-    let residuals = |p: &[f64]| -> Option<Vec<f64>> {
+    let profile_residuals = |p: &[f64]| -> Option<Vec<f64>> {
         let (mu, blur_px, hardening) = (p[4].exp(), p[5].exp(), p[6]);
         // The angle's magnitude between face-on and edge-on, a blur the profiles can show, and
         // a hardening a beam can have.
@@ -229,6 +232,24 @@ pub fn fit_profiles(
         let out: Vec<f64> = per_profile.into_iter().flat_map(|(_, r)| r).collect();
         covered.then_some(out)
     };
+    // The reported angle enters as one more residual, `(angle - reported) s / sigma`, with `s`
+    // the profiles' own noise: then `s^2 (J^T J)^-1` is the information of the profiles and of
+    // the report added, the two readings fused by their uncertainties. `s` is not known before
+    // the fit: it is taken from the residuals where the fit starts, and again where it ends.
+    let noise = std::cell::Cell::new(0.0);
+    let profile_rows = std::cell::Cell::new(0usize);
+    let residuals = |p: &[f64]| -> Option<Vec<f64>> {
+        let mut out = profile_residuals(p)?;
+        profile_rows.set(out.len());
+        if let Some((reported, sigma)) = model.angle_prior {
+            out.push((p[0] - reported) * noise.get() / sigma);
+        }
+        Some(out)
+    };
+    let rows_noise = |current: &[f64], free: usize| {
+        let rows = &current[..profile_rows.get().min(current.len())];
+        (gauss_newton::cost(rows) / rows.len().saturating_sub(free).max(1) as f64).sqrt()
+    };
     let centre_chord = {
         let (o, d) = (model.pose_of)(start).ray(model.geometry, centre[0], centre[1]);
         (model.coin_of)(start).chord_outer(&o, &d)
@@ -264,15 +285,25 @@ pub fn fit_profiles(
         q.push(0.0);
         residuals(&q)
     };
+    if model.angle_prior.is_some() {
+        let mut at_start = params.clone();
+        at_start.push(0.0);
+        let rows = profile_residuals(&at_start)?;
+        noise.set((gauss_newton::cost(&rows) / rows.len().max(1) as f64).sqrt());
+    }
     let (mut params, mut current) =
         gauss_newton::minimise(params, MAX_ITERATIONS, &steps[..6], &held)?;
+    if model.angle_prior.is_some() {
+        noise.set(rows_noise(&current, 6));
+        (params, current) = gauss_newton::minimise(params, MAX_ITERATIONS, &steps[..6], &held)?;
+    }
     params.push(0.0);
     let (score, held_covariance) =
         gauss_newton::score_for_last(&params, &current, &steps, &residuals);
     // The residuals along a profile are correlated (the blur spreads each pixel's noise over
     // its neighbours), so they hold fewer independent samples than they number; the score is
     // deflated by the variance inflation their autocorrelation gives.
-    let score = score / variance_inflation(&current, measured_samples);
+    let score = score / variance_inflation(&current[..profile_rows.get()], measured_samples);
     let covariance = if score > HARDENING_SCORE {
         (params, current) = gauss_newton::minimise(params, MAX_ITERATIONS, &steps, &residuals)?;
         gauss_newton::covariance(&params, &current, &steps, &residuals)
@@ -300,7 +331,7 @@ pub fn fit_profiles(
         contrast: attenuation(params[4].exp(), params[6], chord),
         blur_px: params[5].exp(),
         hardening: params[6],
-        rms: (gauss_newton::cost(&current) / current.len().max(1) as f64).sqrt(),
+        rms: rows_noise(&current, 0),
         theta_sigma,
         pose_covariance,
         params: params[..4].to_vec(),

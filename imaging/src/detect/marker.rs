@@ -63,7 +63,8 @@ pub struct MarkerDetection {
     pub ellipse: Ellipse,
     /// The paper's angle, acos(minor / major), deg (unsigned).
     pub theta_paper_deg: f64,
-    /// The C-arm angle from the coin's pose fit, with the sidecar's sign, deg.
+    /// The C-arm angle from the coin's pose fit, with the sidecar's sign, deg; fused with the
+    /// C-arm's reported angle where the view gives one (its sign then the fit's).
     pub theta_deg: f64,
     /// The paper's scale (eq. 1): coin diameter over the major axis, mm per pixel.
     pub scale_mm_per_px: f64,
@@ -79,12 +80,12 @@ pub struct MarkerDetection {
     /// Share of the outline rays that found the coin's edge within `OUTLIER_PX` of the fitted
     /// coin (0 to 1); their edge profiles are the ones fitted.
     pub arc_coverage: f64,
-    /// Standard uncertainty of `theta_deg` from the edge-profile fit's residuals (the
-    /// Gauss-Newton covariance), deg.
+    /// Standard uncertainty of `theta_deg` from the edge-profile fit's residuals and the
+    /// reported angle's uncertainty (the Gauss-Newton covariance), deg.
     pub theta_sigma_deg: f64,
-    /// Covariance of the coin's pose parameters from the edge-profile fit: the angle's
-    /// magnitude (rad, before the sidecar's sign), the coin centre along u and v (m) and its
-    /// depth along w (m; in parallel projection a scale of the coin instead).
+    /// Covariance of the coin's pose parameters from the edge-profile fit: the angle times the
+    /// sidecar's sign (rad), the coin centre along u and v (m) and its depth along w (m; in
+    /// parallel projection a scale of the coin instead).
     pub pose_covariance: [[f64; 4]; 4],
     /// The coin's contrast read from its plateau and the background, `ln(outside / plateau)`
     /// (a scatter background lowers it).
@@ -329,6 +330,18 @@ pub fn fit_marker(
     let theta_paper = ratio.acos();
     let scale_mm_per_px = d_mm / ellipse.major_px;
     let sign = f64::from(geometry.angle_sign);
+    // The C-arm's reported angle, as the fit's first parameter (the angle times the sidecar's
+    // sign) sees it, with its standard uncertainty (rad). The coin's outline fixes only the
+    // angle's magnitude, and near face-on barely that: the report fixes its sign and holds it
+    // where the outline cannot.
+    let angle_prior = geometry
+        .reported_angle_rad()
+        .map(|(reported, sigma)| (sign * reported, sigma));
+    // The fit starts on the report's side of face-on.
+    let start_side = match angle_prior {
+        Some((reported, _)) if reported < 0.0 => -1.0,
+        _ => 1.0,
+    };
     let coin = Cylinder {
         base: Point3::new(0.0, 0.0, -0.5e-3 * geometry.marker.thickness_mm),
         axis: Vector3::z(),
@@ -346,12 +359,12 @@ pub fn fit_marker(
         Projection::Perspective => {
             let z = geometry.sid_m() * d_mm * 1e-3 / (ellipse.major_px * pitch);
             let s = z / geometry.sid_m();
-            vec![theta_paper.max(0.05), a * s, b * s, z]
+            vec![start_side * theta_paper.max(0.05), a * s, b * s, z]
         }
         // In parallel projection a fourth parameter scales the coin: the edge spread shifts
         // every outline point alike, and a free scale takes that up as a free depth does in
         // perspective, instead of leaving it to the angle.
-        Projection::Parallel => vec![theta_paper.max(0.05), a, b, 1.0],
+        Projection::Parallel => vec![start_side * theta_paper.max(0.05), a, b, 1.0],
     };
     let mut contrasts: Vec<f64> = outline.iter().map(|o| o.2).collect();
     contrasts.sort_by(f64::total_cmp);
@@ -448,6 +461,7 @@ pub fn fit_marker(
         pose_of: &pose_of,
         coin_of: &coin_of,
         fourth_is_scale: geometry.projection == Projection::Parallel,
+        angle_prior,
     };
     let profiles = crate::detect::coin_profile::fit_profiles(
         att,
@@ -465,8 +479,13 @@ pub fn fit_marker(
     })?;
     let theta_sigma = profiles.theta_sigma;
     let params = profiles.params.clone();
-    // The sidecar says which way the C-arm turned; the magnitude is the marker's.
-    let theta = sign * params[0].abs();
+    // The sidecar says which way the C-arm turned and the magnitude is the marker's; with a
+    // reported angle the fit's own sign stands (the report fixed it).
+    let theta = if angle_prior.is_some() {
+        sign * params[0]
+    } else {
+        sign * params[0].abs()
+    };
     let magnitude_deg = params[0].abs().to_degrees();
     // A view at the limit may read a little beyond it: within the 1 % target it is answered.
     if magnitude_deg > MAX_VIEW_DEG * (1.0 + READING_TOLERANCE) {

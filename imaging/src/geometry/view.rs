@@ -41,6 +41,14 @@ pub struct MarkerSize {
     pub thickness_mm: f64,
 }
 
+/// Standard uncertainty of a C-arm's own angle readout where the view states none, deg: a
+/// mobile C-arm reads its orbital angle to about a degree.
+pub const DEFAULT_READOUT_SIGMA_DEG: f64 = 1.0;
+
+/// The largest readout uncertainty a view may state, deg: beyond it the report says nothing the
+/// coin does not.
+pub const MAX_READOUT_SIGMA_DEG: f64 = 20.0;
+
 /// The geometry of one view as the image sidecar (`<image>.json`) states it: everything
 /// detection may know about the C-arm.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,8 +70,18 @@ pub struct ViewGeometry {
     /// Diameter of the circular field at the detector, mm (absent: found in the image).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub field_of_view_diameter_mm: Option<f64>,
-    /// +1 or -1: the direction the C-arm turned (the marker tells the magnitude).
+    /// +1 or -1: the direction the C-arm turned (the marker tells the magnitude). Where the
+    /// C-arm reports its angle, the report's sign wins near face-on.
     pub angle_sign: i8,
+    /// The view angle as the C-arm itself reports it (its encoder readout, DICOM's
+    /// PositionerPrimaryAngle), deg: a prior on the coin's reading with standard uncertainty
+    /// `reported_angle_sigma_deg`. Absent: the coin alone gives the angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reported_angle_deg: Option<f64>,
+    /// Standard uncertainty of `reported_angle_deg`, deg (absent:
+    /// [`DEFAULT_READOUT_SIGMA_DEG`], a mobile C-arm's readout).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reported_angle_sigma_deg: Option<f64>,
     /// The coin.
     pub marker: MarkerSize,
     /// Where the hip is.
@@ -89,6 +107,8 @@ impl ViewGeometry {
             principal_point_px: [512.0, 512.0],
             field_of_view_diameter_mm: None,
             angle_sign: 1,
+            reported_angle_deg: None,
+            reported_angle_sigma_deg: None,
             marker: MarkerSize {
                 diameter_mm: 24.26,
                 thickness_mm: 1.75,
@@ -149,6 +169,22 @@ impl ViewGeometry {
                 format!("{} must be +1 or -1", self.angle_sign),
             ));
         }
+        if let Some(a) = self.reported_angle_deg
+            && !(a.is_finite() && a.abs() < 90.0)
+        {
+            return Err((
+                "reported_angle_deg".into(),
+                format!("{a} must be a number between -90 and 90 (exclusive)"),
+            ));
+        }
+        if let Some(s) = self.reported_angle_sigma_deg
+            && !(s.is_finite() && s > 0.0 && s <= MAX_READOUT_SIGMA_DEG)
+        {
+            return Err((
+                "reported_angle_sigma_deg".into(),
+                format!("{s} must be above 0 and at most {MAX_READOUT_SIGMA_DEG}"),
+            ));
+        }
         if self.intensity != "transmission" {
             return Err((
                 "intensity".into(),
@@ -165,6 +201,18 @@ impl ViewGeometry {
             ));
         }
         Ok(())
+    }
+
+    /// The C-arm's reported angle and its standard uncertainty, rad, where the view gives one.
+    pub fn reported_angle_rad(&self) -> Option<(f64, f64)> {
+        self.reported_angle_deg.map(|a| {
+            (
+                a.to_radians(),
+                self.reported_angle_sigma_deg
+                    .unwrap_or(DEFAULT_READOUT_SIGMA_DEG)
+                    .to_radians(),
+            )
+        })
     }
 
     /// The circular field's radius, px (the image's inscribed circle when the sidecar gives no

@@ -16,7 +16,9 @@
 //! - DistanceSourceToDetector (0018,1110): `source_to_detector_mm`.
 //! - DistanceSourceToIsocenter (0018,9402): `source_to_isocenter_mm`. DistanceSourceToPatient
 //!   (0018,1111) is the distance to the patient's surface, not the isocentre, and is not used.
-//! - PositionerPrimaryAngle (0018,1510): the sign of the view angle, `angle_sign`.
+//! - PositionerPrimaryAngle (0018,1510): the C-arm's reported angle, `reported_angle_deg`
+//!   (its uncertainty from the sidecar's `reported_angle_sigma_deg`, else a mobile C-arm's
+//!   degree), and the sign of the view angle, `angle_sign`.
 //! - Rows, Columns: `height_px`, `width_px`.
 //!
 //! Compressed transfer syntaxes are refused with the command that converts them.
@@ -158,7 +160,8 @@ pub fn read_dicom_view(path: &Path) -> Result<(Image16, Sidecar), ImagingError> 
     let sod = number(&obj, tags::DISTANCE_SOURCE_TO_ISOCENTER)
         .or(base.as_ref().map(|g| g.source_to_isocenter_mm))
         .ok_or_else(|| need("source-to-isocentre distance"))?;
-    let angle_sign = match number(&obj, tags::POSITIONER_PRIMARY_ANGLE) {
+    let primary_angle = number(&obj, tags::POSITIONER_PRIMARY_ANGLE);
+    let angle_sign = match primary_angle {
         Some(a) if a < 0.0 => -1,
         Some(_) => 1,
         None => base
@@ -186,6 +189,8 @@ pub fn read_dicom_view(path: &Path) -> Result<(Image16, Sidecar), ImagingError> 
             }),
         field_of_view_diameter_mm: base.as_ref().and_then(|g| g.field_of_view_diameter_mm),
         angle_sign,
+        reported_angle_deg: primary_angle.or(base.as_ref().and_then(|g| g.reported_angle_deg)),
+        reported_angle_sigma_deg: base.as_ref().and_then(|g| g.reported_angle_sigma_deg),
         marker,
         proximal_side: base.as_ref().map_or(ProximalSide::Top, |g| g.proximal_side),
         intensity: "transmission".into(),

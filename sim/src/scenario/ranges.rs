@@ -173,6 +173,12 @@ pub const RANGES: &[FieldRange] = &[
         "0 (none) to the SPR behind a thick pelvis",
     ),
     range(
+        "carm.reported_angle_sigma_deg",
+        0.01,
+        20.0,
+        "an encoder's hundredth of a degree to a readout that says little",
+    ),
+    range(
         "carm.scatter_sigma_mm",
         5.0,
         300.0,
@@ -499,6 +505,7 @@ impl Scenario {
         one("carm.blur_px", c.blur_px);
         one("carm.scatter_to_primary", c.scatter_to_primary);
         one("carm.scatter_sigma_mm", c.scatter_sigma_mm);
+        one("carm.reported_angle_sigma_deg", c.reported_angle_sigma_deg);
         one("carm.tube_voltage_kvp", c.tube_voltage_kvp);
         one("carm.filtration_mm_al", c.filtration_mm_al);
         one("carm.pincushion_percent", c.pincushion_percent);

@@ -192,6 +192,21 @@ pub enum SpectrumChoice {
     Tube,
 }
 
+/// Whether the C-arm reports its own angle with each view.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum AngleReadout {
+    /// Each view carries the C-arm's reading of its angle (the true angle plus a Gaussian error
+    /// of `carm.reported_angle_sigma_deg`; default): a prior on the coin's reading, and the
+    /// angle of a view at face-on, where the coin cannot give it.
+    #[default]
+    Reported,
+    /// The coin alone gives each view's angle (each view at least 1 deg from face-on).
+    None,
+}
+
 /// What is done about an image intensifier's distortion.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -249,9 +264,9 @@ impl Default for ImagingSection {
 )]
 #[serde(rename_all = "snake_case")]
 pub enum RotationSource {
-    /// From the images (default): the half-pins where both views show them (`pins.in_view`),
-    /// the bone's own registration where they are out of view (the edge method cannot read it
-    /// from the bone, so it needs the pins).
+    /// From the images (default): the half-pins where both views show a pin of each fragment
+    /// (`pins.in_view`), the bone's own registration where they are out of view or not paired
+    /// across the views (the edge method cannot read it from the bone, so it needs the pins).
     #[default]
     Images,
     /// From the half-pins in both views (needs `pins.in_view`).
@@ -280,7 +295,9 @@ pub enum RotationReading {
 }
 
 impl RotationSource {
-    /// What this source reads with the pins in view or not.
+    /// What this source reads with the pins in view or not, before the images are seen (with
+    /// the pins in view, `Images` reads the pins; the estimate falls back to the bone where
+    /// the views do not pair a pin of each fragment).
     pub fn reading(self, pins_in_view: bool) -> RotationReading {
         match self {
             RotationSource::Images if pins_in_view => RotationReading::Pins,
@@ -595,6 +612,11 @@ pub struct CarmSection {
     pub grid_pitch_mm: f64,
     /// The calibration grid's steel beads, diameter, mm (default 2).
     pub grid_bead_diameter_mm: f64,
+    /// `"reported"` (default): each view carries the C-arm's reading of its angle; `"none"`:
+    /// the coin alone gives it.
+    pub angle_readout: AngleReadout,
+    /// Standard uncertainty of the C-arm's angle readout, deg (default 1: a mobile C-arm's).
+    pub reported_angle_sigma_deg: f64,
     /// Noise seed (default 1).
     pub seed: u64,
 }
@@ -622,6 +644,8 @@ impl Default for CarmSection {
             distortion_correction: DistortionCorrection::default(),
             grid_pitch_mm: 10.0,
             grid_bead_diameter_mm: 2.0,
+            angle_readout: AngleReadout::default(),
+            reported_angle_sigma_deg: 1.0,
             seed: 1,
         }
     }

@@ -268,7 +268,11 @@ fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
             &os("--out"),
             dir.path().as_os_str(),
         ],
-        &["view_angles_deg[0]", "at least 1 degree", "angle_readout = \"reported\""],
+        &[
+            "view_angles_deg[0]",
+            "at least 1 degree",
+            "angle_readout = \"reported\"",
+        ],
     );
 }
 

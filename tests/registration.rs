@@ -227,26 +227,30 @@ fn xray_locate_registers_ct_meshes_and_gives_a_rigid_correction_and_refuses_one_
     assert!(String::from_utf8_lossy(&once.stderr).contains("give it twice"));
 }
 
+/// A scenario from its text, prepared, acquired and estimated.
+fn estimated(text: &str) -> (pipeline::Prepared, pipeline::Acquired, pipeline::Estimated) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("case.toml");
+    std::fs::write(&path, text).unwrap();
+    let (s, _) = pipeline::scenario_file::load(Some(&path)).unwrap();
+    let prep = pipeline::prepare(s, None).unwrap();
+    let acq = pipeline::acquire(&prep).unwrap();
+    let est = pipeline::estimate(&prep, &acq).unwrap();
+    (prep, acq, est)
+}
+
 #[test]
 fn regression_pins_in_view_but_not_paired_across_the_views_stopped_the_run() {
     // A Monte Carlo case (reduction_accuracy.toml, case 4): the pins are in view, but the views
     // show no distal pin at the same place along the shaft (0 and 2 seen). With
     // `plan.rotation_from = "images"` that was a check failure; the bone's registration now
     // gives the rotation about both axes, within the tolerance's 2 deg of the truth.
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("unpaired.toml");
-    std::fs::write(
-        &path,
+    let (_, acq, est) = estimated(
         "[fracture]\nlevel = 0.5498737136\nobliquity_deg = -9.549709007\n\
          overlap_mm = 15.7912754\ntranslation_mm = [-10.87871404, 34.64444544]\n\
          angulation_deg = [-4.052606428, -5.295911323]\nrotation_deg = 9.073287832\n\
          [carm]\nview_angles_deg = [-39.97462386, 79.1786644]\n",
-    )
-    .unwrap();
-    let (s, _) = pipeline::scenario_file::load(Some(&path)).unwrap();
-    let prep = pipeline::prepare(s, None).unwrap();
-    let acq = pipeline::acquire(&prep).unwrap();
-    let est = pipeline::estimate(&prep, &acq).unwrap();
+    );
     let report = est.registration.as_ref().unwrap();
     assert_eq!(report.rotation_read_from, "bone");
     let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
@@ -255,4 +259,38 @@ fn regression_pins_in_view_but_not_paired_across_the_views_stopped_the_run() {
     let error = (twist(&got.rotation) - twist(&truth.rotation)).to_degrees();
     eprintln!("relative twist off the truth: {error:.3} deg");
     assert!(error.abs() < 2.0, "{error} deg");
+}
+
+#[test]
+fn regression_fragments_overlapping_in_one_view_left_no_fracture_end() {
+    // A Monte Carlo case (reduction_accuracy.toml, case 6): 35 mm of overlap side by side; in
+    // view 2 (66 deg) the fragments are one shape and no fall shows the proximal end. That view
+    // now takes the end's row from view 1, and registration, started there, finds both
+    // fragments within the issue's 0.3 deg / 0.3 mm.
+    let (_, acq, est) = estimated(
+        "[fracture]\nlevel = 0.54305487\nobliquity_deg = -18.60861941\n\
+         overlap_mm = 34.55355036\ntranslation_mm = [-11.18864377, 31.24603269]\n\
+         angulation_deg = [-2.542107584, -7.065578997]\nrotation_deg = -4.148601037\n\
+         [carm]\nview_angles_deg = [-44.56897316, 66.21168317]\n",
+    );
+    let ends = |k: usize| {
+        [
+            est.detections[k].proximal.end_from,
+            est.detections[k].distal.end_from,
+        ]
+    };
+    assert!(ends(0).iter().all(|e| *e == imaging::EndReading::Fall));
+    assert!(
+        ends(1).contains(&imaging::EndReading::OtherView),
+        "{:?}",
+        ends(1)
+    );
+    for (got, want) in [
+        (est.marker_from_proximal, acq.marker_from_proximal),
+        (est.marker_from_distal, acq.marker_from_distal),
+    ] {
+        let (deg, mm) = off(&got, &want);
+        eprintln!("{deg:.3} deg, {mm:.3} mm");
+        assert!(deg < 0.3 && mm < 0.3, "{deg:.3} deg, {mm:.3} mm");
+    }
 }

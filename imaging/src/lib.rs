@@ -31,8 +31,8 @@ pub mod render;
 pub mod scene;
 
 pub use detect::{
-    Centreline, DetectOptions, Detection, Holder, LoneFragment, MarkerDetection, PinImage, detect,
-    detect_with,
+    Centreline, DetectOptions, Detection, EndReading, Holder, LoneFragment, MarkerDetection,
+    PinImage, detect, detect_with,
 };
 pub use error::ImagingError;
 pub use geometry::{MarkerSize, Projection, ProximalSide, ViewGeometry, ViewPose};

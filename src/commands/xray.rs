@@ -291,18 +291,38 @@ fn survey_file(
     Ok((image, sidecar, survey))
 }
 
-/// Read and detect one view: the coin and both fragments, or exit 1 naming the view and the
-/// item that is missing or refused.
-pub fn detect_file(
-    path: &Path,
+/// Read and detect both views of a pair together (a view whose fragments overlap in projection
+/// takes its fracture ends' rows from the other: `imaging::detect::both_views`), or exit 1
+/// naming the first view and item that is missing or refused.
+fn detect_pair_files(
+    paths: [&Path; 2],
     options: &imaging::DetectOptions,
     calibration: Option<&GridCalibration>,
-) -> Result<(imaging::Image16, Sidecar, Detection)> {
-    let (image, sidecar, survey) = survey_file(path, options, calibration)?;
-    let detection = survey
-        .into_detection()
-        .map_err(|e| Error::check_failed(format!("{}: {e}", path.display())))?;
-    Ok((image, sidecar, detection))
+) -> Result<[(imaging::Image16, Sidecar, Detection); 2]> {
+    let read = |path: &Path| -> Result<(imaging::Image16, Sidecar)> {
+        let (image, sidecar) = read_view(path).bad_input(format!("{}", path.display()))?;
+        match calibration {
+            Some(c) => corrected(path, image, sidecar, c),
+            None => Ok((image, sidecar)),
+        }
+    };
+    let (a, b) = (read(paths[0])?, read(paths[1])?);
+    let found =
+        imaging::detect::detect_both([(&a.0, &a.1.geometry), (&b.0, &b.1.geometry)], options);
+    let finish =
+        |path: &Path,
+         (image, sidecar): (imaging::Image16, Sidecar),
+         detection: std::result::Result<Detection, imaging::ImagingError>| {
+            detection.map(|d| (image, sidecar, d)).map_err(|e| match e {
+                imaging::ImagingError::SizeMismatch { .. } => {
+                    Error::bad_input(format!("{}: {e}", path.display()))
+                }
+                e => Error::check_failed(format!("{}: {e}", path.display())),
+            })
+        };
+    let [da, db] = found;
+    let (a, b) = (finish(paths[0], a, da)?, finish(paths[1], b, db)?);
+    Ok([a, b])
 }
 
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
@@ -401,8 +421,7 @@ pub fn locate_command(
     calibration: Option<&GridCalibration>,
     meshes: Option<&crate::commands::xray_meshes::FragmentMeshes<'_>>,
 ) -> Result<serde_json::Value> {
-    let a = detect_file(views[0], options, calibration)?;
-    let b = detect_file(views[1], options, calibration)?;
+    let [a, b] = detect_pair_files(views, options, calibration)?;
     if a.1.geometry.marker != b.1.geometry.marker {
         return Err(Error::bad_input(format!(
             "{} and {} disagree on the marker size: the two views must show the same coin",

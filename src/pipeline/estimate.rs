@@ -66,26 +66,31 @@ pub struct RegistrationSeconds {
 /// says.
 pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     let views = crate::pipeline::intensifier::detector_views(prep, acq)?;
+    let options = imaging::DetectOptions {
+        axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
+        ..imaging::DetectOptions::default()
+    };
+    // Both views together: a view whose fragments overlap in projection takes its fracture
+    // ends' rows from the other view (`imaging::detect::both_views`).
+    let found = imaging::detect::detect_both(
+        [
+            (&views.images[0], &views.geometries[0]),
+            (&views.images[1], &views.geometries[1]),
+        ],
+        &options,
+    );
     let mut detections = Vec::new();
-    for (k, (image, geometry)) in views.images.iter().zip(&views.geometries).enumerate() {
-        detections.push(
-            imaging::detect_with(
-                image,
-                geometry,
-                &imaging::DetectOptions {
-                    axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
-                    ..imaging::DetectOptions::default()
-                },
-            )
-            .check_failed(if acq.intensifier.is_some() && views.calibration.is_none() {
+    for (k, detection) in found.into_iter().enumerate() {
+        detections.push(detection.check_failed(
+            if acq.intensifier.is_some() && views.calibration.is_none() {
                 format!(
                     "view {} (left uncorrected for the intensifier's distortion: carm.distortion_correction = \"uncorrected\")",
                     k + 1
                 )
             } else {
                 format!("view {}", k + 1)
-            })?,
-        );
+            },
+        )?);
     }
     let pairs = [
         (&views.geometries[0], &detections[0]),

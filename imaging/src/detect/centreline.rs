@@ -40,6 +40,20 @@ pub struct Centreline {
     /// lag-one correlation of their residuals along the line (neighbours share blur and the
     /// bone's own waviness), between 2 and `samples`.
     pub effective_samples: f64,
+    /// Where the fracture end was read.
+    pub end_from: EndReading,
+}
+
+/// Where a centreline's fracture end was read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReading {
+    /// The fall of the bone's attenuation along the line, in this view.
+    Fall,
+    /// The row the other view puts it at (no fall was found here: the fragments overlap in
+    /// projection); its uncertainty along the line is then unknown (`end_sigma_px` NaN) and
+    /// only registration, which reads the end from the bone, uses it.
+    OtherView,
 }
 
 /// Total-least-squares line through points: centroid and unit direction.
@@ -183,7 +197,9 @@ fn trim_outliers(points: &[[f64; 2]]) -> Option<Vec<[f64; 2]>> {
 /// sub-pixel edge midpoints over that part; its fracture end is the sharpest fall of the mean
 /// attenuation along the line, walking from its own part towards `towards` (where the bone ends,
 /// the attenuation drops by the bone's share whether or not the other fragment continues
-/// alongside in projection).
+/// alongside in projection). Where no fall is found, `end_row_px` (the row the other view puts
+/// the end at, px) places it on the line, if given.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn centreline(
     att: &Attenuation,
     own: &[[f64; 2]],
@@ -192,6 +208,7 @@ pub(crate) fn centreline(
     reach: f64,
     fit_px: f64,
     other: Option<([f64; 2], [f64; 2])>,
+    end_row_px: Option<f64>,
 ) -> Option<Centreline> {
     let (c, d) = fit_line(own)?;
     let along = |p: [f64; 2]| (p[0] - c[0]) * d[0] + (p[1] - c[1]) * d[1];
@@ -314,81 +331,21 @@ pub(crate) fn centreline(
             best = Some((k, drop));
         }
     }
-    let (k, drop) = best?;
-    if drop < MIN_END_FALL {
-        return None;
-    }
-    // The profile's noise: from its second differences on the shaft before the fall (a
-    // straight or gently curved profile has none), sigma = rms / sqrt(6).
-    let noise = {
-        let from = k.saturating_sub(4 * lag);
-        let second: Vec<f64> = (from + 1..k.max(from + 1))
-            .filter(|&j| j + 1 < profile.len() && !near_metal[j - 1] && !near_metal[j + 1])
-            .map(|j| profile[j + 1] - 2.0 * profile[j] + profile[j - 1])
-            .collect();
-        if second.is_empty() {
-            f64::NAN
-        } else {
-            (second.iter().map(|v| v * v).sum::<f64>() / second.len() as f64 / 6.0).sqrt()
+    let fall = best.filter(|(_, drop)| *drop >= MIN_END_FALL);
+    let (end, end_sigma_px, end_from) = match fall {
+        Some((k, drop)) => {
+            let (end, sigma) =
+                end_at_fall(&profile, &near_metal, (k, drop), (lag, step, half_width));
+            (start_s + facing * end, sigma, EndReading::Fall)
         }
-    };
-    // The fracture end: the centroid of the fall, `sum s_j (p_j - p_j+1) / (p_a - p_b)`, over
-    // the whole fall. A blurred transverse end falls symmetrically about its place; an oblique
-    // cut, or an end seen at a slant, falls over several windows, where the half-way level
-    // between two single samples slides along the slow part of the fall as the window moves (on
-    // the project's renders the end then scattered by 3 px between noise seeds); the centroid
-    // takes the whole fall. The fall's extent: every window within reach of the steepest that falls by more than a
-    // tenth as much, in runs joined across gaps narrower than a shaft half-width, then widened
-    // by a window each side for the blur. A transverse end falls over its blur alone; an
-    // oblique cut over its whole length along the axis (up to 3.5 half-widths at the anatomy's
-    // 60 deg limit), in steps where the band crosses the marrow canal (whose shadow is under a
-    // half-width wide), and the centroid of that whole fall is where the cut plane meets the
-    // shaft's axis whatever the view (the band is symmetric about the axis, and so is the
-    // bone). The soft tissue's slow trends fall by far less than a tenth of an end per window.
-    let falls = |j: usize| {
-        j + lag < profile.len()
-            && !near_metal[j]
-            && !near_metal[j + lag]
-            && profile[j] - profile[j + lag] > 0.1 * drop
-    };
-    let within = (3.5 * half_width / step) as usize;
-    let gap = (half_width / step) as usize;
-    let mut first = k;
-    for j in (k.saturating_sub(within)..k).rev() {
-        if falls(j) {
-            first = j;
-        } else if first - j > gap {
-            break;
+        // The line meets the other view's row where it runs along the rows (a shaft seen
+        // within 70 deg of upright).
+        None if d[1].abs() > 0.35 => {
+            let row = end_row_px?;
+            ((row - c[1]) / d[1], f64::NAN, EndReading::OtherView)
         }
-    }
-    let mut last = k;
-    for j in k + 1..(k + within).min(profile.len()) {
-        if falls(j) {
-            last = j;
-        } else if j - last > gap {
-            break;
-        }
-    }
-    let (a, b) = (
-        first.saturating_sub(lag),
-        (last + 2 * lag).min(profile.len() - 1),
-    );
-    let total = profile[a] - profile[b];
-    let (end_k, end_sigma_px) = if total > 0.5 * drop {
-        let moment: f64 = (a..b)
-            .map(|j| (j as f64 + 0.5) * (profile[j] - profile[j + 1]))
-            .sum();
-        let centre = moment / total;
-        // First order in each sample's noise: interior samples weigh 1 / total, the two ends
-        // their distance from the centroid over it.
-        let weights = (b - a - 1) as f64
-            + (a as f64 + 0.5 - centre).powi(2)
-            + (b as f64 - 0.5 - centre).powi(2);
-        (centre, noise * weights.sqrt() / total * step)
-    } else {
-        (k as f64 + 0.5 * lag as f64, f64::NAN)
+        None => return None,
     };
-    let end = start_s + facing * end_k * step;
     let end_px = [c[0] + end * d[0], c[1] + end * d[1]];
     // The local axis: refit on the diaphysis within the stated length of the fracture end (a
     // bowed shaft's axis turns along it; the metaphysis flares), as the anatomical frames do.
@@ -482,6 +439,7 @@ pub(crate) fn centreline(
         },
         end_sigma_px,
         effective_samples,
+        end_from,
     })
 }
 
@@ -506,4 +464,86 @@ pub(crate) fn check_width(
         });
     }
     Ok(())
+}
+
+/// Where the fall found at window `k` (falling by `drop` over `lag` samples) is centred, px
+/// from the profile's start along it (its samples `step` px apart, across a shaft of
+/// `half_width` px), and its standard uncertainty, px.
+fn end_at_fall(
+    profile: &[f64],
+    near_metal: &[bool],
+    (k, drop): (usize, f64),
+    (lag, step, half_width): (usize, f64, f64),
+) -> (f64, f64) {
+    // The profile's noise: from its second differences on the shaft before the fall (a
+    // straight or gently curved profile has none), sigma = rms / sqrt(6).
+    let noise = {
+        let from = k.saturating_sub(4 * lag);
+        let second: Vec<f64> = (from + 1..k.max(from + 1))
+            .filter(|&j| j + 1 < profile.len() && !near_metal[j - 1] && !near_metal[j + 1])
+            .map(|j| profile[j + 1] - 2.0 * profile[j] + profile[j - 1])
+            .collect();
+        if second.is_empty() {
+            f64::NAN
+        } else {
+            (second.iter().map(|v| v * v).sum::<f64>() / second.len() as f64 / 6.0).sqrt()
+        }
+    };
+    // The fracture end: the centroid of the fall, `sum s_j (p_j - p_j+1) / (p_a - p_b)`, over
+    // the whole fall. A blurred transverse end falls symmetrically about its place; an oblique
+    // cut, or an end seen at a slant, falls over several windows, where the half-way level
+    // between two single samples slides along the slow part of the fall as the window moves (on
+    // the project's renders the end then scattered by 3 px between noise seeds); the centroid
+    // takes the whole fall. The fall's extent: every window within reach of the steepest that falls by more than a
+    // tenth as much, in runs joined across gaps narrower than a shaft half-width, then widened
+    // by a window each side for the blur. A transverse end falls over its blur alone; an
+    // oblique cut over its whole length along the axis (up to 3.5 half-widths at the anatomy's
+    // 60 deg limit), in steps where the band crosses the marrow canal (whose shadow is under a
+    // half-width wide), and the centroid of that whole fall is where the cut plane meets the
+    // shaft's axis whatever the view (the band is symmetric about the axis, and so is the
+    // bone). The soft tissue's slow trends fall by far less than a tenth of an end per window.
+    let falls = |j: usize| {
+        j + lag < profile.len()
+            && !near_metal[j]
+            && !near_metal[j + lag]
+            && profile[j] - profile[j + lag] > 0.1 * drop
+    };
+    let within = (3.5 * half_width / step) as usize;
+    let gap = (half_width / step) as usize;
+    let mut first = k;
+    for j in (k.saturating_sub(within)..k).rev() {
+        if falls(j) {
+            first = j;
+        } else if first - j > gap {
+            break;
+        }
+    }
+    let mut last = k;
+    for j in k + 1..(k + within).min(profile.len()) {
+        if falls(j) {
+            last = j;
+        } else if j - last > gap {
+            break;
+        }
+    }
+    let (a, b) = (
+        first.saturating_sub(lag),
+        (last + 2 * lag).min(profile.len() - 1),
+    );
+    let total = profile[a] - profile[b];
+    let (end_k, end_sigma_px) = if total > 0.5 * drop {
+        let moment: f64 = (a..b)
+            .map(|j| (j as f64 + 0.5) * (profile[j] - profile[j + 1]))
+            .sum();
+        let centre = moment / total;
+        // First order in each sample's noise: interior samples weigh 1 / total, the two ends
+        // their distance from the centroid over it.
+        let weights = (b - a - 1) as f64
+            + (a as f64 + 0.5 - centre).powi(2)
+            + (b as f64 - 0.5 - centre).powi(2);
+        (centre, noise * weights.sqrt() / total * step)
+    } else {
+        (k as f64 + 0.5 * lag as f64, f64::NAN)
+    };
+    (end_k * step, end_sigma_px)
 }

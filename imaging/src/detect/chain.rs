@@ -46,6 +46,11 @@ pub struct DetectOptions {
     /// fragments are segmented, Gaussian sigma at the detector, mm (default 40, the renderer's
     /// default; 0: never subtracted). See [`crate::detect::scatter`].
     pub scatter_kernel_sigma_mm: f64,
+    /// The rows where the other view puts the fracture ends, proximal then distal, px in this
+    /// view (see [`crate::detect::both_views`]): where no fall of the attenuation shows a
+    /// fragment's end here, its centreline ends at that row. `None` (default): every end is read
+    /// in this view.
+    pub end_rows_px: Option<[f64; 2]>,
 }
 
 impl Default for DetectOptions {
@@ -53,6 +58,7 @@ impl Default for DetectOptions {
         Self {
             axis_fit_length_mm: 60.0,
             scatter_kernel_sigma_mm: 40.0,
+            end_rows_px: None,
         }
     }
 }
@@ -533,6 +539,7 @@ pub fn survey(
             reach,
             fit_px,
             others.map(|o| into(o.1)),
+            options.end_rows_px.map(|r| r[0]),
         )
         .ok_or_else(|| no_end("proximal", &no_fall))?;
         let distal = centreline(
@@ -543,6 +550,7 @@ pub fn survey(
             reach,
             fit_px,
             others.map(|o| into(o.0)),
+            options.end_rows_px.map(|r| r[1]),
         )
         .ok_or_else(|| no_end("distal", &no_fall))?;
         Ok((proximal, distal))
@@ -593,7 +601,9 @@ pub fn survey(
             Ok(seg) => {
                 let segments = pin_segments(&seg);
                 let pair = pair(&seg, &segments);
-                let lone = if pair.is_err() {
+                // With the other view's ends given, both fragments are in view (the other view
+                // found them): a single shape is their overlap, not one alone.
+                let lone = if pair.is_err() && options.end_rows_px.is_none() {
                     lone(&seg, &segments)
                 } else {
                     None

@@ -79,6 +79,7 @@ pub(crate) fn find(shaft: &Shaft) -> Option<LoneFragment> {
         2.0 * att.field.radius_px,
         shaft.fit_px,
         None,
+        None,
     )?;
     check_width("lone", &line, half_width_px).ok()?;
     // Its end is where the shaft ends: a fall well short of the free extreme (more than a

@@ -4,6 +4,7 @@
 //! pins with the fragment that holds each, and a scatter estimate subtracted on the way.
 //! Overlays draw what was found.
 
+pub mod both_views;
 pub mod centreline;
 pub mod chain;
 pub mod coin_profile;
@@ -16,7 +17,8 @@ pub mod pins;
 pub mod scatter;
 pub mod segmentation;
 
-pub use centreline::Centreline;
+pub use both_views::detect_both;
+pub use centreline::{Centreline, EndReading};
 pub use chain::{DetectOptions, Detection, Fragments, Survey, detect, detect_with, survey};
 pub use ellipse::{Ellipse, fit_ellipse};
 pub use lone_fragment::LoneFragment;

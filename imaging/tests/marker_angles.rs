@@ -134,6 +134,7 @@ fn a_4_mm_coin_reads_within_one_percent_at_75_and_80_degrees() {
     let thick = imaging::MarkerSize {
         diameter_mm: 24.26,
         thickness_mm: 4.0,
+        tilt_deg: 0.0,
     };
     phantom.marker = thick;
     let scene = phantom.scene();

@@ -47,6 +47,7 @@ pub fn phantom(
         marker: MarkerSize {
             diameter_mm: scenario.marker.diameter_mm,
             thickness_mm: scenario.marker.thickness_mm,
+            tilt_deg: scenario.marker.coin_tilt_deg,
         },
         pins: if scenario.pins.in_view {
             let p = &scenario.pins;
@@ -114,6 +115,7 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
         marker: MarkerSize {
             diameter_mm: scenario.marker.diameter_mm,
             thickness_mm: scenario.marker.thickness_mm,
+            tilt_deg: scenario.marker.coin_tilt_deg,
         },
         proximal_side: ProximalSide::Top,
         intensity: "transmission".into(),
@@ -121,9 +123,12 @@ pub fn view_geometry(scenario: &Scenario, k: usize) -> Result<ViewGeometry> {
     };
     g.validate()
         .map_err(|(field, problem)| Error::bad_input(format!("carm/marker: {field}: {problem}")))?;
-    if c.angle_readout == AngleReadout::None && c.view_angles_deg[k].abs() < 1.0 {
+    if c.angle_readout == AngleReadout::None
+        && scenario.marker.coin_tilt_deg == 0.0
+        && c.view_angles_deg[k].abs() < 1.0
+    {
         return Err(Error::bad_input(format!(
-            "carm.view_angles_deg[{k}] = {}: with carm.angle_readout = \"none\" each view must be at least 1 degree from face-on (the coin's outline does not give the angle at 0); let the C-arm report its angle (carm.angle_readout = \"reported\") or turn it further",
+            "carm.view_angles_deg[{k}] = {}: with carm.angle_readout = \"none\" and a coin face-on at 0 each view must be at least 1 degree from face-on (the coin's outline does not give the angle at 0); let the C-arm report its angle (carm.angle_readout = \"reported\"), tilt the coin (marker.coin_tilt_deg) or turn the C-arm further",
             c.view_angles_deg[k]
         )));
     }

@@ -342,14 +342,13 @@ pub fn fit_marker(
         Some((reported, _)) if reported < 0.0 => -1.0,
         _ => 1.0,
     };
-    let coin = Cylinder {
-        base: Point3::new(0.0, 0.0, -0.5e-3 * geometry.marker.thickness_mm),
-        axis: Vector3::z(),
-        length: 1e-3 * geometry.marker.thickness_mm.max(1e-6),
-        radius: 0.5e-3 * d_mm,
-        inner_radius: 0.0,
-        cuts: Vec::new(),
-    };
+    let coin = Cylinder::coin(&geometry.marker);
+    // A tilted coin is seen at `acos(cos(tilt) cos(theta))`: the outline's ratio over cos(tilt)
+    // starts the angle. Its outline's orientation turns with the angle's sign, so the fit's own
+    // sign stands, as it does with a reported angle.
+    let tilt = geometry.marker.tilt_deg.to_radians();
+    let start_angle = (ratio / tilt.cos()).min(1.0).acos().max(0.05);
+    let signed = angle_prior.is_some() || tilt != 0.0;
     // Initial pose: the paper's angle and the centre back-projected at the magnification the
     // major axis implies.
     let pitch = geometry.pitch_m();
@@ -359,12 +358,12 @@ pub fn fit_marker(
         Projection::Perspective => {
             let z = geometry.sid_m() * d_mm * 1e-3 / (ellipse.major_px * pitch);
             let s = z / geometry.sid_m();
-            vec![start_side * theta_paper.max(0.05), a * s, b * s, z]
+            vec![start_side * start_angle, a * s, b * s, z]
         }
         // In parallel projection a fourth parameter scales the coin: the edge spread shifts
         // every outline point alike, and a free scale takes that up as a free depth does in
         // perspective, instead of leaving it to the angle.
-        Projection::Parallel => vec![start_side * theta_paper.max(0.05), a, b, 1.0],
+        Projection::Parallel => vec![start_side * start_angle, a, b, 1.0],
     };
     let mut contrasts: Vec<f64> = outline.iter().map(|o| o.2).collect();
     contrasts.sort_by(f64::total_cmp);
@@ -480,13 +479,14 @@ pub fn fit_marker(
     let theta_sigma = profiles.theta_sigma;
     let params = profiles.params.clone();
     // The sidecar says which way the C-arm turned and the magnitude is the marker's; with a
-    // reported angle the fit's own sign stands (the report fixed it).
-    let theta = if angle_prior.is_some() {
+    // reported angle or a tilted coin the fit's own sign stands. The reading limit is on how
+    // obliquely the coin is seen.
+    let theta = if signed {
         sign * params[0]
     } else {
         sign * params[0].abs()
     };
-    let magnitude_deg = params[0].abs().to_degrees();
+    let magnitude_deg = geometry.marker.obliquity_rad(theta).to_degrees();
     // A view at the limit may read a little beyond it: within the 1 % target it is answered.
     if magnitude_deg > MAX_VIEW_DEG * (1.0 + READING_TOLERANCE) {
         return Err(ImagingError::Refused {

@@ -32,13 +32,41 @@ pub enum ProximalSide {
     Bottom,
 }
 
-/// The marker coin's size, as the sidecar gives it.
+/// The marker coin's size and mounting, as the sidecar gives it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MarkerSize {
     /// Coin diameter, mm.
     pub diameter_mm: f64,
     /// Coin thickness, mm.
     pub thickness_mm: f64,
+    /// The coin's tilt about the marker's X axis, deg (0, the default: face-on at view angle 0).
+    /// A coin mounted obliquely is seen obliquely in every view, the AP view included, and its
+    /// outline's orientation then turns with the view angle's sign.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tilt_deg: f64,
+}
+
+/// The largest coin tilt a view may state, deg: beyond it a view at 30 deg sees the coin
+/// beyond the marker's reading limit.
+pub const MAX_COIN_TILT_DEG: f64 = 45.0;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+impl MarkerSize {
+    /// The coin's face normal in the marker frame (unit): `Rx(tilt) z`.
+    pub fn normal_in_marker(&self) -> Vector3<f64> {
+        let (s, c) = self.tilt_deg.to_radians().sin_cos();
+        Vector3::new(0.0, -s, c)
+    }
+
+    /// How obliquely a view at angle `theta_rad` sees the coin: the angle between its face
+    /// normal and the central ray, rad (the view angle itself when the coin is not tilted).
+    pub fn obliquity_rad(&self, theta_rad: f64) -> f64 {
+        let w = Vector3::new(theta_rad.sin(), 0.0, theta_rad.cos());
+        self.normal_in_marker().dot(&w).abs().min(1.0).acos()
+    }
 }
 
 /// Standard uncertainty of a C-arm's own angle readout where the view states none, deg: a
@@ -112,6 +140,7 @@ impl ViewGeometry {
             marker: MarkerSize {
                 diameter_mm: 24.26,
                 thickness_mm: 1.75,
+                tilt_deg: 0.0,
             },
             proximal_side: ProximalSide::Top,
             intensity: "transmission".into(),
@@ -132,6 +161,15 @@ impl ViewGeometry {
         positive("source_to_isocenter_mm", self.source_to_isocenter_mm)?;
         positive("pixel_pitch_mm", self.pixel_pitch_mm)?;
         positive("marker.diameter_mm", self.marker.diameter_mm)?;
+        if !(self.marker.tilt_deg.is_finite() && self.marker.tilt_deg.abs() <= MAX_COIN_TILT_DEG) {
+            return Err((
+                "marker.tilt_deg".into(),
+                format!(
+                    "{} must be within +-{MAX_COIN_TILT_DEG}",
+                    self.marker.tilt_deg
+                ),
+            ));
+        }
         if !(self.marker.thickness_mm.is_finite() && self.marker.thickness_mm >= 0.0) {
             return Err(("marker.thickness_mm".into(), "must be a number >= 0".into()));
         }

@@ -33,6 +33,23 @@ pub struct Cylinder {
     pub cuts: Vec<HalfSpace>,
 }
 
+impl Cylinder {
+    /// The marker coin in the marker frame: centred on the origin, its face normal
+    /// [`MarkerSize::normal_in_marker`].
+    pub fn coin(marker: &crate::geometry::view::MarkerSize) -> Self {
+        let t = 1e-3 * marker.thickness_mm.max(1e-6);
+        let axis = marker.normal_in_marker();
+        Self {
+            base: Point3::origin() - axis * (0.5 * t),
+            axis,
+            length: t,
+            radius: 0.5e-3 * marker.diameter_mm,
+            inner_radius: 0.0,
+            cuts: Vec::new(),
+        }
+    }
+}
+
 /// A body: a shape and the attenuation it adds over what it displaces.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Body {

@@ -130,17 +130,9 @@ impl Phantom {
                 }
             }
         }
-        let t = 1e-3 * self.marker.thickness_mm;
         bodies.push(Body {
             name: "coin".into(),
-            shape: Cylinder {
-                base: Point3::new(0.0, 0.0, -0.5 * t),
-                axis: Vector3::z(),
-                length: t,
-                radius: 0.5e-3 * self.marker.diameter_mm,
-                inner_radius: 0.0,
-                cuts: Vec::new(),
-            },
+            shape: Cylinder::coin(&self.marker),
             attenuation: Attenuator::material(Material::Cupronickel),
             inner_attenuation: Attenuator::NONE,
         });

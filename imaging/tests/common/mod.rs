@@ -68,6 +68,7 @@ pub fn phantom(proximal_from_distal: &Isometry3<f64>) -> Phantom {
         marker: MarkerSize {
             diameter_mm: 24.26,
             thickness_mm: 1.75,
+            tilt_deg: 0.0,
         },
         pins: Vec::new(),
         mesh: None,

@@ -173,6 +173,12 @@ pub const RANGES: &[FieldRange] = &[
         "0 (none) to the SPR behind a thick pelvis",
     ),
     range(
+        "marker.coin_tilt_deg",
+        -45.0,
+        45.0,
+        "face-on to a coin mounted at 45 deg (imaging::MAX_COIN_TILT_DEG)",
+    ),
+    range(
         "carm.reported_angle_sigma_deg",
         0.01,
         20.0,
@@ -517,6 +523,7 @@ impl Scenario {
         one("imaging.ct_voxel_mm", self.imaging.ct_voxel_mm);
         one("marker.diameter_mm", k.diameter_mm);
         one("marker.thickness_mm", k.thickness_mm);
+        one("marker.coin_tilt_deg", k.coin_tilt_deg);
         let r = &self.robot;
         for (field, v) in [
             ("robot.swing_rating_n_m", r.swing_rating_n_m),

@@ -662,6 +662,10 @@ pub struct MarkerSection {
     /// The coin's centre relative to the fracture, in the base frame, mm (default 0, 55, -50:
     /// 55 mm lateral, 50 mm proximal, clear of both fragments).
     pub offset_from_fracture_mm: [f64; 3],
+    /// The coin's tilt about the marker's X axis (across the femur, perpendicular to the AP
+    /// direction), deg (default 0: face-on in the AP view). A coin mounted obliquely is seen
+    /// obliquely in every view, and its outline's orientation gives the view angle's sign.
+    pub coin_tilt_deg: f64,
 }
 
 impl Default for MarkerSection {
@@ -670,6 +674,7 @@ impl Default for MarkerSection {
             diameter_mm: 24.26,
             thickness_mm: 1.75,
             offset_from_fracture_mm: [0.0, 55.0, -50.0],
+            coin_tilt_deg: 0.0,
         }
     }
 }

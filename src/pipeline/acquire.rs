@@ -227,7 +227,7 @@ pub fn spectrum(c: &sim::scenario::CarmSection) -> imaging::Spectrum {
     }
 }
 
-/// Stage 2: render both views.
+/// Stage 2: render both views, or read them from the scenario's files.
 pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
         phantom(&prep.scenario, &prep.anatomy);
@@ -241,6 +241,23 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         marker_from_distal,
         intensifier: None,
     };
+    if prep.scenario.acquisition.source == sim::scenario::ViewSource::Files {
+        for (k, file) in prep.scenario.acquisition.views.iter().enumerate() {
+            let path = crate::pipeline::scenario_file::resolve(prep.scenario_dir.as_deref(), file);
+            let (image, sidecar) = imaging::io::read_view(&path).map_err(|e| {
+                Error::bad_input(format!(
+                    "acquisition.views[{k}] = \"{file}\" ({}): {e}",
+                    path.display()
+                ))
+            })?;
+            // The truth (the scenario's view) is only for the report's comparisons.
+            let (_, pose) = view(&prep.scenario, &isocenter, k)?;
+            out.images.push(image);
+            out.geometries.push(sidecar.geometry);
+            out.true_poses.push(pose);
+        }
+        return Ok(out);
+    }
     for k in 0..2 {
         let (geometry, pose) = view(&prep.scenario, &isocenter, k)?;
         let options = RenderOptions {

@@ -38,6 +38,8 @@ pub struct Prepared {
     /// Where the plan puts the distal fragment's estimated frame in the proximal one's: the
     /// identity (coaxial) or the template's intact relation.
     pub proximal_from_distal_target: Isometry3<f64>,
+    /// The folder the scenario's relative paths start from (`None`: the working directory).
+    pub scenario_dir: Option<std::path::PathBuf>,
 }
 
 /// Stage 1: scenario -> models, every number checked.
@@ -139,7 +141,22 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         },
         ..TwinOptions::default()
     };
+    let a = &scenario.acquisition;
+    match (a.source, a.views.len()) {
+        (sim::scenario::ViewSource::Files, 2) | (sim::scenario::ViewSource::Render, 0) => {}
+        (sim::scenario::ViewSource::Files, n) => {
+            return Err(Error::bad_input(format!(
+                "acquisition.views: {n} file(s) given; source = \"files\" needs exactly two, [VIEW1, VIEW2]"
+            )));
+        }
+        (sim::scenario::ViewSource::Render, _) => {
+            return Err(Error::bad_input(
+                "acquisition.views is read only with acquisition.source = \"files\" (the views are rendered otherwise): set source = \"files\" or leave views out",
+            ));
+        }
+    }
     Ok(Prepared {
+        scenario_dir: scenario_dir.map(Path::to_path_buf),
         proximal_from_distal_target,
         check_options: CheckOptions {
             min_inverse_condition: p.min_inverse_condition,

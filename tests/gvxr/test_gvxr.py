@@ -406,3 +406,96 @@ def test_a_grid_shot_corrects_an_intensifier_the_project_did_not_model(
             f"{side}: corrected {a_fixed:.3f} deg, {p_fixed:.2f} mm; "
             f"undistorted {a_flat:.3f} deg, {p_flat:.2f} mm"
         )
+
+
+# Registration on gVXR's renders (issue 28, item 7): view pairs from AP to 80 deg, the pins in
+# view and out of it, the fragments overlapping in one view. Each scene is exported, rendered by
+# gVXR (one energy, no scatter) with the project's detector model added, and run through the
+# whole chain as the scenario's views (`[acquisition] source = "files"`): the fragments'
+# CT meshes (the scenario's fragments resampled on 0.75 mm voxels and segmented again) are
+# registered to gVXR's images. The issue's targets over the pairs: every pair located; the axes
+# within 0.3 deg and 0.3 mm at the median; the plan's end against the intact bone within
+# 0.5 mm / 0.5 deg / 1 deg axial at the median and none beyond 2 mm / 2 deg / 3 deg.
+REGISTRATION_CASES = {
+    "default views, pins in view": "[carm]\nview_angles_deg = [-45.0, 45.0]\n",
+    "AP and 70 deg": "[carm]\nview_angles_deg = [0.0, 70.0]\n",
+    "pins out of view, 20 and 80 deg": "[pins]\nin_view = false\n[carm]\nview_angles_deg = [20.0, 80.0]\n",
+    "overlapping in one view": (
+        "[fracture]\nlevel = 0.54305487\nobliquity_deg = -18.60861941\noverlap_mm = 34.55355036\n"
+        "translation_mm = [-11.18864377, 31.24603269]\nangulation_deg = [-2.542107584, -7.065578997]\n"
+        "rotation_deg = -4.148601037\n[carm]\nview_angles_deg = [-44.56897316, 66.21168317]\n"
+    ),
+}
+AXIS_MEDIAN = (0.3, 0.3)  # deg, mm
+END_MEDIAN = (0.5, 0.5, 1.0)  # mm, deg, deg axial
+END_WORST = (2.0, 2.0, 3.0)
+
+
+def with_carm(text, extra):
+    """`text` with `extra` lines added to its [carm] section (or a new one)."""
+    if "[carm]\n" in text:
+        return text.replace("[carm]\n", "[carm]\n" + extra, 1)
+    return text + "[carm]\n" + extra
+
+
+def registered_on_gvxr(robossis_bin, folder, text):
+    """The report of the whole chain run on gVXR's renders of the scene `text` describes."""
+    folder.mkdir()
+    plain = folder / "plain.toml"
+    plain.write_text(with_carm(text, "photons_per_pixel = 0.0\nblur_px = 0.0\n"))
+    run(robossis_bin, "export", "xray-scene", plain, "--out", folder)
+    run(robossis_bin, "xray", "render", plain, "--out", folder)
+    _, exported = render.load_scene(folder)
+    views = folder / "views"
+    views.mkdir()
+    for k in range(2):
+        transmission, _ = render.render_view(folder, exported, k)
+        field = read_transmission(folder / f"view{k + 1}.png") > 0.0
+        Image.fromarray(detector(transmission, field, seed=k + 1)).save(views / f"view{k + 1}.png")
+        shutil.copy(folder / f"view{k + 1}.json", views / f"view{k + 1}.json")
+    files = folder / "files.toml"
+    files.write_text(
+        text + '\n[acquisition]\nsource = "files"\nviews = ["views/view1.png", "views/view2.png"]\n'
+    )
+    report = folder / "report.json"
+    out = subprocess.run(
+        [str(robossis_bin), "run", str(files), "--quiet", "--report", str(report), "--rrd", str(folder / "r.rrd")],
+        capture_output=True,
+        text=True,
+    )
+    assert report.exists(), f"no report: {out.stderr}"
+    return out.returncode, json.loads(report.read_text()), out.stderr
+
+
+def test_registration_on_gvxr_views_meets_the_issues_targets(tmp_path, robossis_bin):
+    axes, ends = [], []
+    for name, text in REGISTRATION_CASES.items():
+        code, report, stderr = registered_on_gvxr(
+            robossis_bin, tmp_path / name.replace(" ", "_").replace(",", ""), text
+        )
+        imaging = report["imaging"]
+        assert imaging.get("registration") is not None, f"{name}: not registered: {stderr}"
+        for side in ("proximal", "distal"):
+            e = imaging[f"{side}_axis_error"]
+            axes.append((e["direction_deg"], e["point_mm"]))
+        e = report["final_error_parts"]["plan_end_against_intact"]
+        ends.append((e["translation_mm"], e["angulation_deg"], abs(e["rotation_deg"])))
+        print(
+            f"\n[gvxr] registered {name}: exit {code}; axes "
+            + ", ".join(f"{a:.3f} deg / {p:.3f} mm" for a, p in axes[-2:])
+            + f"; plan's end {ends[-1][0]:.3f} mm, {ends[-1][1]:.3f} deg, {ends[-1][2]:.3f} deg axial;"
+            f" solve {imaging['registration']['seconds']['solve']:.2f} s,"
+            f" rotation from {imaging['registration']['rotation_read_from']}"
+        )
+    axis_median = np.median(np.asarray(axes), axis=0)
+    end_median = np.median(np.asarray(ends), axis=0)
+    end_worst = np.max(np.asarray(ends), axis=0)
+    print(
+        f"[gvxr] registration over {len(REGISTRATION_CASES)} pairs: axes median "
+        f"{axis_median[0]:.3f} deg / {axis_median[1]:.3f} mm; plan's end median "
+        f"{end_median[0]:.3f} mm, {end_median[1]:.3f} deg, {end_median[2]:.3f} deg; worst "
+        f"{end_worst[0]:.3f} mm, {end_worst[1]:.3f} deg, {end_worst[2]:.3f} deg"
+    )
+    assert np.all(axis_median <= AXIS_MEDIAN), axis_median
+    assert np.all(end_median <= END_MEDIAN), end_median
+    assert np.all(end_worst <= END_WORST), end_worst

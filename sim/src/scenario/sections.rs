@@ -21,6 +21,8 @@ pub struct Scenario {
     pub femur: FemurSection,
     /// Muscle tone.
     pub muscles: MusclesSection,
+    /// Where the two views come from.
+    pub acquisition: AcquisitionSection,
     /// The C-arm and its two views.
     pub carm: CarmSection,
     /// The coin marker.
@@ -44,6 +46,34 @@ pub struct Scenario {
     /// Faults injected into the run (`[[fault]]`, none by default).
     #[serde(rename = "fault")]
     pub faults: Vec<crate::twin::spec::FaultEntry>,
+}
+
+/// Where the two views come from.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ViewSource {
+    /// Rendered from the scenario (default).
+    #[default]
+    Render,
+    /// Read from `acquisition.views`: the user's own images (PNG with its JSON sidecar, or
+    /// DICOM), or renders from another simulator.
+    Files,
+}
+
+/// `[acquisition]`: where the two views come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct AcquisitionSection {
+    /// `"render"` (default): rendered from the scenario; `"files"`: read from `views`.
+    pub source: ViewSource,
+    /// With `source = "files"`: the two views' files, relative to the scenario file (a 16-bit
+    /// transmission PNG with its sidecar `<image>.json`, or a DICOM). The twin's truth stays
+    /// the scenario's: its final error means something only for views of the scenario's own
+    /// fracture (a render of it by another simulator); for other views read the plan, the
+    /// forces and the alignment's bound.
+    pub views: Vec<String>,
 }
 
 /// `[robot]`: the URDF and overrides of its values (left out: the URDF's).

@@ -61,6 +61,47 @@ pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
     ))
 }
 
+/// Each fragment's CT bone surface posed at `marker_from_fragment` (its CT frame is its mesh
+/// frame) written as an STL in `out`, with the registration's DRR path lengths of it in both
+/// views as float32 files; their description for scene.json.
+fn ct_drrs(
+    prep: &crate::pipeline::Prepared,
+    isocenter: &nalgebra::Point3<f64>,
+    marker_from_fragment: [nalgebra::Isometry3<f64>; 2],
+    out: &Path,
+) -> Result<Vec<serde_json::Value>> {
+    let ct = crate::pipeline::register::ct_fragments(prep)?;
+    let mut described = Vec::new();
+    for (k, name) in ["proximal", "distal"].iter().enumerate() {
+        let bone = &ct.bodies[k].parts[0].0;
+        let file = format!("ct_{name}.stl");
+        let bytes = imaging::scene::stl_bytes_mm(&bone.transformed(&marker_from_fragment[k]))
+            .environment("cannot write the STL")?;
+        write(&out.join(&file), &bytes)?;
+        let alone = imaging::register::RigidBody {
+            parts: vec![(bone.clone(), 1.0)],
+        };
+        let mut drrs = Vec::new();
+        for v in 0..2 {
+            let (g, pose) = crate::pipeline::acquire::view(&prep.scenario, isocenter, v)?;
+            let lengths = imaging::register::drr::drr(&alone, &marker_from_fragment[k], &g, &pose);
+            let bytes: Vec<u8> = lengths
+                .iter()
+                .flat_map(|m| ((m * 1e3) as f32).to_le_bytes())
+                .collect();
+            let drr_file = format!("ct_{name}_view{}.f32", v + 1);
+            write(&out.join(&drr_file), &bytes)?;
+            drrs.push(drr_file);
+        }
+        described.push(serde_json::json!({
+            "name": format!("{name} fragment (CT)"),
+            "file": file,
+            "drr_path_length_mm": drrs,
+        }));
+    }
+    Ok(described)
+}
+
 /// An attenuator's materials and their signed shares, by name.
 fn materials(attenuation: &imaging::Attenuator) -> serde_json::Value {
     attenuation
@@ -75,10 +116,12 @@ fn materials(attenuation: &imaging::Attenuator) -> serde_json::Value {
 /// STL mesh in the marker frame (mm), and `DIR/scene.json` with each body's attenuation (net of
 /// what it displaces, 1/m, at the reference energy, and as signed shares of materials), the
 /// beam's energy bins with each material's attenuation at them, and each view's rig (source, detector centre, detector axes, pixels),
-/// the same as `robossis xray render` uses.
+/// the same as `robossis xray render` uses. Beside them, for the DRR's cross-check, each
+/// fragment's CT surface (as registration resamples it) posed at its true place, and the
+/// registration's DRR of it in each view: its path length through the CT surface, mm.
 pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let (prep, name) = crate::commands::run::load(scenario)?;
-    let (phantom, isocenter, _, _) =
+    let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
         crate::pipeline::acquire::phantom(&prep.scenario, &prep.anatomy);
     let meshes = imaging::scene::scene_meshes(&phantom.scene()).bad_input("export xray-scene")?;
     let mut bodies = Vec::new();
@@ -114,6 +157,12 @@ pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
             "field_of_view_diameter_mm": g.field_of_view_diameter_mm,
         }));
     }
+    let ct_fragments = ct_drrs(
+        &prep,
+        &isocenter,
+        [marker_from_proximal, marker_from_distal],
+        out,
+    )?;
     let bins = crate::pipeline::acquire::spectrum(&prep.scenario.carm).bins();
     let scene = serde_json::json!({
         "scenario": name,
@@ -138,6 +187,11 @@ pub fn xray_scene(scenario: Option<&Path>, out: &Path) -> Result<String> {
             .collect::<serde_json::Map<_, _>>(),
         "bodies": bodies,
         "views": views,
+        "ct_fragments": ct_fragments,
+        "ct_note": "each fragment's CT surface (imaging.ct_voxel_mm, resampled and segmented \
+                    again) at its true pose, not rendered; drr_path_length_mm: the \
+                    registration's DRR of it per view (the mean of 2 x 2 rays per pixel), \
+                    float32 little-endian, rows x columns of size_px, mm",
     });
     let json = serde_json::to_vec_pretty(&scene).environment("cannot serialize the scene")?;
     write(&out.join("scene.json"), &json)?;

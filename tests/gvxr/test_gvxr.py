@@ -11,6 +11,11 @@ On the default scenario's two views (-45 and +45 deg, 1024 x 1024, one energy):
   first rises across each outer cortex, in both images) agree within 0.3 px;
 - the whole chain: `xray locate` on gVXR's views, with the detector's Poisson noise and blur
   added as the project's renderer adds them, is as accurate as on the project's own views.
+- registration's DRR: its path lengths through each fragment's CT surface agree with gVXR's
+  through the same surface to 1 um (p95), and with gVXR's through the rendered mesh within the
+  CT's resampling (0.42 mm p95);
+- registration on gVXR's views (AP to 80 deg, pins in and out of view, an overlap in one view),
+  through the whole chain (`[acquisition] source = "files"`), against the issue's targets.
 
 Both renderers are noise-free and unblurred for the first two checks. The figures are printed
 (pytest -s). gVXR renders at twice the resolution (2 x 2 rays per pixel, as the project does);
@@ -118,6 +123,43 @@ def test_log_attenuation_agrees_with_gvxr_inside_the_bone_and_the_coin(scene, vi
         assert p95 < LOG_ATTENUATION_SHARE, (
             f"view {view + 1}, {item}: log-attenuation differs from gVXR's by "
             f"{100 * p95:.2f} % (p95), more than {100 * LOG_ATTENUATION_SHARE:.0f} %"
+        )
+
+
+# The registration's DRR (issue 28, item 7): its path lengths through each fragment's CT surface
+# against gVXR's through the same surface, on the same rays (both average 2 x 2 rays per pixel
+# at the same places). Inside the bone, two pixels in from every edge, only the tracing can
+# differ, and two exact tracings of the same triangles agree to the float32 file's precision:
+# within DRR_MM (p95). Against gVXR's path lengths through the rendered mesh the CT's resampling
+# shows too: within RESAMPLED_MM (p95), the bound the CT cylinder's DRR is held to against its
+# exact chords at the same 0.75 mm voxels (imaging/tests/registration.rs).
+DRR_MM = 0.001
+RESAMPLED_MM = 0.42
+
+
+@pytest.mark.parametrize("view", [0, 1])
+def test_the_registrations_drr_agrees_with_gvxrs_path_lengths(scene, view):
+    folder, exported, views = scene
+    ct = exported["ct_fragments"]
+    alone = dict(exported, bodies=[{"name": c["name"], "file": c["file"], "mu_per_m": 0.0} for c in ct])
+    _, lengths = render.render_view(folder, alone, view, lengths_of=[c["name"] for c in ct])
+    h, w = views[view]["gvxr"].shape
+    for c, rendered in zip(ct, FRAGMENTS):
+        drr = np.fromfile(folder / c["drr_path_length_mm"][view], dtype="<f4").reshape(h, w)
+        ours = lengths[c["name"]]
+        mask = erode(ours > 0.0, 2) & erode(drr > 0.0, 2)
+        diff = np.abs(drr[mask] - ours[mask])
+        resampled = np.abs(drr[mask] - views[view]["lengths"][rendered][mask])
+        print(
+            f"\n[gvxr] view {view + 1} {c['name']}: {mask.sum()} px; DRR against gVXR through the "
+            f"CT surface: median {np.median(diff):.4f} mm, p95 {np.percentile(diff, 95):.4f} mm; "
+            f"against gVXR through the rendered mesh: median {np.median(resampled):.3f} mm, "
+            f"p95 {np.percentile(resampled, 95):.3f} mm"
+        )
+        assert mask.sum() > 500
+        assert np.percentile(diff, 95) < DRR_MM, f"{c['name']}: p95 {np.percentile(diff, 95):.4f} mm"
+        assert np.percentile(resampled, 95) < RESAMPLED_MM, (
+            f"{c['name']}: the CT's DRR is {np.percentile(resampled, 95):.3f} mm (p95) off the rendered mesh's"
         )
 
 

@@ -333,6 +333,41 @@ fn interpenetrating_fragments_are_refused() {
 }
 
 #[test]
+fn regression_oblique_faces_met_in_the_translation_at_the_default_margin() {
+    // The Monte Carlo's fractures 24 to 30 deg oblique were refused (the faces interpenetrating
+    // by 0.10 to 0.15 mm while the distal fragment moved across): step 1 parted the ends by the
+    // 10 mm margin alone, less than the two slanted faces reach along the axis (2 r tan 30 deg =
+    // 15.6 mm here). With each face's reach given, step 1 parts them by the margin and both
+    // reaches, and the default margin clears the faces.
+    let m = model();
+    let obliquity = 30f64.to_radians();
+    let a = anatomy(Fracture {
+        overlap_m: 0.012,
+        translation_m: [0.0, 0.031],
+        angulation_rad: [0.0, 0.0],
+        rotation_rad: 0.0,
+        obliquity_rad: obliquity,
+        ..Fracture::default()
+    });
+    let reach = a.model.shaft_radius_m * obliquity.tan();
+    let plan = Plan::new(&m, &truth_input(&m, &a), &PlanOptions::default()).unwrap();
+    let report = check(&m, &a, &plan, CheckOptions::default());
+    assert_eq!(
+        first(&report, CheckKind::Interpenetration).step,
+        "translate"
+    );
+    let options = PlanOptions {
+        face_reach_m: reach,
+        ..PlanOptions::default()
+    };
+    let plan = Plan::new(&m, &truth_input(&m, &a), &options).unwrap();
+    let report = check(&m, &a, &plan, CheckOptions::default());
+    assert_no(&report, CheckKind::Interpenetration);
+    let parted = plan.steps[0].end.translation.z;
+    assert!((parted - (0.010 + 2.0 * reach)).abs() < 1e-12, "{parted}");
+}
+
+#[test]
 fn an_overlap_present_at_the_start_is_not_the_plans_doing() {
     let m = model();
     // 20 mm of overlap with the shafts only 10 mm apart: they intersect already (as an

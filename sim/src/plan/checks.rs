@@ -203,7 +203,8 @@ pub fn check_plan(
         peak_efforts: vec![[0.0; ACTUATOR_COUNT]; plan.steps.len()],
     };
     let start_overlap = (-plan.steps[0].start.translation.z).max(0.0);
-    let reach = start_overlap + plan.options.distraction_margin_m + 0.02;
+    let reach =
+        start_overlap + plan.options.distraction_margin_m + 2.0 * plan.options.face_reach_m + 0.02;
     let actuators = model.actuators();
     let start_depth = plan.samples.first().map_or(0.0, |s| {
         anatomy.penetration_m(&s.proximal_from_distal, reach)

@@ -3,7 +3,8 @@
 //!
 //! All steps are rigid motions of the distal fragment written in the proximal fragment's frame
 //! and applied on the left of `proximal_from_distal`:
-//! 1. distract along +z until the ends clear by a margin;
+//! 1. distract along +z until the fracture faces clear by a margin (an oblique face reaches
+//!    along the axis either side of its end: the ends part by the margin and both reaches);
 //! 2. rotate about the distal fracture end until the axes are parallel (alpha, beta);
 //! 3. translate in x-y until the axes coincide;
 //! 4. rotate about the common axis to correct the axial rotation (gamma);
@@ -57,8 +58,14 @@ impl StepKind {
 /// Speeds, clearances and sampling of the planner.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlanOptions {
-    /// How far the fracture ends are pulled apart in step 1, beyond touching, m.
+    /// How far the fracture faces are pulled apart in step 1, beyond touching, m.
     pub distraction_margin_m: f64,
+    /// How far each fracture face reaches along the shaft axis beyond its end (the fracture's
+    /// origin on the axis), m: the shaft's outer radius times the tangent of the obliquity (0
+    /// for a transverse fracture). Step 1 parts the ends by the margin plus both reaches, so
+    /// that the faces clear while the distal fragment moves across.
+    #[serde(default)]
+    pub face_reach_m: f64,
     /// How far past touching step 5 pushes the ends together, m (0 = they just meet).
     pub compression_m: f64,
     /// Peak translational speed of the distal fragment, m/s.
@@ -76,6 +83,7 @@ impl Default for PlanOptions {
     fn default() -> Self {
         Self {
             distraction_margin_m: 0.010,
+            face_reach_m: 0.0,
             compression_m: 0.0,
             max_speed_m_per_s: 0.005,
             max_rate_rad_per_s: 2f64.to_radians(),
@@ -226,8 +234,10 @@ fn steps(start: &Isometry3<f64>, options: &PlanOptions) -> Vec<Step> {
         steps.push(step);
     };
     let zero = Vector3::zeros();
-    // 1. Distract until the distal end is `margin` past the proximal end along z.
-    let distraction = (options.distraction_margin_m - pose.translation.z).max(0.0);
+    // 1. Distract until the distal end is `margin` past the proximal end along z, and past
+    //    both faces' reach along it.
+    let clear = options.distraction_margin_m + 2.0 * options.face_reach_m;
+    let distraction = (clear - pose.translation.z).max(0.0);
     push(
         StepKind::Distract,
         Vector3::z() * distraction,

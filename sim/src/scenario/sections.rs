@@ -360,7 +360,8 @@ pub struct PlanSection {
     pub max_speed_mm_per_s: f64,
     /// Peak rotational speed of the fragment, deg/s (default 2).
     pub max_rate_deg_per_s: f64,
-    /// Distraction past touching, mm (default 10).
+    /// How far the fracture faces part in the distraction, beyond touching, mm (default 10;
+    /// an oblique fracture's ends part by this and both faces' reach along the axis).
     pub distraction_margin_mm: f64,
     /// Compression at the end, mm (default 0).
     pub compression_mm: f64,

@@ -250,6 +250,12 @@ enum XrayCommand {
         /// The CT's voxel the meshes were segmented on, mm.
         #[arg(long, value_name = "MM", default_value_t = 0.75)]
         ct_voxel_mm: f64,
+        /// The intact femur that fixes the target (with --fragment-mesh): the contralateral
+        /// femur, a closed STL in the OpenSim left-femur frame, metres, mirrored into the
+        /// patient's side (as a scenario's `plan.template_mesh`). Left out: the default
+        /// scenario's target.
+        #[arg(long, value_name = "INTACT.stl")]
+        template: Option<PathBuf>,
     },
     /// Fit an image intensifier's distortion (pincushion, S-distortion, their centre) to a shot
     /// of a calibration grid (steel beads on a square lattice on the input face, reads
@@ -572,7 +578,13 @@ fn xray(command: XrayCommand) -> Result<()> {
             fragment_mesh,
             mesh_unit,
             ct_voxel_mm,
+            template,
         } => {
+            if template.is_some() && fragment_mesh.is_empty() {
+                return Err(Error::bad_input(
+                    "--template fixes the target of a registration: give the fragments' meshes too (--fragment-mesh PROXIMAL.stl --fragment-mesh DISTAL.stl)",
+                ));
+            }
             let meshes = match fragment_mesh.as_slice() {
                 [] => None,
                 [p, d] => {
@@ -595,6 +607,7 @@ fn xray(command: XrayCommand) -> Result<()> {
                         },
                         ct_voxel_m: voxel,
                         axis_fit_m: axis_fit_mm * 1e-3,
+                        template: template.as_deref(),
                     })
                 }
                 other => {

@@ -294,3 +294,55 @@ fn regression_fragments_overlapping_in_one_view_left_no_fracture_end() {
         assert!(deg < 0.3 && mm < 0.3, "{deg:.3} deg, {mm:.3} mm");
     }
 }
+
+#[test]
+fn xray_locate_template_the_patients_femur_mirrored_gives_the_default_target() {
+    // `--template` takes the contralateral femur as a scenario's `plan.template_mesh` does (a
+    // left femur, mirrored into the patient's side). The patient's own femur mirrored into a
+    // left one and given back must fix the same target as no template (the default scenario's
+    // own femur), to rounding; a template that cannot be read is bad input naming the option.
+    let dir = tempfile::tempdir().unwrap();
+    let right =
+        imaging::TriangleMesh::from_stl(sim::anatomy::femur::GAIT2392_FEMUR_STL, "femur").unwrap();
+    // The STL writer writes millimetres of metres: scaled so that the file holds metres.
+    let left = right.mirrored_z().scaled(1e-3);
+    let path = dir.path().join("left.stl");
+    std::fs::write(&path, imaging::scene::stl_bytes_mm(&left).unwrap()).unwrap();
+    fn meshes<'a>(
+        path: &'a std::path::Path,
+        template: Option<&'a std::path::Path>,
+    ) -> robossis::commands::xray_meshes::FragmentMeshes<'a> {
+        robossis::commands::xray_meshes::FragmentMeshes {
+            meshes: [path, path],
+            metres_per_unit: 1e-3,
+            ct_voxel_m: 0.75e-3,
+            axis_fit_m: 0.06,
+            template,
+        }
+    }
+    let default = meshes(&path, None).target().unwrap();
+    let given = meshes(&path, Some(&path)).target().unwrap();
+    let apart = default.inverse() * given;
+    assert!(
+        apart.translation.vector.norm() < 1e-9 && apart.rotation.angle() < 1e-9,
+        "{apart:?}"
+    );
+    // A femur bowed differently fixes another target: the template is read.
+    let bowed = dir.path().join("bowed.stl");
+    let mut other = left.clone();
+    for v in &mut other.vertices {
+        v.x += 40.0 * v.y * v.y;
+    }
+    std::fs::write(&bowed, imaging::scene::stl_bytes_mm(&other).unwrap()).unwrap();
+    let moved = default.inverse() * meshes(&path, Some(&bowed)).target().unwrap();
+    eprintln!(
+        "a bowed template moves the target {:.3} mm, {:.3} deg",
+        moved.translation.vector.norm() * 1e3,
+        moved.rotation.angle().to_degrees()
+    );
+    assert!(moved.rotation.angle().to_degrees() > 0.1);
+    let missing = dir.path().join("nowhere.stl");
+    let e = meshes(&path, Some(&missing)).target().unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+    assert!(e.to_string().contains("--template"), "{e}");
+}

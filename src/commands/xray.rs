@@ -436,9 +436,9 @@ pub fn locate_command(
     let mut value = triangulation_json(&t, [a.2.marker.theta_deg, b.2.marker.theta_deg], pins);
     value["uncertainty"] = crate::sinks::report::uncertainty_json(pairs, &t);
     if let Some(meshes) = meshes {
-        // The target: the default scenario's (its template's intact relation of the frames).
-        let target =
-            crate::pipeline::prepare(Scenario::default(), None)?.proximal_from_distal_target;
+        // The target: the template's intact relation of the frames (the default scenario's
+        // femur unless --template names one).
+        let target = meshes.target()?;
         let edges = (
             t.proximal.marker_from_fragment(),
             t.distal.marker_from_fragment(),

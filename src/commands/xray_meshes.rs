@@ -28,6 +28,26 @@ pub struct FragmentMeshes<'a> {
     pub ct_voxel_m: f64,
     /// Length of diaphysis from the fracture over which each mesh's shaft axis is fitted, m.
     pub axis_fit_m: f64,
+    /// The intact (contralateral) femur that fixes the target, as a scenario's
+    /// `plan.template_mesh`; `None`: the default scenario's target.
+    pub template: Option<&'a Path>,
+}
+
+impl FragmentMeshes<'_> {
+    /// The distal fragment's frame in the proximal one's that the reduction aims for: the
+    /// template's intact relation at the default scenario's fracture level.
+    pub fn target(&self) -> Result<Isometry3<f64>> {
+        let mut scenario = sim::scenario::Scenario::default();
+        scenario.plan.template_mesh = self.template.map(|p| p.display().to_string());
+        Ok(crate::pipeline::prepare(scenario, None)
+            .map_err(|e| match self.template {
+                Some(path) => {
+                    Error::bad_input(format!("--template {}: {}", path.display(), e.chain()))
+                }
+                None => e,
+            })?
+            .proximal_from_distal_target)
+    }
 }
 
 fn read_mesh(path: &Path, metres_per_unit: f64) -> Result<imaging::TriangleMesh> {

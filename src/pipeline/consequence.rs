@@ -184,6 +184,10 @@ fn fix_for(k: usize, kind: InputKind, theta_deg: [f64; 2], ratio: f64) -> String
     // sin(theta') = ratio sin(theta).
     let wanted = (ratio * theta.to_radians().sin()).asin().to_degrees();
     let main = match kind {
+        // Within the tolerance there is nothing to turn for.
+        InputKind::CoinAngle if ratio <= 1.0 => format!(
+            "view {view} at {theta:.1} deg from face-on already holds it within the tolerance"
+        ),
         InputKind::CoinAngle if wanted.is_finite() && wanted <= MAX_VIEW_DEG => format!(
             "view {view} is {theta:.1} deg from face-on, where the coin's outline changes little \
              with the angle: turn the C-arm to at least {:.0} deg from face-on",

@@ -8,7 +8,6 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use imaging::image::attenuation::Attenuation;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use robossis::pipeline;
 use robossis::pipeline::register;
@@ -18,13 +17,7 @@ fn registration(c: &mut Criterion) {
     let acq = pipeline::acquire(&prep).unwrap();
     let est = pipeline::estimate(&prep, &acq).unwrap();
     let ct = register::ct_fragments(&prep).unwrap();
-    let attenuations: Vec<Attenuation> = est
-        .views
-        .images
-        .iter()
-        .zip(&est.detections)
-        .map(|(image, d)| Attenuation::new(image, d.field))
-        .collect();
+    let attenuations = register::attenuations_of(&est.views.images, &est.detections);
     let views = register::registration_views(
         &est.views.geometries,
         &attenuations,

@@ -4,7 +4,6 @@
 //! mesh as the anatomy fits it on the intact bone.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use imaging::image::attenuation::Attenuation;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robossis::pipeline;
 use robossis::pipeline::register;
@@ -55,13 +54,7 @@ fn registration_from_the_edges_or_two_degrees_and_two_millimetres_off_finds_the_
         est.alignment_uncertainty.refusal()
     );
     let ct = register::ct_fragments(&prep).unwrap();
-    let attenuations: Vec<Attenuation> = est
-        .views
-        .images
-        .iter()
-        .zip(&est.detections)
-        .map(|(image, d)| Attenuation::new(image, d.field))
-        .collect();
+    let attenuations = register::attenuations_of(&est.views.images, &est.detections);
     let views = register::registration_views(
         &est.views.geometries,
         &attenuations,

@@ -110,12 +110,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             let clock = std::time::Instant::now();
             let ct = register::ct_fragments(prep)?;
             let ct_s = clock.elapsed().as_secs_f64();
-            let attenuations: Vec<Attenuation> = views
-                .images
-                .iter()
-                .zip(&detections)
-                .map(|(image, d)| Attenuation::new(image, d.field))
-                .collect();
+            let attenuations = register::attenuations_of(&views.images, &detections);
             let reach = prep.anatomy.model.shaft_radius_m;
             let rviews = register::registration_views(
                 &views.geometries,

@@ -136,6 +136,19 @@ pub fn pyramid(bodies: &[RigidBody; 2], voxel_m: f64, pixel_m: f64) -> Result<Ve
     Ok(out)
 }
 
+/// Each view's attenuation image `-ln(I / I0)` inside its detected field: what registration
+/// compares its DRRs with.
+pub fn attenuations_of(
+    images: &[imaging::Image16],
+    detections: &[imaging::Detection],
+) -> Vec<imaging::image::attenuation::Attenuation> {
+    images
+        .iter()
+        .zip(detections)
+        .map(|(image, d)| imaging::image::attenuation::Attenuation::new(image, d.field))
+        .collect()
+}
+
 /// Registration's views from the detector views and their detections (the coin's pose gives
 /// each view's pose); a pin is masked from its free end to `reach_m` past the shaft's
 /// centreline (a half-pin crosses the far cortex: the shaft's radius).

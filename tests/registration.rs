@@ -7,6 +7,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use robossis::pipeline;
 use robossis::pipeline::register;
+use sim::scenario::RotationReading;
 
 fn scenario(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -245,7 +246,7 @@ fn regression_pins_in_view_but_not_paired_across_the_views_stopped_the_run() {
          [carm]\nview_angles_deg = [-39.97462386, 79.1786644]\n",
     );
     let report = est.registration.as_ref().unwrap();
-    assert_eq!(report.rotation_read_from, "bone");
+    assert_eq!(report.rotation_read_from, RotationReading::Bone);
     let truth = acq.marker_from_proximal.inverse() * acq.marker_from_distal;
     let got = est.marker_from_proximal.inverse() * est.marker_from_distal;
     let twist = |r: &UnitQuaternion<f64>| sim::anatomy::twist_about(r, &Vector3::z());

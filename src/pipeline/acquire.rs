@@ -231,7 +231,6 @@ pub fn spectrum(c: &sim::scenario::CarmSection) -> imaging::Spectrum {
 pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
         phantom(&prep.scenario, &prep.anatomy);
-    let scene = phantom.scene();
     let c = &prep.scenario.carm;
     let mut out = Acquired {
         images: Vec::new(),
@@ -258,6 +257,7 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
         }
         return Ok(out);
     }
+    let scene = phantom.scene();
     for k in 0..2 {
         let (geometry, pose) = view(&prep.scenario, &isocenter, k)?;
         let options = RenderOptions {

@@ -40,7 +40,7 @@ pub struct RegistrationReport {
     pub triangles: [usize; 2],
     /// What the rotation about each axis was read from: `pins`, `bone`, `clinical` or
     /// `patient_position`.
-    pub rotation_read_from: &'static str,
+    pub rotation_read_from: RotationReading,
     /// Per pyramid level, coarse to fine.
     pub levels: Vec<imaging::register::LevelReport>,
     /// How far the edge method's frames were from the registered ones: (axis angle deg,
@@ -147,7 +147,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                     propagation: propagation_s,
                 },
                 triangles: [0, 1].map(|k| ct.bodies[k].parts[0].0.triangles.len()),
-                rotation_read_from: reading_name(reading),
+                rotation_read_from: reading,
                 levels: registered.solved.levels.clone(),
                 edges_from_registered: [
                     pose_difference(&frames.0, &edges.0),
@@ -193,16 +193,6 @@ fn rotation_reading(
         RotationReading::Bone
     } else {
         reading
-    }
-}
-
-/// The report's name of a reading.
-fn reading_name(reading: RotationReading) -> &'static str {
-    match reading {
-        RotationReading::Pins => "pins",
-        RotationReading::Bone => "bone",
-        RotationReading::Clinical => "clinical",
-        RotationReading::PatientPosition => "patient_position",
     }
 }
 

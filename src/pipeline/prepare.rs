@@ -70,7 +70,7 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
     let plan_options = PlanOptions {
         distraction_margin_m: p.distraction_margin_mm * 1e-3,
         // The CT shows the fragments' faces: each reaches this far along the axis.
-        face_reach_m: anatomy.model.shaft_radius_m * anatomy.fracture.obliquity_rad.tan().abs(),
+        face_reach_m: anatomy.face_reach_m(),
         compression_m: p.compression_mm * 1e-3,
         max_speed_m_per_s: p.max_speed_mm_per_s * 1e-3,
         max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),

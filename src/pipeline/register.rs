@@ -50,7 +50,7 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
     let model = &prep.anatomy.model;
     let fit = 1e-3 * s.femur.axis_fit_length_mm;
     // The fracture face spans this far along the axis either side of the fracture level.
-    let face = model.shaft_radius_m * prep.anatomy.fracture.obliquity_rad.tan().abs() + voxel;
+    let face = prep.anatomy.face_reach_m() + voxel;
     let bone_weight =
         imaging::Attenuator::displacing(imaging::Material::CorticalBone, imaging::Material::Muscle)
             .mu_per_m();

@@ -11,6 +11,12 @@ use crate::image::attenuation::Attenuation;
 /// The least share of the image's shaft width a fragment's centreline must show.
 const MIN_WIDTH_SHARE: f64 = 0.5;
 
+/// The least share of a centreline's direction along the image rows' normal (the cosine of its
+/// tilt from upright, here 70 deg) at which another view's row places its end: a shallower line
+/// meets a row where a fraction of a pixel in the row moves the end by pixels. The femur runs
+/// along the C-arm's axis, the images' columns, so its shafts stand near upright.
+const MIN_ROW_SLOPE: f64 = 0.35;
+
 /// The least fall of the mean attenuation across the shaft that is taken for a fracture end.
 pub(crate) const MIN_END_FALL: f64 = 0.05;
 /// How far a sample across the shaft must rise above the profile's median to be metal (a pin):
@@ -338,9 +344,8 @@ pub(crate) fn centreline(
                 end_at_fall(&profile, &near_metal, (k, drop), (lag, step, half_width));
             (start_s + facing * end, sigma, EndReading::Fall)
         }
-        // The line meets the other view's row where it runs along the rows (a shaft seen
-        // within 70 deg of upright).
-        None if d[1].abs() > 0.35 => {
+        // The line meets the other view's row where it runs along the rows.
+        None if d[1].abs() > MIN_ROW_SLOPE => {
             let row = end_row_px?;
             ((row - c[1]) / d[1], f64::NAN, EndReading::OtherView)
         }

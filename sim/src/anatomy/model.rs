@@ -155,6 +155,13 @@ pub struct Anatomy {
 }
 
 impl Anatomy {
+    /// How far each fracture face reaches along the shaft axis beyond the fracture's point on
+    /// the axis, m: the shaft's outer radius times the tangent of the obliquity (0 for a
+    /// transverse fracture).
+    pub fn face_reach_m(&self) -> f64 {
+        self.model.shaft_radius_m * self.fracture.obliquity_rad.tan().abs()
+    }
+
     /// Validate and compile.
     pub fn new(spec: &AnatomySpec) -> Result<Self, AnatomyError> {
         let f = &spec.fracture;

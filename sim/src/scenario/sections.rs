@@ -312,7 +312,8 @@ pub enum RotationSource {
 }
 
 /// What the axial rotation is read from, once the scenario's choices are known.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum RotationReading {
     /// The half-pins' directions in both views.
     Pins,

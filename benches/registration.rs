@@ -11,6 +11,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use robossis::pipeline;
 use robossis::pipeline::register;
+use sim::scenario::ViewPoses;
 
 fn registration(c: &mut Criterion) {
     let prep = pipeline::prepare(sim::scenario::Scenario::default(), None).unwrap();
@@ -44,7 +45,7 @@ fn registration(c: &mut Criterion) {
     let mut group = c.benchmark_group("registration_default");
     group.sample_size(10);
     group.bench_function("both_fragments_both_views", |b| {
-        b.iter(|| register::register(&ct, black_box(&views), &edges).unwrap())
+        b.iter(|| register::register(&ct, black_box(&views), &edges, ViewPoses::Coin).unwrap())
     });
     group.bench_function("ct_resampling_both_fragments", |b| {
         b.iter(|| register::ct_fragments(black_box(&prep)).unwrap())

@@ -256,6 +256,10 @@ enum XrayCommand {
         /// scenario's target.
         #[arg(long, value_name = "INTACT.stl")]
         template: Option<PathBuf>,
+        /// Registration's views' poses (with --fragment-mesh): the coins' readings as they are,
+        /// or each refined with the fragments.
+        #[arg(long, value_enum, default_value = "coin")]
+        view_poses: ViewPosesArg,
     },
     /// Fit an image intensifier's distortion (pincushion, S-distortion, their centre) to a shot
     /// of a calibration grid (steel beads on a square lattice on the input face, reads
@@ -320,6 +324,24 @@ enum MethodArg {
     Paper,
     /// Back-projected planes through each view's source.
     Perspective,
+}
+
+/// Where registration takes the views' poses from.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ViewPosesArg {
+    /// Each coin's reading refined with the fragments (the coin's fit as a prior).
+    Refined,
+    /// Each coin's reading as it is.
+    Coin,
+}
+
+impl From<ViewPosesArg> for sim::scenario::ViewPoses {
+    fn from(v: ViewPosesArg) -> Self {
+        match v {
+            ViewPosesArg::Refined => Self::Refined,
+            ViewPosesArg::Coin => Self::Coin,
+        }
+    }
 }
 
 /// The length unit of STL files.
@@ -579,6 +601,7 @@ fn xray(command: XrayCommand) -> Result<()> {
             mesh_unit,
             ct_voxel_mm,
             template,
+            view_poses,
         } => {
             if template.is_some() && fragment_mesh.is_empty() {
                 return Err(Error::bad_input(
@@ -608,6 +631,7 @@ fn xray(command: XrayCommand) -> Result<()> {
                         ct_voxel_m: voxel,
                         axis_fit_m: axis_fit_mm * 1e-3,
                         template: template.as_deref(),
+                        view_poses: view_poses.into(),
                     })
                 }
                 other => {

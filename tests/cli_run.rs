@@ -626,3 +626,25 @@ fn regression_a_pin_seen_end_on_in_one_view_refused_the_run() {
         "rotation {rotation} deg, the target 2 deg"
     );
 }
+
+#[test]
+fn regression_the_default_recording_path_failed_where_its_directory_did_not_exist() {
+    // Run from an empty directory with no --report and no --rrd: both go to `outputs.dir`
+    // (`out/`), which does not exist yet.
+    let dir = tempfile::tempdir().unwrap();
+    let out = robossis()
+        .current_dir(dir.path())
+        .arg("run")
+        .arg(scenario("cylinder_shaft.toml"))
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.path().join("out/cylinder_shaft.rrd").is_file());
+    assert!(dir.path().join("out/cylinder_shaft.json").is_file());
+}

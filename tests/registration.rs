@@ -82,7 +82,8 @@ fn registration_from_the_edges_or_two_degrees_and_two_millimetres_off_finds_the_
         };
         // The fragments moved in opposite senses, so that their overlap changes too.
         let start = (nudge(&truth.0, 1.0), nudge(&truth.1, -1.0));
-        let registered = register::register(&ct, &views, &start).unwrap();
+        let registered =
+            register::register(&ct, &views, &start, sim::scenario::ViewPoses::Coin).unwrap();
         for (got, want) in [
             (registered.frames.0, truth.0),
             (registered.frames.1, truth.1),
@@ -312,6 +313,7 @@ fn xray_locate_template_the_patients_femur_mirrored_gives_the_default_target() {
             ct_voxel_m: 0.75e-3,
             axis_fit_m: 0.06,
             template,
+            view_poses: sim::scenario::ViewPoses::Coin,
         }
     }
     let default = meshes(&path, None).target().unwrap();
@@ -339,4 +341,131 @@ fn xray_locate_template_the_patients_femur_mirrored_gives_the_default_target() {
     let e = meshes(&path, Some(&missing)).target().unwrap_err();
     assert_eq!(e.exit_code(), 2);
     assert!(e.to_string().contains("--template"), "{e}");
+}
+
+/// The default scenario's views, detected and ready for registration.
+struct DefaultViews {
+    prep: pipeline::Prepared,
+    acq: pipeline::Acquired,
+    est: pipeline::Estimated,
+    ct: register::CtFragments,
+}
+
+fn default_views() -> DefaultViews {
+    let (s, _) = pipeline::scenario_file::load(Some(&scenario("default.toml"))).unwrap();
+    let prep = pipeline::prepare(s, None).unwrap();
+    let acq = pipeline::acquire(&prep).unwrap();
+    let est = pipeline::estimate(&prep, &acq).unwrap();
+    let ct = register::ct_fragments(&prep).unwrap();
+    DefaultViews { prep, acq, est, ct }
+}
+
+impl DefaultViews {
+    /// Register from the pipeline's start with view 1's coin read at `offset_deg` from the
+    /// truth, stated to `sigma_deg` (`None`: the coin as detected).
+    fn register(
+        &self,
+        view1: Option<(f64, f64)>,
+        view_poses: sim::scenario::ViewPoses,
+    ) -> register::Registered {
+        let mut detections = self.est.detections.clone();
+        if let Some((offset_deg, sigma_deg)) = view1 {
+            let true_deg = self.prep.scenario.carm.view_angles_deg[0];
+            detections[0].marker = detections[0].marker.with_angle(
+                &self.est.views.geometries[0],
+                true_deg + offset_deg,
+                sigma_deg,
+            );
+        }
+        let attenuations = register::attenuations_of(&self.est.views.images, &detections);
+        let views = register::registration_views(
+            &self.est.views.geometries,
+            &attenuations,
+            &[&detections[0], &detections[1]],
+            self.prep.anatomy.model.shaft_radius_m,
+        );
+        let start = (self.est.marker_from_proximal, self.est.marker_from_distal);
+        register::register(&self.ct, &views, &start, view_poses).unwrap()
+    }
+
+    /// The relative pose's error (angulation deg, translation mm) against the truth.
+    fn relative_error(&self, frames: &(Isometry3<f64>, Isometry3<f64>)) -> (f64, f64) {
+        let truth = (self.acq.marker_from_proximal, self.acq.marker_from_distal);
+        off(
+            &(frames.0.inverse() * frames.1),
+            &(truth.0.inverse() * truth.1),
+        )
+    }
+}
+
+#[test]
+fn a_view_prior_reads_its_own_coin_and_a_moved_reading_back() {
+    // The prior's pose at zero is the coin's own; a reading moved by 0.3 deg, expressed in the
+    // prior's whitened coordinates, gives back the moved reading's pose.
+    let v = default_views();
+    let (geometry, marker) = (&v.est.views.geometries[0], &v.est.detections[0].marker);
+    let prior = imaging::register::ViewPrior::from_marker(marker, geometry);
+    let same = |a: &imaging::ViewPose, b: &imaging::ViewPose| {
+        (a.origin_in_marker - b.origin_in_marker).norm() < 1e-12
+            && (a.w - b.w).norm() < 1e-12
+            && (a.u - b.u).norm() < 1e-12
+    };
+    assert!(same(&prior.pose(&vec![0.0; prior.len()]), &marker.pose));
+    let moved = marker.with_angle(geometry, marker.theta_deg + 0.3, marker.theta_sigma_deg);
+    let moved_prior = imaging::register::ViewPrior::from_marker(&moved, geometry);
+    let a = prior.whitened_offset(&moved_prior);
+    assert!(same(&prior.pose(&a), &moved.pose), "{a:?}");
+    assert!((prior.angle_rad(&a).to_degrees() - moved.theta_deg).abs() < 1e-9);
+}
+
+#[test]
+fn refining_the_views_with_the_bone_keeps_the_registration_on_the_truth() {
+    // The views' poses freed with the fragments, each held by its coin's prior: the joint stage
+    // converges, moves each view by less than its coin's 95 % bound, and leaves the fragments'
+    // axes within the registration's 0.3 deg / 0.3 mm of the truth.
+    let v = default_views();
+    let refined = v.register(None, sim::scenario::ViewPoses::Refined);
+    let last = refined.solved.levels.last().unwrap();
+    assert!(last.views_free && last.converged, "{last:?}");
+    assert_eq!(refined.solved.refined_views.len(), 2);
+    for r in &refined.solved.refined_views {
+        assert!(
+            (r.angle_deg - r.coin_angle_deg).abs() < 2.0 * r.coin_angle_sigma_deg,
+            "{r:?}"
+        );
+    }
+    let truth = (v.acq.marker_from_proximal, v.acq.marker_from_distal);
+    for (got, want) in [(refined.frames.0, truth.0), (refined.frames.1, truth.1)] {
+        let (deg, mm) = off(&got, &want);
+        assert!(deg < 0.3 && mm < 0.3, "{deg:.3} deg, {mm:.3} mm");
+    }
+}
+
+/// A measurement, not a check (run it with `--ignored --nocapture`): what the bone in both
+/// views says of view 1's angle. Each reading of view 1's coin, from 1 deg below the truth to
+/// 2 deg above it, registered with the views held (the cost profiled over the angle), and a
+/// reading 1 deg off stated to 1 deg refined with the bone. The README's figures.
+#[test]
+#[ignore = "a measurement for the README"]
+fn measure_what_the_bone_says_of_a_view_angle() {
+    let v = default_views();
+    for offset in [-1.0, -0.5, 0.0, 0.5, 1.0, 2.0] {
+        let held = v.register(Some((offset, 1.0)), sim::scenario::ViewPoses::Coin);
+        let last = held.solved.levels.last().unwrap();
+        eprintln!(
+            "view 1 read {offset:+.1} deg off: similarity {:.6}, alignment {:.3?} (deg, mm)",
+            last.similarity,
+            v.relative_error(&held.frames)
+        );
+    }
+    let held = v.register(Some((1.0, 1.0)), sim::scenario::ViewPoses::Coin);
+    let refined = v.register(Some((1.0, 1.0)), sim::scenario::ViewPoses::Refined);
+    let r = refined.solved.refined_views[0];
+    eprintln!(
+        "read 1 deg off, stated 1 deg: refined to {:+.3} deg off (first-order sigma {:.3}); alignment held {:.3?}, refined {:.3?}",
+        r.angle_deg - v.prep.scenario.carm.view_angles_deg[0],
+        r.angle_sigma_deg,
+        v.relative_error(&held.frames),
+        v.relative_error(&refined.frames)
+    );
 }

@@ -89,6 +89,9 @@ type Logged<'a> = (
 fn write_recording(path: &Path, name: &str, run: Logged<'_>, states: Timeline<'_>) -> Result<()> {
     let (prep, acq, est, plan) = run;
     let tmp = path.with_extension(format!("rrd.tmp{}", std::process::id()));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).environment(format!("cannot create {}", dir.display()))?;
+    }
     let result = (|| -> Result<()> {
         let rec = crate::sinks::recording::Recording::save(&tmp, name)?;
         log_run(&rec, prep, acq, est, plan, states)?;
@@ -425,10 +428,17 @@ pub fn run(args: &RunArgs) -> Result<String> {
     );
     let _ = writeln!(s, "  from the true poses:    {from_truth}");
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let refined = est
+        .registration
+        .as_ref()
+        .map_or(&[][..], |r| &r.refined_views[..]);
     for (k, d) in est.detections.iter().enumerate() {
+        let with_bone = refined.get(k).map_or(String::new(), |v| {
+            format!("; refined with the bone {:.2}", v.angle_deg)
+        });
         let _ = writeln!(
             s,
-            "  view {}: theta {:.2} deg (true {:.2}; the paper's formula {:.2})",
+            "  view {}: theta {:.2} deg (true {:.2}; the paper's formula {:.2}){with_bone}",
             k + 1,
             d.marker.theta_deg,
             prep.scenario.carm.view_angles_deg[k],

@@ -31,6 +31,8 @@ pub struct FragmentMeshes<'a> {
     /// The intact (contralateral) femur that fixes the target, as a scenario's
     /// `plan.template_mesh`; `None`: the default scenario's target.
     pub template: Option<&'a Path>,
+    /// Registration's views' poses: refined with the fragments, or the coins' readings.
+    pub view_poses: sim::scenario::ViewPoses,
 }
 
 impl FragmentMeshes<'_> {
@@ -129,7 +131,7 @@ pub fn register_meshes(
         register::registration_views(&geometries, &attenuations, &[views[0].1, views[1].1], reach);
     // The CT's frame says nothing of how the fragment turns in the views: search it.
     let turned = register::with_twist_searched(&ct, &rviews, edges)?;
-    let registered = register::register(&ct, &rviews, &turned)?;
+    let registered = register::register(&ct, &rviews, &turned, meshes.view_poses)?;
     let (proximal, distal) = registered.frames;
     let marker_from_motion = proximal * target * distal.inverse();
     let frame = |f: &Isometry3<f64>| {

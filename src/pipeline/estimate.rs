@@ -46,6 +46,9 @@ pub struct RegistrationReport {
     /// How far the edge method's frames were from the registered ones: (axis angle deg,
     /// origin distance mm), proximal then distal.
     pub edges_from_registered: [[f64; 2]; 2],
+    /// Per view, its C-arm angle as the coin read it and as the joint refinement with the bone
+    /// leaves it, with both standard uncertainties (empty with `imaging.view_poses = "coin"`).
+    pub refined_views: Vec<imaging::register::RefinedView>,
     /// Wall-clock seconds: the CT resampling, the registration's solve, the propagation of the
     /// inputs' uncertainty.
     pub seconds: RegistrationSeconds,
@@ -126,7 +129,8 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             } else {
                 edges
             };
-            let registered = register::register(&ct, &rviews, &start)?;
+            let registered =
+                register::register(&ct, &rviews, &start, prep.scenario.imaging.view_poses)?;
             let solve_s = clock.elapsed().as_secs_f64();
             let clock = std::time::Instant::now();
             let frames = registered_frames(prep, acq, &registered.frames, &edges, reading);
@@ -149,6 +153,7 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
                 triangles: [0, 1].map(|k| ct.bodies[k].parts[0].0.triangles.len()),
                 rotation_read_from: reading,
                 levels: registered.solved.levels.clone(),
+                refined_views: registered.solved.refined_views.clone(),
                 edges_from_registered: [
                     pose_difference(&frames.0, &edges.0),
                     pose_difference(&frames.1, &edges.1),

@@ -150,7 +150,8 @@ pub fn attenuations_of(
 }
 
 /// Registration's views from the detector views and their detections (the coin's pose gives
-/// each view's pose); a pin is masked from its free end to `reach_m` past the shaft's
+/// each view's pose, and its fit's covariance the prior that the joint refinement holds it
+/// to); a pin is masked from its free end to `reach_m` past the shaft's
 /// centreline (a half-pin crosses the far cortex: the shaft's radius).
 pub fn registration_views<'a>(
     geometries: &'a [ViewGeometry],
@@ -169,6 +170,9 @@ pub fn registration_views<'a>(
                 pose: d.marker.pose,
                 attenuation,
                 masked: imaging::register::masked_from(d, MASK_MARGIN_PX, through),
+                prior: Some(imaging::register::ViewPrior::from_marker(
+                    &d.marker, geometry,
+                )),
             }
         })
         .collect()
@@ -223,11 +227,21 @@ pub fn with_twist_searched(
     Ok((turned[0], turned[1]))
 }
 
-/// Register both CT fragments in both views, started from the edge method's frames.
+/// The solver's options with the views' poses as the scenario says.
+pub fn solver_options(view_poses: sim::scenario::ViewPoses) -> SolverOptions {
+    SolverOptions {
+        refine_views: view_poses == sim::scenario::ViewPoses::Refined,
+        ..SolverOptions::default()
+    }
+}
+
+/// Register both CT fragments in both views, started from the edge method's frames, the views'
+/// poses refined with them or held as `view_poses` says.
 pub fn register(
     ct: &CtFragments,
     views: &[RegistrationView<'_>],
     edges: &FragmentFrames,
+    view_poses: sim::scenario::ViewPoses,
 ) -> Result<Registered> {
     let start = marker_from_ct(ct, edges);
     let centre = |k: usize| {
@@ -244,7 +258,7 @@ pub fn register(
         &ct.by_level,
         start,
         centres,
-        &SolverOptions::default(),
+        &solver_options(view_poses),
     )
     .ok_or_else(|| {
         Error::check_failed(

@@ -105,6 +105,29 @@ pub struct MarkerDetection {
     pub profile_rms: f64,
 }
 
+impl MarkerDetection {
+    /// The same coin read at another angle `theta_deg` (the sidecar's sign) with the angle's
+    /// standard uncertainty `sigma_deg` and no correlation with the rest: what the views look
+    /// like to registration when the angle is known only that well (a C-arm's own readout, a
+    /// coin seen face-on). The coin's place is kept.
+    pub fn with_angle(&self, geometry: &ViewGeometry, theta_deg: f64, sigma_deg: f64) -> Self {
+        let mut out = self.clone();
+        out.theta_deg = theta_deg;
+        out.theta_sigma_deg = sigma_deg;
+        for k in 0..4 {
+            out.pose_covariance[0][k] = 0.0;
+            out.pose_covariance[k][0] = 0.0;
+        }
+        out.pose_covariance[0][0] = sigma_deg.to_radians().powi(2);
+        out.pose = pose_from(
+            theta_deg.to_radians(),
+            &Vector3::from(self.coin_in_camera_m),
+            geometry.projection,
+        );
+        out
+    }
+}
+
 /// The view pose of a coin at camera coordinates `c` (m) seen at C-arm angle `theta`.
 pub(crate) fn pose_from(theta: f64, c: &Vector3<f64>, projection: Projection) -> ViewPose {
     let (s, co) = theta.sin_cos();

@@ -7,12 +7,16 @@
 pub mod ct;
 pub mod drr;
 pub mod frame;
+mod joint;
+mod lm;
 pub mod similarity;
 pub mod solve;
+pub mod view_prior;
 
 pub use drr::RigidBody;
 pub use similarity::Masked;
-pub use solve::{LevelReport, Params, RegistrationView, Solved, SolverOptions, solve};
+pub use solve::{LevelReport, Params, RefinedView, RegistrationView, Solved, SolverOptions, solve};
+pub use view_prior::ViewPrior;
 
 use nalgebra::{Isometry3, Point3};
 

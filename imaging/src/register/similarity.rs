@@ -127,6 +127,41 @@ impl Region {
     }
 }
 
+impl Region {
+    /// The share of `r`'s values (one per compared pixel, in `pixels`' order) that count as
+    /// independent: for a residual field correlated as a separable first-order autoregression,
+    /// with lag-one correlations `rho_u` and `rho_v` between neighbouring compared pixels,
+    /// `(1 - rho_u) / (1 + rho_u) * (1 - rho_v) / (1 + rho_v)` (each correlation taken in
+    /// 0..1). A registration's residuals are mostly model error that runs along the bone's
+    /// edges, so this is far below 1: the first-order covariance that takes the pixels as
+    /// independent is that many times too confident.
+    pub fn independent_share(&self, r: &[f64]) -> f64 {
+        let at: std::collections::HashMap<usize, usize> = self
+            .pixels
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (k, i))
+            .collect();
+        let mut share = 1.0;
+        for lag in [1, self.width] {
+            let (mut together, mut alone) = (0.0, 0.0);
+            for (i, &k) in self.pixels.iter().enumerate() {
+                if let Some(&j) = at.get(&(k + lag)) {
+                    together += r[i] * r[j];
+                    alone += r[i] * r[i];
+                }
+            }
+            let rho = if alone > 0.0 {
+                (together / alone).clamp(0.0, 1.0 - 1e-9)
+            } else {
+                0.0
+            };
+            share *= (1.0 - rho) / (1.0 + rho);
+        }
+        share
+    }
+}
+
 /// Gradient correlation from two sets of normalised gradients (`Region::normalised_gradients`):
 /// the mean of the two axes' correlations, -1 to 1.
 pub fn gradient_correlation(a: &[f64], b: &[f64]) -> f64 {

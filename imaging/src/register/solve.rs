@@ -7,11 +7,10 @@
 //! half a pixel (forward differences of any size stall short of the minimum: see
 //! `SolverOptions::difference_step`); only the moved body's DRR is recomputed. Convergence: a
 //! step below a hundredth of a pixel, a relative decrease of the cost below 1e-4, or no damped
-//! step that lowers it. The covariance of the twelve parameters at the solution
+//! step that lowers it (`lm`). The covariance of the twelve parameters at the solution
 //! is `s^2 (J^T J)^-1` with `s^2` the residual variance: first order, with the pixels taken as
-//! independent (written here because the residual-vector form, the cached per-body DRRs and the
-//! covariance are the whole of the solver; a general crate would take the residuals only as a
-//! closure and give back none of the rest).
+//! independent. A last stage on the finest level frees the views' poses too, each held by its
+//! coin's prior (`joint`).
 
 use nalgebra::{
     DMatrix, DVector, Isometry3, Point3, SMatrix, Translation3, UnitQuaternion, Vector3,
@@ -22,9 +21,11 @@ use crate::geometry::view::{ViewGeometry, ViewPose};
 use crate::image::attenuation::Attenuation;
 use crate::register::drr::{RigidBody, coarse_geometry, drr, observed};
 use crate::register::similarity::{Masked, Region, gradient_correlation};
+use crate::register::view_prior::ViewPrior;
+use crate::register::{joint, lm};
 
 /// Parameters per body.
-const PER_BODY: usize = 6;
+pub(super) const PER_BODY: usize = 6;
 
 /// Twelve parameters: two bodies' rotation vectors (rad) and translations (m).
 pub type Params = SMatrix<f64, 12, 1>;
@@ -40,6 +41,9 @@ pub struct RegistrationView<'a> {
     pub attenuation: &'a Attenuation,
     /// What the bodies' DRR cannot hold (the coin, the pins), full-resolution px.
     pub masked: Vec<Masked>,
+    /// The pose's prior from the coin's fit, for the joint refinement; `None` holds the pose
+    /// as given.
+    pub prior: Option<ViewPrior>,
 }
 
 /// How the solver runs.
@@ -61,6 +65,10 @@ pub struct SolverOptions {
     /// The lever arm that turns a rotation into a displacement, m (the bone's half-length in
     /// view).
     pub lever_m: f64,
+    /// Whether a last stage refines the views' poses with the bodies (where every view has a
+    /// prior): the coin's outline and the bone in both views together (`joint`; off by
+    /// default: measured, the bone says little of a view).
+    pub refine_views: bool,
 }
 
 impl Default for SolverOptions {
@@ -72,6 +80,24 @@ impl Default for SolverOptions {
             cost_tolerance: 1e-4,
             difference_step: 0.5,
             lever_m: 0.05,
+            refine_views: false,
+        }
+    }
+}
+
+impl SolverOptions {
+    /// The loop's limits for parameters that move `displacement_per_unit` (m) each, on a level
+    /// whose pixel at the isocentre is `pixel_m`.
+    pub(super) fn limits<'a>(
+        &self,
+        displacement_per_unit: &'a [f64],
+        pixel_m: f64,
+    ) -> lm::Limits<'a> {
+        lm::Limits {
+            max_iterations: self.max_iterations,
+            displacement_per_unit,
+            step_m: self.step_tolerance * pixel_m,
+            cost_share: self.cost_tolerance,
         }
     }
 }
@@ -89,6 +115,8 @@ pub struct LevelReport {
     pub similarity: f64,
     /// Residuals compared.
     pub residuals: usize,
+    /// Whether the views' poses were free at this stage (the joint refinement).
+    pub views_free: bool,
 }
 
 /// The registration's result.
@@ -100,151 +128,207 @@ pub struct Solved {
     pub centres: [Point3<f64>; 2],
     /// The parameters' covariance at the solution (rad^2, m^2).
     pub covariance: SMatrix<f64, 12, 12>,
-    /// Per level, coarse to fine.
+    /// Per level, coarse to fine, then the joint refinement if it ran.
     pub levels: Vec<LevelReport>,
-    /// The finest level's Jacobian and normal-matrix inverse, for linearised propagation.
+    /// Each view's pose in the marker frame: refined, or as given.
+    pub view_poses: Vec<ViewPose>,
+    /// Per view, how the joint refinement moved its angle (empty when it did not run).
+    pub refined_views: Vec<RefinedView>,
+    /// What the linearised propagation needs.
     linear: Linear,
 }
 
+/// One view's angle after the joint refinement.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RefinedView {
+    /// The C-arm angle as the coin read it, deg (the sidecar's sign).
+    pub coin_angle_deg: f64,
+    /// The C-arm angle refined with the bone in both views, deg.
+    pub angle_deg: f64,
+    /// Its first-order standard uncertainty (the coin's prior and the bone together, the
+    /// residuals weighted by their independent share), deg. Measured, far too confident: the
+    /// model error between the CT mesh and the bone as imaged is not in it.
+    pub angle_sigma_deg: f64,
+    /// The coin's own standard uncertainty of the angle, deg.
+    pub coin_angle_sigma_deg: f64,
+}
+
+/// What the linearised propagation needs: the fixed-view problem at its finest level's
+/// solution.
 #[derive(Debug, Clone)]
 struct Linear {
     bodies: [RigidBody; 2],
+    /// The bodies' poses where it is linearised.
+    at: [Isometry3<f64>; 2],
     jacobian: DMatrix<f64>,
     normal_inverse: SMatrix<f64, 12, 12>,
+    /// `J^T r` there (near zero: the solution).
+    nominal_gradient: SMatrix<f64, 12, 1>,
     factor: u32,
 }
 
 /// `pose` moved by one body's six parameters about `centre`.
-fn moved(pose: &Isometry3<f64>, centre: &Point3<f64>, p: &[f64]) -> Isometry3<f64> {
+pub(super) fn moved(pose: &Isometry3<f64>, centre: &Point3<f64>, p: &[f64]) -> Isometry3<f64> {
     let rotation = UnitQuaternion::from_scaled_axis(Vector3::new(p[0], p[1], p[2]));
     let t = Vector3::new(p[3], p[4], p[5]);
     let shift = centre.coords + t - rotation * centre.coords;
     Isometry3::from_parts(Translation3::from(shift), rotation) * pose
 }
 
-/// A view at a pyramid level: its coarse geometry, its pose, the compared region and the
-/// image's normalised gradients there.
-fn at_level(v: &RegistrationView<'_>, factor: u32) -> (ViewGeometry, ViewPose, Region, Vec<f64>) {
-    let g = coarse_geometry(v.geometry, factor);
+/// One view at a pyramid level: its coarse geometry, its pose as given, the compared region
+/// and the image's normalised gradients there.
+#[derive(Clone)]
+pub(super) struct LevelView {
+    pub geometry: ViewGeometry,
+    pub pose: ViewPose,
+    pub region: Region,
+    pub seen: Vec<f64>,
+}
+
+/// A view at a pyramid level.
+pub(super) fn at_level(v: &RegistrationView<'_>, factor: u32) -> LevelView {
+    let geometry = coarse_geometry(v.geometry, factor);
     let region = Region::new(
-        g.width_px as usize,
-        g.height_px as usize,
+        geometry.width_px as usize,
+        geometry.height_px as usize,
         factor,
         &v.attenuation.field,
         &v.masked,
     );
     let seen = region.normalised_gradients(&observed(v.attenuation, factor));
-    (g, v.pose, region, seen)
+    LevelView {
+        geometry,
+        pose: v.pose,
+        region,
+        seen,
+    }
 }
 
 /// One level's fixed data.
-struct Level<'a> {
-    views: Vec<(ViewGeometry, ViewPose, Region, Vec<f64>)>,
+pub(super) struct Level<'a> {
+    pub views: Vec<LevelView>,
     /// The bodies as meshed for this level.
-    bodies: &'a [RigidBody; 2],
-    start: [Isometry3<f64>; 2],
-    centres: [Point3<f64>; 2],
+    pub bodies: &'a [RigidBody; 2],
+    pub start: [Isometry3<f64>; 2],
+    pub centres: [Point3<f64>; 2],
 }
 
 impl Level<'_> {
-    fn poses(&self, p: &Params) -> [Isometry3<f64>; 2] {
+    /// The bodies' poses at the first twelve of `p`.
+    pub fn poses(&self, p: &[f64]) -> [Isometry3<f64>; 2] {
         [0, 1].map(|b| {
             moved(
                 &self.start[b],
                 &self.centres[b],
-                &p.as_slice()[b * PER_BODY..(b + 1) * PER_BODY],
+                &p[b * PER_BODY..(b + 1) * PER_BODY],
             )
         })
     }
 
-    /// Each view's DRR of each body.
-    fn drrs(&self, poses: &[Isometry3<f64>; 2]) -> Vec<[Vec<f64>; 2]> {
+    /// Each view's DRR of each body, the views at `view_poses`.
+    pub fn drrs(&self, poses: &[Isometry3<f64>; 2], view_poses: &[ViewPose]) -> Vec<[Vec<f64>; 2]> {
         self.views
             .iter()
-            .map(|(g, pose, _, _)| [0, 1].map(|b| drr(&self.bodies[b], &poses[b], g, pose)))
+            .zip(view_poses)
+            .map(|(v, pose)| [0, 1].map(|b| drr(&self.bodies[b], &poses[b], &v.geometry, pose)))
             .collect()
     }
 
-    fn residuals(&self, drrs: &[[Vec<f64>; 2]]) -> Vec<f64> {
+    /// The views' poses as given.
+    pub fn given_poses(&self) -> Vec<ViewPose> {
+        self.views.iter().map(|v| v.pose).collect()
+    }
+
+    /// The gradient-difference residuals of every view.
+    pub fn residuals(&self, drrs: &[[Vec<f64>; 2]]) -> Vec<f64> {
         let mut out = Vec::new();
-        for ((_, _, region, seen), d) in self.views.iter().zip(drrs) {
+        for (v, d) in self.views.iter().zip(drrs) {
             let sum: Vec<f64> = d[0].iter().zip(&d[1]).map(|(a, b)| a + b).collect();
-            let g = region.normalised_gradients(&sum);
-            out.extend(g.iter().zip(seen).map(|(a, b)| a - b));
+            let g = v.region.normalised_gradients(&sum);
+            out.extend(g.iter().zip(&v.seen).map(|(a, b)| a - b));
         }
         out
     }
 
-    fn similarity(&self, drrs: &[[Vec<f64>; 2]]) -> f64 {
+    /// The mean gradient correlation over the views.
+    pub fn similarity(&self, drrs: &[[Vec<f64>; 2]]) -> f64 {
         let mut total = 0.0;
-        for ((_, _, region, seen), d) in self.views.iter().zip(drrs) {
+        for (v, d) in self.views.iter().zip(drrs) {
             let sum: Vec<f64> = d[0].iter().zip(&d[1]).map(|(a, b)| a + b).collect();
-            total += gradient_correlation(&region.normalised_gradients(&sum), seen);
+            total += gradient_correlation(&v.region.normalised_gradients(&sum), &v.seen);
         }
         total / self.views.len() as f64
     }
 
-    /// The central-difference Jacobian at `p` (where the DRRs are `base`), each body's
-    /// columns from its own DRR alone, the columns in parallel.
-    fn jacobian(
+    /// The residuals with body `b` at `pose` and the other as in `base` (the views at
+    /// `view_poses`): only the moved body's DRRs are recomputed.
+    pub fn residuals_with_body(
         &self,
-        p: &Params,
+        b: usize,
+        pose: &Isometry3<f64>,
         base: &[[Vec<f64>; 2]],
-        r0: &[f64],
-        steps: &Params,
-    ) -> DMatrix<f64> {
-        let mut jac = DMatrix::zeros(r0.len(), 12);
-        let at = |k: usize, h: f64| {
-            let b = k / PER_BODY;
-            let mut q = *p;
-            q[k] += h;
-            let pose = self.poses(&q)[b];
-            let drrs: Vec<[Vec<f64>; 2]> = self
-                .views
-                .iter()
-                .zip(base)
-                .map(|((g, view, _, _), d)| {
-                    let mine = drr(&self.bodies[b], &pose, g, view);
-                    if b == 0 {
-                        [mine, d[1].clone()]
-                    } else {
-                        [d[0].clone(), mine]
-                    }
-                })
-                .collect();
-            self.residuals(&drrs)
-        };
-        let columns: Vec<Vec<f64>> = (0..12)
-            .into_par_iter()
-            .map(|k| {
-                let plus = at(k, steps[k]);
-                let minus = at(k, -steps[k]);
-                plus.iter()
-                    .zip(&minus)
-                    .map(|(a, z)| (a - z) / (2.0 * steps[k]))
-                    .collect()
+        view_poses: &[ViewPose],
+    ) -> Vec<f64> {
+        let drrs: Vec<[Vec<f64>; 2]> = self
+            .views
+            .iter()
+            .zip(base)
+            .zip(view_poses)
+            .map(|((v, d), view)| {
+                let mine = drr(&self.bodies[b], pose, &v.geometry, view);
+                if b == 0 {
+                    [mine, d[1].clone()]
+                } else {
+                    [d[0].clone(), mine]
+                }
             })
             .collect();
-        for (k, column) in columns.iter().enumerate() {
-            jac.set_column(k, &DVector::from_column_slice(column));
-        }
-        jac
+        self.residuals(&drrs)
     }
 }
 
-fn cost(r: &[f64]) -> f64 {
-    r.iter().map(|v| v * v).sum()
+/// Central differences of `at(k, h)` (the residuals with parameter `k` moved by `h`) for the
+/// `steps.len()` parameters, in parallel: the Jacobian's columns.
+pub(super) fn central_differences(
+    rows: usize,
+    steps: &[f64],
+    at: impl Fn(usize, f64) -> Vec<f64> + Sync,
+) -> DMatrix<f64> {
+    let columns: Vec<Vec<f64>> = (0..steps.len())
+        .into_par_iter()
+        .map(|k| {
+            let plus = at(k, steps[k]);
+            let minus = at(k, -steps[k]);
+            plus.iter()
+                .zip(&minus)
+                .map(|(a, z)| (a - z) / (2.0 * steps[k]))
+                .collect()
+        })
+        .collect();
+    let mut jac = DMatrix::zeros(rows, steps.len());
+    for (k, column) in columns.iter().enumerate() {
+        jac.set_column(k, &DVector::from_column_slice(column));
+    }
+    jac
 }
 
 /// The level's pixel at the isocentre, m.
-fn pixel_at_isocentre(geometry: &ViewGeometry, factor: u32) -> f64 {
+pub(super) fn pixel_at_isocentre(geometry: &ViewGeometry, factor: u32) -> f64 {
     geometry.pitch_m() * f64::from(factor) / geometry.magnification()
+}
+
+/// Per body parameter, the displacement a unit of it makes (m): rotations at the lever arm.
+pub(super) fn body_displacements(lever_m: f64) -> Vec<f64> {
+    (0..12)
+        .map(|k| if k % PER_BODY < 3 { lever_m } else { 1.0 })
+        .collect()
 }
 
 /// Register both bodies in both views from their poses `start` (marker frame), turning each
 /// about `centres`; `bodies` holds the bodies meshed for each of `options.levels` (a mesh much
-/// finer than a level's pixel adds triangles, not information). `None` when a level has no
-/// pixel to compare or no bodies.
+/// finer than a level's pixel adds triangles, not information). With
+/// `options.refine_views` and a prior on every view, a last stage on the finest level frees
+/// the views' poses too (`joint`). `None` when a level has no pixel to compare or no bodies.
 pub fn solve(
     views: &[RegistrationView<'_>],
     bodies: &[[RigidBody; 2]],
@@ -252,12 +336,13 @@ pub fn solve(
     centres: [Point3<f64>; 2],
     options: &SolverOptions,
 ) -> Option<Solved> {
-    let mut p = Params::zeros();
+    let mut p = DVector::zeros(12);
     let mut reports = Vec::new();
-    let mut linear = None;
+    let mut finest = None;
     if bodies.len() != options.levels.len() {
         return None;
     }
+    let displacement = body_displacements(options.lever_m);
     for (&factor, all) in options.levels.iter().zip(bodies) {
         // Only what can shade the detectors while each body moves up to a tenth of its lever
         // arm from where this level starts (a level's moves are millimetres; see `seen_in`).
@@ -271,161 +356,149 @@ pub fn solve(
             )
         });
         let culled = [0, 1].map(|b| all[b].seen_in(&here[b], &shown, 0.1 * options.lever_m));
-        let bodies = &culled;
         let level = Level {
             views: views.iter().map(|v| at_level(v, factor)).collect(),
-            bodies,
+            bodies: &culled,
             start,
             centres,
         };
-        if level.views.iter().any(|v| v.2.pixels.is_empty()) {
+        if level.views.iter().any(|v| v.region.pixels.is_empty()) {
             return None;
         }
         let pixel = views
             .iter()
             .map(|v| pixel_at_isocentre(v.geometry, factor))
             .fold(0.0, f64::max);
-        let fs = options.difference_step;
-        let steps = Params::from_fn(|k, _| {
-            if k % PER_BODY < 3 {
-                fs * pixel / options.lever_m
-            } else {
-                fs * pixel
+        let steps: Vec<f64> = displacement
+            .iter()
+            .map(|d| options.difference_step * pixel / d)
+            .collect();
+        let given = level.given_poses();
+        let residuals = |q: &DVector<f64>| {
+            let drrs = level.drrs(&level.poses(q.as_slice()), &given);
+            lm::Evaluated {
+                r: level.residuals(&drrs),
+                state: drrs,
             }
-        });
-        let mut drrs = level.drrs(&level.poses(&p));
-        let mut r = level.residuals(&drrs);
-        let mut lambda = None;
-        let (mut iterations, mut converged) = (0, false);
-        let mut jac = level.jacobian(&p, &drrs, &r, &steps);
-        while iterations < options.max_iterations {
-            iterations += 1;
-            let jt = jac.transpose();
-            let normal = SMatrix::<f64, 12, 12>::from_iterator((&jt * &jac).iter().copied());
-            let gradient = SMatrix::<f64, 12, 1>::from_iterator(
-                (&jt * DVector::from_column_slice(&r)).iter().copied(),
-            );
-            let diagonal = normal.diagonal().map(|v| v.max(1e-300));
-            let mut lam = lambda.unwrap_or(1e-3);
-            let base = cost(&r);
-            let mut accepted = None;
-            for _ in 0..12 {
-                let damped = normal + SMatrix::<f64, 12, 12>::from_diagonal(&(diagonal * lam));
-                let Some(delta) = damped.cholesky().map(|c| c.solve(&(-gradient))) else {
-                    lam *= 10.0;
-                    continue;
-                };
-                let q = p + delta;
-                let d = level.drrs(&level.poses(&q));
-                let rq = level.residuals(&d);
-                if cost(&rq) < base {
-                    accepted = Some((q, d, rq, delta));
-                    lam = (lam / 3.0).max(1e-9);
-                    break;
-                }
-                lam *= 4.0;
-            }
-            lambda = Some(lam);
-            let Some((q, d, rq, delta)) = accepted else {
-                converged = true; // no step lowers the cost: a minimum at this level
-                break;
-            };
-            p = q;
-            drrs = d;
-            r = rq;
-            let largest = (0..12)
-                .map(|k| {
-                    if k % PER_BODY < 3 {
-                        delta[k].abs() * options.lever_m
-                    } else {
-                        delta[k].abs()
-                    }
-                })
-                .fold(0.0, f64::max);
-            jac = level.jacobian(&p, &drrs, &r, &steps);
-            if largest < options.step_tolerance * pixel
-                || base - cost(&r) < options.cost_tolerance * base
-            {
-                converged = true;
-                break;
-            }
-        }
+        };
+        let jacobian = |q: &DVector<f64>, at: &lm::Evaluated<Vec<[Vec<f64>; 2]>>| {
+            central_differences(at.r.len(), &steps, |k, h| {
+                let mut moved = q.clone();
+                moved[k] += h;
+                let b = k / PER_BODY;
+                level.residuals_with_body(b, &level.poses(moved.as_slice())[b], &at.state, &given)
+            })
+        };
+        let out = lm::minimise(
+            p.clone(),
+            residuals,
+            jacobian,
+            &options.limits(&displacement, pixel),
+        );
+        p = out.p.clone();
         reports.push(LevelReport {
             factor,
-            iterations,
-            converged,
-            similarity: level.similarity(&drrs),
-            residuals: r.len(),
+            iterations: out.iterations,
+            converged: out.converged,
+            similarity: level.similarity(&out.at.state),
+            residuals: out.at.r.len(),
+            views_free: false,
         });
-        let jt = jac.transpose();
-        let normal = SMatrix::<f64, 12, 12>::from_iterator((&jt * &jac).iter().copied());
-        let normal_inverse = normal
-            .try_inverse()
-            .unwrap_or_else(|| SMatrix::repeat(f64::INFINITY));
-        let dof = (r.len() as f64 - 12.0).max(1.0);
-        let s2 = cost(&r) / dof;
-        linear = Some((
-            Linear {
-                bodies: bodies.clone(),
-                jacobian: jac,
-                normal_inverse,
-                factor,
-            },
-            normal_inverse * s2,
-        ));
+        finest = Some((culled.clone(), out, factor));
     }
-    let (linear, covariance) = linear?;
-    let level_poses = [0, 1].map(|b| {
+    let (culled, out, factor) = finest?;
+    let poses = [0, 1].map(|b| {
         moved(
             &start[b],
             &centres[b],
             &p.as_slice()[b * PER_BODY..(b + 1) * PER_BODY],
         )
     });
+    let level = Level {
+        views: views.iter().map(|v| at_level(v, factor)).collect(),
+        bodies: &culled,
+        start: poses,
+        centres,
+    };
+    let jt = out.jacobian.transpose();
+    let normal = SMatrix::<f64, 12, 12>::from_iterator((&jt * &out.jacobian).iter().copied());
+    let normal_inverse = normal
+        .try_inverse()
+        .unwrap_or_else(|| SMatrix::repeat(f64::INFINITY));
+    // First order with the pixels taken as independent. The residuals are mostly model error
+    // correlated along the bone's edges; a sandwich with their lag-one correlations
+    // (`Region::independent_share`) gives the default scenario a 3.5 deg 95 % bound on an
+    // alignment that ends 0.19 deg off (and within 0.3 deg from every start of
+    // `tests/registration.rs`): no better calibrated. Left as it is, measured in the README.
+    let dof = (out.at.r.len() as f64 - 12.0).max(1.0);
+    let covariance = normal_inverse * (lm::cost(&out.at.r) / dof);
+    let nominal_gradient = SMatrix::<f64, 12, 1>::from_iterator(
+        (&jt * DVector::from_column_slice(&out.at.r))
+            .iter()
+            .copied(),
+    );
+    let linear = Linear {
+        bodies: culled.clone(),
+        at: poses,
+        jacobian: out.jacobian,
+        normal_inverse,
+        nominal_gradient,
+        factor,
+    };
+    let priors: Option<Vec<ViewPrior>> = views.iter().map(|v| v.prior.clone()).collect();
+    let (marker_from_body, view_poses, refined_views) = match (options.refine_views, priors) {
+        (true, Some(priors)) => {
+            let joint = joint::refine(&level, &priors, factor, views, options);
+            reports.push(joint.report);
+            (
+                joint.marker_from_body,
+                joint.view_poses,
+                joint.refined_views,
+            )
+        }
+        _ => (poses, views.iter().map(|v| v.pose).collect(), Vec::new()),
+    };
     Some(Solved {
-        marker_from_body: level_poses,
+        marker_from_body,
         centres,
         covariance,
         levels: reports,
+        view_poses,
+        refined_views,
         linear,
     })
 }
 
 impl Solved {
-    /// The bodies' poses with the views moved (their poses as `views` now give them), to first
-    /// order: one Gauss-Newton step from the solution with its Jacobian.
+    /// The bodies' poses with the views' coins read otherwise (`views` carry the moved
+    /// readings), to first order: the Gauss-Newton step of the fixed-view problem that the
+    /// moved views' residuals call for, less the nominal views' own. The joint refinement's
+    /// hold of the bone on the views is not counted here: its first-order curvature claims far
+    /// more than the cost, profiled over a view's angle, shows (`joint`).
     pub fn with_views_moved(&self, views: &[RegistrationView<'_>]) -> [Isometry3<f64>; 2] {
-        let factor = self.linear.factor;
-        let bodies = &self.linear.bodies;
+        let nowhere = Isometry3::<f64>::from_parts(
+            Translation3::new(f64::NAN, f64::NAN, f64::NAN),
+            UnitQuaternion::identity(),
+        );
+        let l = &self.linear;
         let mut r = Vec::new();
         for v in views {
-            let (g, _, region, seen) = at_level(v, factor);
+            let lv = at_level(v, l.factor);
             let sum = {
-                let a = drr(&bodies[0], &self.marker_from_body[0], &g, &v.pose);
-                let b = drr(&bodies[1], &self.marker_from_body[1], &g, &v.pose);
+                let a = drr(&l.bodies[0], &l.at[0], &lv.geometry, &v.pose);
+                let b = drr(&l.bodies[1], &l.at[1], &lv.geometry, &v.pose);
                 a.iter().zip(&b).map(|(x, y)| x + y).collect::<Vec<f64>>()
             };
-            let mine = region.normalised_gradients(&sum);
-            r.extend(mine.iter().zip(&seen).map(|(a, b)| a - b));
+            let mine = lv.region.normalised_gradients(&sum);
+            r.extend(mine.iter().zip(&lv.seen).map(|(a, b)| a - b));
         }
-        if r.len() != self.linear.jacobian.nrows() {
+        if r.len() != l.jacobian.nrows() {
             // The moved views compare other pixels: no first-order answer.
-            let nowhere = Isometry3::<f64>::from_parts(
-                Translation3::new(f64::NAN, f64::NAN, f64::NAN),
-                UnitQuaternion::identity(),
-            );
             return [nowhere; 2];
         }
-        let g = self.linear.jacobian.transpose() * DVector::from_column_slice(&r);
+        let g = l.jacobian.transpose() * DVector::from_column_slice(&r);
         let g = SMatrix::<f64, 12, 1>::from_iterator(g.iter().copied());
-        let delta = -(self.linear.normal_inverse * g);
-        [0, 1].map(|b| {
-            moved(
-                &self.marker_from_body[b],
-                &self.centres[b],
-                &delta.as_slice()[b * PER_BODY..(b + 1) * PER_BODY],
-            )
-        })
+        self.moved_by(&(-(l.normal_inverse * (g - l.nominal_gradient))))
     }
 
     /// The bodies' poses moved by a parameter vector (rad, m) about their centres.
@@ -454,9 +527,8 @@ pub fn search_twist(
     factor: u32,
     steps: usize,
 ) -> Option<[f64; 2]> {
-    let levels: Vec<(ViewGeometry, ViewPose, Region, Vec<f64>)> =
-        views.iter().map(|v| at_level(v, factor)).collect();
-    if levels.iter().any(|v| v.2.pixels.is_empty()) {
+    let levels: Vec<LevelView> = views.iter().map(|v| at_level(v, factor)).collect();
+    if levels.iter().any(|v| v.region.pixels.is_empty()) {
         return None;
     }
     let turned = |b: usize, angle: f64| {
@@ -472,7 +544,7 @@ pub fn search_twist(
             start: *poses,
             centres: [Point3::origin(); 2],
         };
-        level.similarity(&level.drrs(poses))
+        level.similarity(&level.drrs(poses, &level.given_poses()))
     };
     let mut best = [0.0; 2];
     let step = std::f64::consts::TAU / steps as f64;

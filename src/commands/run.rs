@@ -201,6 +201,42 @@ pub fn check(path: Option<&Path>) -> Result<String> {
     }
 }
 
+/// One line on the check shots: each one's measured residual, the corrections, the exposures.
+fn check_line(c: &pipeline::Checked) -> String {
+    let shots: Vec<String> = c
+        .shots
+        .iter()
+        .map(|shot| match &shot.measured {
+            Some(m) => format!(
+                "{} {:.2} mm / {:.2} deg / {:.2} deg (true {:.2} / {:.2} / {:.2}){}",
+                shot.shot,
+                m.translation_mm,
+                m.angulation_deg,
+                m.rotation_deg,
+                shot.truth.translation_mm,
+                shot.truth.angulation_deg,
+                shot.truth.rotation_deg,
+                if shot.correction.is_some() {
+                    ", corrected"
+                } else {
+                    ""
+                }
+            ),
+            None => format!("{} not read", shot.shot),
+        })
+        .collect();
+    format!(
+        "check shots: {}; {}; {} exposures",
+        shots.join("; "),
+        if c.confirmed {
+            "the reduction confirmed within the tolerance"
+        } else {
+            "the reduction NOT confirmed"
+        },
+        c.exposures
+    )
+}
+
 /// `robossis run`.
 pub fn run(args: &RunArgs) -> Result<String> {
     if let Viewer::Connect(url) = &args.viewer
@@ -282,6 +318,15 @@ pub fn run(args: &RunArgs) -> Result<String> {
     report["faults"] = json!(simulated.summary.faults);
     report["safety"] = crate::sinks::safety_report::safety_json(&prep, &simulated);
     let stop = crate::sinks::safety_report::stop_failure(&simulated);
+    // The check views, and corrections while they show the reduction beyond the tolerance; not
+    // for a plan the robot would not run (refused by its consequence).
+    let checked = if est.alignment_uncertainty.refusal().is_none() {
+        t.time("check shots and corrections", || {
+            pipeline::check(&prep, &plan, &simulated)
+        })?
+    } else {
+        None
+    };
     let pipeline::Simulated {
         end,
         peaks,
@@ -351,7 +396,14 @@ pub fn run(args: &RunArgs) -> Result<String> {
         .as_ref()
         .map_or(serde_json::Value::Null, report::error_json);
     report["target"] = json!(prep.scenario.plan.target);
-    let end = end.error;
+    if let Some(c) = &checked {
+        report["final_error_before_corrections"] = report::error_json(&end.error);
+        report["final_error"] = report::error_json(&c.end.error);
+        report["check_shots"] = json!(c.shots);
+        report["exposures"] = json!(c.exposures);
+        report["reduction_confirmed"] = json!(c.confirmed);
+    }
+    let end = checked.as_ref().map_or(end, |c| c.end).error;
     let ok = pipeline::within_tolerance(&prep.scenario, &end);
     report["within_tolerance"] = json!(ok);
     report["timings_s"] = json!(
@@ -427,6 +479,9 @@ pub fn run(args: &RunArgs) -> Result<String> {
         error_line,
     );
     let _ = writeln!(s, "  from the true poses:    {from_truth}");
+    if let Some(c) = &checked {
+        let _ = writeln!(s, "  {}", check_line(c));
+    }
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let refined = est
         .registration
@@ -508,6 +563,19 @@ pub fn run(args: &RunArgs) -> Result<String> {
         return Err(Error::check_failed(format!(
             "{s}
 refused by consequence: {refusal} ({outcome})"
+        )));
+    }
+    if let Some(c) = checked.as_ref().filter(|c| !c.confirmed) {
+        return Err(Error::check_failed(format!(
+            "{s}\nthe check shots do not confirm the reduction within the scenario's tolerance ({})",
+            c.shots
+                .last()
+                .and_then(|shot| shot.problem.clone())
+                .unwrap_or_else(|| format!(
+                    "after {} correction(s), plan.max_corrections = {}",
+                    c.shots.len() - 1,
+                    prep.scenario.plan.max_corrections
+                ))
         )));
     }
     if ok {

@@ -8,11 +8,13 @@
 //! | estimate | [`estimate()`] | `&Prepared`, `&Acquired` | [`Estimated`]: detections, axes, fragment poses |
 //! | plan | [`plan()`] | `&Prepared`, fragment poses | `Plan` and its `CheckReport` |
 //! | simulate | [`simulate()`] | `&Prepared`, `&Plan` | [`Simulated`]: end, peaks, summary |
+//! | check | [`check()`] | `&Prepared`, `&Simulated` | [`Checked`]: check shots, corrections, end |
 //!
 //! Below them: the scenario loader ([`scenario_file`]) and the run budgets ([`budget`]).
 
 pub mod acquire;
 pub mod budget;
+pub mod check;
 pub mod consequence;
 pub mod estimate;
 pub mod intensifier;
@@ -24,6 +26,7 @@ pub mod simulate;
 pub mod timings;
 
 pub use acquire::{Acquired, acquire};
+pub use check::{CheckShot, Checked, check};
 pub use estimate::{Estimated, axis_errors, estimate};
 pub use intensifier::{DetectorViews, detector_views};
 pub use plan::{plan, planned_end};

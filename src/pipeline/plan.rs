@@ -13,11 +13,27 @@ pub fn plan(
     marker_from_proximal: &Isometry3<f64>,
     marker_from_distal: &Isometry3<f64>,
 ) -> Result<(Plan, CheckReport)> {
+    plan_from(
+        prep,
+        &prep.robot.base_from_ring_home,
+        marker_from_proximal,
+        marker_from_distal,
+    )
+}
+
+/// The plan from the ring's pose as the robot believes it (`base_from_ring_start`, where its
+/// encoders say it is), and its checks.
+pub fn plan_from(
+    prep: &Prepared,
+    base_from_ring_start: &Isometry3<f64>,
+    marker_from_proximal: &Isometry3<f64>,
+    marker_from_distal: &Isometry3<f64>,
+) -> Result<(Plan, CheckReport)> {
     let input = PlanInput {
         marker_from_proximal: *marker_from_proximal,
         marker_from_distal: *marker_from_distal,
         base_from_marker: prep.base_from_marker,
-        base_from_ring_start: prep.robot.base_from_ring_home,
+        base_from_ring_start: *base_from_ring_start,
         proximal_from_distal_target: prep.proximal_from_distal_target,
     };
     let plan = Plan::new(&prep.robot, &input, &prep.plan_options).bad_input("the plan")?;

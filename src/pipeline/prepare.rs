@@ -18,6 +18,7 @@ use sim::{Anatomy, CheckOptions, PinCompliance, PlanOptions, TwinOptions};
 use crate::error::{Error, Result, ResultExt};
 
 /// The models a scenario describes.
+#[derive(Clone)]
 pub struct Prepared {
     /// The scenario as resolved.
     pub scenario: Scenario,

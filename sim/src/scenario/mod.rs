@@ -4,11 +4,13 @@
 //! twin's, [`crate::twin::spec`]) and turns into the SI models of the pipeline. Parsing (TOML)
 //! and error reporting live in the root crate.
 
+pub mod imaging_section;
 pub mod ranges;
 pub mod sections;
 
 pub use crate::twin::spec::{
     ActuatorChoice, FaultEntry, FaultKindChoice, PushTarget, SafetySection, StopCategory,
 };
+pub use imaging_section::*;
 pub use ranges::RANGES;
 pub use sections::*;

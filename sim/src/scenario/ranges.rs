@@ -329,6 +329,12 @@ pub const RANGES: &[FieldRange] = &[
     range("plan.template_scale", 0.8, 1.2, "contralateral femora"),
     range("plan.template_extra_bow_deg", -10.0, 10.0, "femoral bows"),
     range(
+        "plan.max_corrections",
+        0.0,
+        5.0,
+        "corrections after check shots",
+    ),
+    range(
         "simulation.step_ms",
         0.1,
         10.0,
@@ -551,6 +557,7 @@ impl Scenario {
         one("plan.rotation_error_deg", l.rotation_error_deg);
         one("plan.template_scale", l.template_scale);
         one("plan.template_extra_bow_deg", l.template_extra_bow_deg);
+        one("plan.max_corrections", f64::from(l.max_corrections));
         let s = &self.simulation;
         one("simulation.step_ms", s.step_ms);
         one("simulation.substeps", s.substeps as f64);

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::anatomy::fracture::Fracture;
 use crate::anatomy::model::{AnatomySpec, FemurGeometry};
 use crate::anatomy::muscles::MuscleSpec;
+use crate::scenario::imaging_section::ImagingSection;
 
 /// A whole scenario. Every section may be left out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
@@ -252,62 +253,6 @@ pub enum DistortionCorrection {
     Uncorrected,
 }
 
-/// How the fragments' poses are found in the two views.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum ImagingMethod {
-    /// Each fragment's mesh from the patient's CT posed in six degrees of freedom so that its
-    /// DRRs match both views, started from the edge method (default).
-    #[default]
-    Registration,
-    /// The paper's approach: each fragment's shaft centreline and fracture end in both views,
-    /// triangulated.
-    Edges,
-}
-
-/// Where registration takes the views' poses from.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum ViewPoses {
-    /// Each coin's reading as it is (default).
-    #[default]
-    Coin,
-    /// Each coin's reading refined with the fragments: the coin's fit as a prior with its
-    /// covariance, the bone in both views saying how the views lie to each other. Measured on
-    /// the default views, the bone does not move a view read 1 deg off: against a CT mesh
-    /// the model error bounds what it says of a view (README, design notes).
-    Refined,
-}
-
-/// `[imaging]`: how the fragments' poses are found in the views.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct ImagingSection {
-    /// `"registration"` (default) or `"edges"`.
-    pub method: ImagingMethod,
-    /// The CT's voxel, mm (default 0.75): the fragments' meshes that registration poses are
-    /// the scenario's femur resampled on this grid and segmented again, never the rendered
-    /// mesh itself.
-    pub ct_voxel_mm: f64,
-    /// Registration's views' poses: each `"coin"`'s reading as it is (default), or
-    /// `"refined"` with the fragments.
-    pub view_poses: ViewPoses,
-}
-
-impl Default for ImagingSection {
-    fn default() -> Self {
-        Self {
-            method: ImagingMethod::default(),
-            ct_voxel_mm: 0.75,
-            view_poses: ViewPoses::default(),
-        }
-    }
-}
-
 /// Where the axial rotation of the fragments comes from.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -409,6 +354,13 @@ pub struct PlanSection {
     /// Anterior bow added to the template, deg: a parabolic bend whose axis turns by this
     /// angle over the axis-fit length either side of the fracture (default 0, -10 to 10).
     pub template_extra_bow_deg: f64,
+    /// Take two check views at the fragments' actual poses after the plan (and after each
+    /// correction), through the same acquisition and imaging method, and correct when they
+    /// show the reduction beyond the tolerance (default true).
+    pub check_shots: bool,
+    /// Corrections allowed after check shots that show the reduction beyond the tolerance
+    /// (default 2, 0 to 5).
+    pub max_corrections: u32,
 }
 
 impl Default for PlanSection {
@@ -427,6 +379,8 @@ impl Default for PlanSection {
             template_mesh: None,
             template_scale: 1.0,
             template_extra_bow_deg: 0.0,
+            check_shots: true,
+            max_corrections: 2,
         }
     }
 }

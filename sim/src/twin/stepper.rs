@@ -53,7 +53,8 @@ impl Twin {
     }
 
     /// Build the world with the moving ring at `base_from_ring_start` and let it settle at rest
-    /// (faults and monitor start at t = 0, after settling).
+    /// (faults and monitor start at t = 0, after settling; an encoder fault already on at
+    /// t = 0 is read while settling, so the ring settles where it truly starts).
     pub fn new(
         model: Arc<TwinModel>,
         base_from_ring_start: &Isometry3<f64>,
@@ -62,7 +63,10 @@ impl Twin {
             .robot
             .inverse_kinematics(base_from_ring_start)
             .map_err(|source| TwinError::Start { source })?;
-        let hold = ik.joints.actuated();
+        // The start as the encoders read it: an encoder fault present from the start (a check
+        // shot's correction, which starts where the last run left an offset) is present while
+        // the twin settles, so the servo holds the true start through it.
+        let hold = model.faults.sense(0.0, &ik.joints.actuated());
         let plant = Plant::new(model.clone(), &ik);
         let controller = ServoController::new(hold, model.servo_preload(base_from_ring_start));
         let mut twin = Self {

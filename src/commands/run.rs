@@ -60,9 +60,9 @@ fn log_run(
     plan: &sim::Plan,
     states: Timeline<'_>,
 ) -> Result<()> {
-    rec.send_layout(&prep.robot, acq.intensifier.is_some())?;
+    let (states, events, checked) = states;
+    rec.send_layout(&prep.robot, acq.intensifier.is_some(), checked.is_some())?;
     rec.log_static(prep, acq, est, plan)?;
-    let (states, events) = states;
     let faulted = crate::sinks::recording::Faulted::from_events(events);
     for state in states {
         rec.log_state(prep, state)?;
@@ -71,11 +71,18 @@ fn log_run(
         }
     }
     rec.log_events(events)?;
+    if let Some(checked) = checked {
+        rec.log_check_shots(prep, checked)?;
+    }
     Ok(())
 }
 
-/// The twin's recorded states and the run's events.
-type Timeline<'a> = (&'a [sim::TwinState], &'a [sim::TwinEvent]);
+/// The twin's recorded states, the run's events, and its check shots and corrections.
+type Timeline<'a> = (
+    &'a [sim::TwinState],
+    &'a [sim::TwinEvent],
+    Option<&'a pipeline::Checked>,
+);
 
 /// What a recording shows of a run: the models, the X-rays, the estimates and the plan.
 type Logged<'a> = (
@@ -322,7 +329,11 @@ pub fn run(args: &RunArgs) -> Result<String> {
     // for a plan the robot would not run (refused by its consequence).
     let checked = if est.alignment_uncertainty.refusal().is_none() {
         t.time("check shots and corrections", || {
-            pipeline::check(&prep, &plan, &simulated)
+            pipeline::check(
+                &prep,
+                (&plan, &(est.marker_from_proximal, est.marker_from_distal)),
+                &simulated,
+            )
         })?
     } else {
         None
@@ -422,7 +433,12 @@ pub fn run(args: &RunArgs) -> Result<String> {
         .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.rrd")));
     let logged = (&prep, &acq, &est, &plan);
     t.time("recording", || {
-        write_recording(&rrd_path, &name, logged, (&peaks.states, &peaks.events))
+        write_recording(
+            &rrd_path,
+            &name,
+            logged,
+            (&peaks.states, &peaks.events, checked.as_ref()),
+        )
     })?;
 
     // The summary table.
@@ -536,7 +552,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
         &rrd_path,
         &name,
         logged,
-        (&peaks.states, &peaks.events),
+        (&peaks.states, &peaks.events, checked.as_ref()),
     ) {
         Ok(Some(line)) => {
             let _ = writeln!(s, "  {line}");

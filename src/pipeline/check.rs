@@ -19,6 +19,7 @@ use sim::AlignmentError;
 use sim::scenario::{FaultEntry, FaultKindChoice};
 
 use crate::error::{Error, Result};
+use crate::pipeline::consequence::FragmentFrames;
 use crate::pipeline::prepare::Prepared;
 use crate::pipeline::simulate::{Ended, Simulated};
 
@@ -38,6 +39,12 @@ pub struct CheckShot {
     pub problem: Option<String>,
     /// The correction planned from this check, if one was.
     pub correction: Option<CorrectionRecord>,
+    /// When it was taken on the run's timeline, s (the first run's end, then each
+    /// correction's end after it).
+    pub time_s: f64,
+    /// Its two views as detection saw them (for the recording).
+    #[serde(skip)]
+    pub views: Vec<imaging::Image16>,
 }
 
 /// An alignment error in the report's units.
@@ -85,6 +92,9 @@ pub struct Checked {
     pub exposures: usize,
     /// Whether the last check confirmed the reduction within the tolerance.
     pub confirmed: bool,
+    /// The corrections' recorded states, their times on the run's timeline (after the first
+    /// run's end).
+    pub correction_states: Vec<sim::TwinState>,
 }
 
 /// The faults of `entries` (compiled as `schedule` for a run that ended at `end_s`) still in
@@ -149,12 +159,14 @@ fn at_end(
 }
 
 /// The residual the check views show with the fragments' poses they give, or why they could
-/// not be read.
+/// not be read; registration starts from `expected`, where the robot has put the fragments.
 fn measure(
     here: &Prepared,
+    expected: &FragmentFrames,
 ) -> std::result::Result<(AlignmentError, crate::pipeline::Estimated), String> {
     let acq = crate::pipeline::acquire(here).map_err(|e| e.chain())?;
-    let est = crate::pipeline::estimate(here, &acq).map_err(|e| e.chain())?;
+    let est = crate::pipeline::estimate::estimate_from(here, &acq, Some(expected))
+        .map_err(|e| e.chain())?;
     let measured = est.marker_from_proximal.inverse() * est.marker_from_distal;
     let error = AlignmentError::against(&measured, &here.proximal_from_distal_target);
     Ok((error, est))
@@ -184,24 +196,42 @@ fn run_end_s(prep: &Prepared, plan: &sim::Plan) -> f64 {
     plan.duration_s() + prep.scenario.simulation.hold_s
 }
 
-/// Check the run of `plan` that ended at `simulated`, and correct while the checks show it
-/// beyond the tolerance and corrections are left. `None` when the scenario takes no check
+/// Check the run of `plan` (made from the fragments' frames `estimated`, marker frame) that
+/// ended at `simulated`, and correct while the checks show it beyond the tolerance and
+/// corrections are left. Each check's registration starts where the last plan put the
+/// fragments: the proximal one where it was estimated, the distal one at its target against
+/// it (a reduced fracture shows the bone as one shape, which the edge method cannot start
+/// from). `None` when the scenario takes no check
 /// shots or the run did not reach its end (a stopped run is not checked: it is reported as
 /// stopped).
-pub fn check(prep: &Prepared, plan: &sim::Plan, simulated: &Simulated) -> Result<Option<Checked>> {
+pub fn check(
+    prep: &Prepared,
+    (plan, estimated): (&sim::Plan, &FragmentFrames),
+    simulated: &Simulated,
+) -> Result<Option<Checked>> {
     let s = &prep.scenario;
-    if !s.plan.check_shots || simulated.failure.is_some() || simulated.safety_stopped() {
+    if !s.plan.check_shots || simulated.failure.is_some() || simulated.ended_stopped() {
         return Ok(None);
     }
     let (mut ring, mut believed) = ring_poses(prep, simulated)?;
     let mut end = simulated.end;
+    let mut now_s = simulated
+        .summary
+        .final_state
+        .as_ref()
+        .map_or(run_end_s(prep, plan), |f| f.time_s);
+    let mut correction_states = Vec::new();
+    let expected_from = |frames: &FragmentFrames| -> FragmentFrames {
+        (frames.0, frames.0 * prep.proximal_from_distal_target)
+    };
+    let mut expected = expected_from(estimated);
     let (schedule, _) = crate::pipeline::simulate::supervision(prep, plan)?;
     let mut faults = carried_faults(&s.faults, &schedule, run_end_s(prep, plan));
     let mut shots = Vec::new();
     let mut confirmed = false;
     for shot in 1..=(s.plan.max_corrections as usize + 1) {
         let here = at_end(prep, (&end, &ring), faults.clone(), shot);
-        let measured = measure(&here);
+        let measured = measure(&here, &expected);
         let within = measured
             .as_ref()
             .is_ok_and(|(e, _)| crate::pipeline::within_tolerance(s, e));
@@ -215,6 +245,11 @@ pub fn check(prep: &Prepared, plan: &sim::Plan, simulated: &Simulated) -> Result
             within_tolerance: within,
             problem: measured.as_ref().err().cloned(),
             correction: None,
+            time_s: now_s,
+            views: measured
+                .as_ref()
+                .map(|(_, est)| est.views.images.clone())
+                .unwrap_or_default(),
         };
         if within {
             confirmed = true;
@@ -228,6 +263,7 @@ pub fn check(prep: &Prepared, plan: &sim::Plan, simulated: &Simulated) -> Result
                 break;
             }
         };
+        expected = expected_from(&(est.marker_from_proximal, est.marker_from_distal));
         // A correction from what the check views show, from where the robot believes its
         // ring is.
         let (plan, checks) = crate::pipeline::plan::plan_from(
@@ -249,9 +285,19 @@ pub fn check(prep: &Prepared, plan: &sim::Plan, simulated: &Simulated) -> Result
             break;
         }
         let run = crate::pipeline::simulate(&here, &plan, false, false)?;
+        correction_states.extend(run.peaks.states.iter().map(|state| {
+            let mut state = state.clone();
+            state.time_s += now_s;
+            state
+        }));
+        now_s += run
+            .summary
+            .final_state
+            .as_ref()
+            .map_or(run_end_s(&here, &plan), |f| f.time_s);
         let (schedule, _) = crate::pipeline::simulate::supervision(&here, &plan)?;
         faults = carried_faults(&here.scenario.faults, &schedule, run_end_s(&here, &plan));
-        correction.completed = run.failure.is_none() && !run.safety_stopped();
+        correction.completed = run.failure.is_none() && !run.ended_stopped();
         record.correction = Some(correction.clone());
         if !correction.completed {
             record.problem = Some(match &run.failure {
@@ -272,5 +318,6 @@ pub fn check(prep: &Prepared, plan: &sim::Plan, simulated: &Simulated) -> Result
         end,
         exposures,
         confirmed,
+        correction_states,
     }))
 }

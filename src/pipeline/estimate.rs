@@ -68,6 +68,16 @@ pub struct RegistrationSeconds {
 /// Stage 3: detect in both views, triangulate, and complete the axial rotation as the scenario
 /// says.
 pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
+    estimate_from(prep, acq, None)
+}
+
+/// Stage 3 with the registration started from `expected` (the fragments' frames, marker frame,
+/// where the robot has put them: a check shot's), not from the edge method's.
+pub fn estimate_from(
+    prep: &Prepared,
+    acq: &Acquired,
+    expected: Option<&FragmentFrames>,
+) -> Result<Estimated> {
     let views = crate::pipeline::intensifier::detector_views(prep, acq)?;
     let options = imaging::DetectOptions {
         axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
@@ -75,12 +85,13 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
     };
     // Both views together: a view whose fragments overlap in projection takes its fracture
     // ends' rows from the other view (`imaging::detect::both_views`).
-    let found = imaging::detect::detect_both(
+    let found = imaging::detect::both_views::detect_both_expecting(
         [
             (&views.images[0], &views.geometries[0]),
             (&views.images[1], &views.geometries[1]),
         ],
         &options,
+        expected.map(|(p, d)| [p, d].map(|f| nalgebra::Point3::from(f.translation.vector))),
     );
     let mut detections = Vec::new();
     for (k, detection) in found.into_iter().enumerate() {
@@ -124,10 +135,12 @@ pub fn estimate(prep: &Prepared, acq: &Acquired) -> Result<Estimated> {
             let clock = std::time::Instant::now();
             // Where the bone gives the rotation about the axis, the edge frames' (the patient's
             // position) is only a guess: search it first.
-            let start = if reading == RotationReading::Bone {
-                register::with_twist_searched(&ct, &rviews, &edges)?
-            } else {
-                edges
+            let start = match expected {
+                Some(frames) => *frames,
+                None if reading == RotationReading::Bone => {
+                    register::with_twist_searched(&ct, &rviews, &edges)?
+                }
+                None => edges,
             };
             let registered =
                 register::register(&ct, &rviews, &start, prep.scenario.imaging.view_poses)?;

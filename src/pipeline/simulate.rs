@@ -100,6 +100,15 @@ impl Simulated {
     pub fn safety_stopped(&self) -> bool {
         self.summary.safety.as_ref().is_some_and(|s| s.stopped)
     }
+
+    /// Whether the robot was still stopped when the run ended (a stop the plan did not resume
+    /// from).
+    pub fn ended_stopped(&self) -> bool {
+        self.summary.safety.as_ref().is_some_and(|s| {
+            let last_trip = s.events.last().map_or(f64::NEG_INFINITY, |e| e.time_s);
+            s.stopped && s.resumed_s.last().is_none_or(|&r| r < last_trip)
+        })
+    }
 }
 
 /// The faults and safety monitor of a scenario, compiled against its plan.

@@ -232,8 +232,13 @@ impl Recording {
     }
 
     /// The default layout: the 3D scene beside the two X-rays (and the calibration-grid shot
-    /// when `grid`), with the plots below.
-    pub fn send_layout(&self, robot: &robot_model::RobotModel, grid: bool) -> Result<()> {
+    /// when `grid`, the check shots' views when `checks`), with the plots below.
+    pub fn send_layout(
+        &self,
+        robot: &robot_model::RobotModel,
+        grid: bool,
+        checks: bool,
+    ) -> Result<()> {
         use rerun::blueprint::{
             Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
             TextLogView, TimeSeriesView, Vertical,
@@ -269,6 +274,8 @@ impl Recording {
                         Some(("view 1", "xray/view1")),
                         Some(("view 2", "xray/view2")),
                         grid.then_some(("calibration grid", "xray/grid")),
+                        checks.then_some(("check view 1", "xray/check/view1")),
+                        checks.then_some(("check view 2", "xray/check/view2")),
                     ]
                     .into_iter()
                     .flatten()
@@ -477,6 +484,65 @@ impl Recording {
                 sim::twin::EventLevel::Error => rerun::TextLogLevel::ERROR,
             };
             r.log("events", &TextLog::new(event.message()).with_level(level))?;
+        }
+        Ok(())
+    }
+
+    /// The check shots on the timeline: each one's views (`xray/check/view1`, `view2`), its
+    /// measured residual beside the twin's true one (`plots/alignment/check_*`), a line in the
+    /// plan's log; and the corrections' states after the first run's end.
+    pub fn log_check_shots(
+        &self,
+        prep: &Prepared,
+        checked: &crate::pipeline::Checked,
+    ) -> Result<()> {
+        let r = &self.rec;
+        for shot in &checked.shots {
+            r.set_duration_secs(TIMELINE, shot.time_s);
+            for (k, image) in shot.views.iter().enumerate() {
+                r.log(
+                    format!("xray/check/view{}", k + 1).as_str(),
+                    &Image::from_elements(
+                        &imaging::detect::clinical_view(image, false),
+                        [image.width(), image.height()],
+                        ColorModel::L,
+                    ),
+                )?;
+            }
+            if let Some(m) = &shot.measured {
+                for (name, value) in [
+                    ("translation_mm", m.translation_mm),
+                    ("angulation_deg", m.angulation_deg),
+                    ("rotation_deg", m.rotation_deg),
+                    ("length_mm", m.length_mm),
+                ] {
+                    r.log(
+                        format!("plots/alignment/check_{name}").as_str(),
+                        &Scalars::single(value),
+                    )?;
+                }
+            }
+            let verdict = match (&shot.measured, shot.within_tolerance) {
+                (None, _) => format!(
+                    "not read: {}",
+                    shot.problem.as_deref().unwrap_or("no reason given")
+                ),
+                (Some(_), true) => "within the tolerance: the reduction is confirmed".into(),
+                (Some(_), false) => match &shot.correction {
+                    Some(c) => format!(
+                        "beyond the tolerance: a correction of {:.1} s",
+                        c.duration_s
+                    ),
+                    None => "beyond the tolerance, no correction left".into(),
+                },
+            };
+            r.log(
+                "plan/check",
+                &TextLog::new(format!("check shot {}: {verdict}", shot.shot)),
+            )?;
+        }
+        for state in &checked.correction_states {
+            self.log_state(prep, state)?;
         }
         Ok(())
     }

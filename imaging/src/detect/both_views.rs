@@ -20,48 +20,79 @@ pub fn detect_both(
     views: [(&Image16, &ViewGeometry); 2],
     options: &DetectOptions,
 ) -> [Result<Detection, ImagingError>; 2] {
+    detect_both_expecting(views, options, None)
+}
+
+/// As [`detect_both`], and where neither view shows a fracture end (a reduced fracture is one
+/// shape in both), each view's ends at the rows where it projects `expected` (the proximal then
+/// the distal fracture end, marker frame, m: where the robot has put them), through its coin's
+/// pose.
+pub fn detect_both_expecting(
+    views: [(&Image16, &ViewGeometry); 2],
+    options: &DetectOptions,
+    expected: Option<[Point3<f64>; 2]>,
+) -> [Result<Detection, ImagingError>; 2] {
     let (first, second) = rayon::join(
         || survey(views[0].0, views[0].1, options),
         || survey(views[1].0, views[1].1, options),
     );
     let mut surveys = [first, second];
-    for k in 0..2 {
-        let other = 1 - k;
-        let (Ok(this), Ok(seen)) = (&surveys[k], &surveys[other]) else {
-            continue;
-        };
-        let (Ok(marker), Err(error)) = (&this.marker, &this.fragments) else {
-            continue;
-        };
-        if !matches!(
-            error,
-            ImagingError::NoFractureEnd { .. } | ImagingError::Fragments { found: 1 }
-        ) {
-            continue;
-        }
-        let (Ok(seen_marker), Ok(seen_fragments)) = (&seen.marker, &seen.fragments) else {
-            continue;
-        };
-        let ends = [seen_fragments.proximal.end_px, seen_fragments.distal.end_px];
-        let Some(rows) = end_rows(
-            (views[other].1, &seen_marker.pose, ends),
-            (views[k].1, &marker.pose),
-        ) else {
-            continue;
-        };
-        let hinted = DetectOptions {
-            end_rows_px: Some(rows),
-            ..*options
-        };
-        // The first reason stands when the second pass fails too.
-        if let Ok(again) = survey(views[k].0, views[k].1, &hinted)
-            && again.marker.is_ok()
-            && again.fragments.is_ok()
-        {
-            surveys[k] = Ok(again);
+    // The other view's ends where it found both, else where the robot has put them.
+    for pass in [Hint::OtherView, Hint::Expected] {
+        for k in 0..2 {
+            let Ok(this) = &surveys[k] else { continue };
+            let (Ok(marker), Err(error)) = (&this.marker, &this.fragments) else {
+                continue;
+            };
+            if !matches!(
+                error,
+                ImagingError::NoFractureEnd { .. } | ImagingError::Fragments { found: 1 }
+            ) {
+                continue;
+            }
+            let rows = match pass {
+                Hint::OtherView => {
+                    let other = 1 - k;
+                    let Ok(seen) = &surveys[other] else { continue };
+                    let (Ok(seen_marker), Ok(seen_fragments)) = (&seen.marker, &seen.fragments)
+                    else {
+                        continue;
+                    };
+                    let ends = [seen_fragments.proximal.end_px, seen_fragments.distal.end_px];
+                    end_rows(
+                        (views[other].1, &seen_marker.pose, ends),
+                        (views[k].1, &marker.pose),
+                    )
+                }
+                Hint::Expected => expected.and_then(|ends| {
+                    let row = |p: &Point3<f64>| marker.pose.project(views[k].1, p).map(|[_, y]| y);
+                    Some([row(&ends[0])?, row(&ends[1])?])
+                }),
+            };
+            let Some(rows) = rows else { continue };
+            let hinted = DetectOptions {
+                end_rows_px: Some(rows),
+                ..*options
+            };
+            // The first reason stands when the second pass fails too.
+            if let Ok(again) = survey(views[k].0, views[k].1, &hinted)
+                && again.marker.is_ok()
+                && again.fragments.is_ok()
+            {
+                surveys[k] = Ok(again);
+            }
         }
     }
     surveys.map(|s| s.and_then(Survey::into_detection))
+}
+
+/// Where a view without a fracture end takes its ends' rows from.
+#[derive(Clone, Copy)]
+enum Hint {
+    /// The other view's ends, at the isocentre's depth.
+    OtherView,
+    /// Where the robot has put them.
+    Expected,
 }
 
 /// The rows (px) in the view `to` of the fracture ends `ends_px` (px) that the view `from` found:

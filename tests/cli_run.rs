@@ -433,6 +433,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
         "simulation.substeps",
         "simulation.pgs_iterations",
         "carm.seed",
+        "plan.max_corrections",
     ];
     let lengths = [
         ("fracture.translation_mm", 2),
@@ -557,7 +558,11 @@ fn every_number_of_every_shipped_scenario_mutated_out_of_range_is_refused_at_its
             let Some((key, value)) = line.split_once('=') else {
                 continue;
             };
-            if line.trim_start().starts_with('#') || value.trim().starts_with('"') {
+            // Strings and booleans have no range.
+            if line.trim_start().starts_with('#')
+                || value.trim().starts_with('"')
+                || ["true", "false"].contains(&value.trim())
+            {
                 continue;
             }
             // The first number of the value (the first element of an array).

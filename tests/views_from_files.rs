@@ -60,7 +60,18 @@ fn comparable(dir: &Path, stem: &str) -> serde_json::Value {
     let mut v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join(format!("{stem}.json"))).unwrap()).unwrap();
     let o = v.as_object_mut().unwrap();
-    for key in ["timings_s", "scenario", "scenario_name"] {
+    // And the check shots: the twin takes them from its own render; views read from files
+    // have none (checked below).
+    for key in [
+        "timings_s",
+        "scenario",
+        "scenario_name",
+        "check_shots",
+        "check_shots_skipped",
+        "exposures",
+        "reduction_confirmed",
+        "final_error_before_corrections",
+    ] {
         o.remove(key);
     }
     if let Some(seconds) = v.pointer_mut("/imaging/registration/seconds") {
@@ -85,6 +96,26 @@ fn the_rendered_views_run_back_in_as_files_give_the_same_report_to_the_last_digi
     assert_eq!(
         comparable(dir.path(), "synthetic"),
         comparable(dir.path(), "files")
+    );
+}
+
+#[test]
+fn regression_check_shots_read_the_first_pair_again_from_files_and_corrected_a_done_reduction() {
+    // From files the twin cannot take check views: reading the same files again showed the
+    // fracture as it was, and two corrections turned a reduction 0.43 deg off to 20.9 deg off.
+    let dir = tempfile::tempdir().unwrap();
+    let files = from_files(&shipped("default.toml"), dir.path());
+    let read = run(&files, dir.path(), "files");
+    assert_eq!(read.status.code(), Some(0));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("files.json")).unwrap()).unwrap();
+    assert!(r.get("check_shots").is_none(), "{}", r["check_shots"]);
+    assert!(
+        r["check_shots_skipped"]
+            .as_str()
+            .unwrap()
+            .contains("read from files"),
+        "{r}"
     );
 }
 

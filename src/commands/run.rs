@@ -407,6 +407,9 @@ pub fn run(args: &RunArgs) -> Result<String> {
         .as_ref()
         .map_or(serde_json::Value::Null, report::error_json);
     report["target"] = json!(prep.scenario.plan.target);
+    if let Some(why) = pipeline::check::skipped_because(&prep) {
+        report["check_shots_skipped"] = json!(why);
+    }
     if let Some(c) = &checked {
         report["final_error_before_corrections"] = report::error_json(&end.error);
         report["final_error"] = report::error_json(&c.end.error);

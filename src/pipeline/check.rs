@@ -191,6 +191,22 @@ fn ring_poses(prep: &Prepared, run: &Simulated) -> Result<(Isometry3<f64>, Isome
     Ok((last.base_from_ring, believed.base_from_ring))
 }
 
+/// Why a scenario takes no check shots: it says so, or its views are read from files (the
+/// twin cannot take the patient's check views; reading the first pair again would show the
+/// fracture as it was).
+pub fn skipped_because(prep: &Prepared) -> Option<&'static str> {
+    let s = &prep.scenario;
+    if !s.plan.check_shots {
+        Some("plan.check_shots = false")
+    } else if s.acquisition.source == sim::scenario::ViewSource::Files {
+        Some(
+            "the views are read from files (acquisition.source = \"files\"): the twin cannot take the patient's check views",
+        )
+    } else {
+        None
+    }
+}
+
 /// The time a run of `plan` on `prep` ends, s.
 fn run_end_s(prep: &Prepared, plan: &sim::Plan) -> f64 {
     plan.duration_s() + prep.scenario.simulation.hold_s
@@ -201,16 +217,17 @@ fn run_end_s(prep: &Prepared, plan: &sim::Plan) -> f64 {
 /// corrections are left. Each check's registration starts where the last plan put the
 /// fragments: the proximal one where it was estimated, the distal one at its target against
 /// it (a reduced fracture shows the bone as one shape, which the edge method cannot start
-/// from). `None` when the scenario takes no check
-/// shots or the run did not reach its end (a stopped run is not checked: it is reported as
-/// stopped).
+/// from). A check confirms the reduction when its residual is within the tolerance and its own
+/// views' uncertainty does not refuse it by its consequence; a check so refused neither
+/// confirms nor corrects. `None` when the scenario takes no check shots or the run was left
+/// stopped (it is reported as stopped).
 pub fn check(
     prep: &Prepared,
     (plan, estimated): (&sim::Plan, &FragmentFrames),
     simulated: &Simulated,
 ) -> Result<Option<Checked>> {
     let s = &prep.scenario;
-    if !s.plan.check_shots || simulated.failure.is_some() || simulated.ended_stopped() {
+    if skipped_because(prep).is_some() || simulated.failure.is_some() || simulated.ended_stopped() {
         return Ok(None);
     }
     let (mut ring, mut believed) = ring_poses(prep, simulated)?;
@@ -231,7 +248,13 @@ pub fn check(
     let mut confirmed = false;
     for shot in 1..=(s.plan.max_corrections as usize + 1) {
         let here = at_end(prep, (&end, &ring), faults.clone(), shot);
-        let measured = measure(&here, &expected);
+        // A check whose own views do not fix the alignment within the tolerance says nothing.
+        let measured = measure(&here, &expected).and_then(|(e, est)| {
+            match est.alignment_uncertainty.refusal() {
+                Some(refusal) => Err(format!("refused by its consequence: {refusal}")),
+                None => Ok((e, est)),
+            }
+        });
         let within = measured
             .as_ref()
             .is_ok_and(|(e, _)| crate::pipeline::within_tolerance(s, e));

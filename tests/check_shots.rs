@@ -82,11 +82,13 @@ fn the_default_reduction_is_confirmed_by_one_check_shot_that_reads_its_true_resi
 fn a_drifting_encoder_that_nothing_trips_is_found_by_a_check_shot_and_corrected() {
     // Arm 1's extend encoder drifts 0.05 mm/s from the start: the servo closes on the drifting
     // reading, so its tracking error never shows it and the plan ends beyond the tolerance.
+    // Without the joint-side encoders (which stop it at 0.14 s: tests/cli_faults.rs) nothing
+    // the robot senses shows it.
     // The check views must find that, and a correction (the drift still running) bring the
     // reduction within the tolerance, confirmed by the next check and true.
     let dir = tempfile::tempdir().unwrap();
     let file = default_with(
-        "[[fault]]\nkind = \"encoder_offset\"\nactuator = \"arm1_extend\"\noffset_mm = 0.0\ndrift_mm_per_s = 0.05\nat_s = 0.0",
+        "[[fault]]\nkind = \"encoder_offset\"\nactuator = \"arm1_extend\"\noffset_mm = 0.0\ndrift_mm_per_s = 0.05\nat_s = 0.0\n[sensors]\njoint_encoders = false",
         dir.path(),
     );
     let (code, r, stderr) = run(&file, dir.path());

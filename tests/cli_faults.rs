@@ -249,7 +249,7 @@ fn a_fault_sweep_judges_every_fault_and_names_each_miss() {
     kinds.dedup();
     assert_eq!(kinds.len(), 7, "one of each kind: {kinds:?}");
     let all = &r["summary"]["all"];
-    let counted = ["caught", "harmless", "missed"]
+    let counted = ["caught", "found", "harmless", "beyond_control", "missed"]
         .iter()
         .map(|k| all[k].as_u64().unwrap())
         .sum::<u64>();
@@ -267,4 +267,69 @@ fn a_fault_sweep_judges_every_fault_and_names_each_miss() {
             > 0
     );
     assert!(stdout.contains("caught share"), "{stdout}");
+}
+
+/// `robossis run FILE --quiet` with its report and recording in `dir`: the exit code, the
+/// report and the standard error.
+fn run_with_report(
+    file: &std::path::Path,
+    dir: &std::path::Path,
+) -> (Option<i32>, serde_json::Value, String) {
+    let report = dir.join("r.json");
+    let out = robossis()
+        .arg("run")
+        .arg(file)
+        .args(["--quiet", "--report"])
+        .arg(&report)
+        .arg("--rrd")
+        .arg(dir.join("r.rrd"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let r = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    (out.status.code(), r, stderr)
+}
+
+#[test]
+fn regression_pin_loosening_ended_with_nothing_tripped() {
+    // The shipped pin loosening ended 7.9 mm / 8.6 deg off with nothing the robot senses over
+    // a limit. The pins' load departing from the plan's prediction must stop it, naming the
+    // cause, and the run must exit 1 as a safety stop.
+    let dir = tempfile::tempdir().unwrap();
+    let (code, r, stderr) = run_with_report(
+        &root().join("scenarios/faults/pin_loosening.toml"),
+        dir.path(),
+    );
+    assert_eq!(code, Some(1), "{stderr}");
+    let first = &r["safety"]["events"][0];
+    assert_eq!(first["trigger"], "pin_load", "{first}");
+    assert_eq!(first["subject"], "distal pins", "{first}");
+    assert!(stderr.contains("a loosening pin"), "{stderr}");
+    // It trips after the loosening starts, not before.
+    let fault_s = r["faults"][0]["time_s"].as_f64().unwrap();
+    assert!(first["time_s"].as_f64().unwrap() > fault_s, "{first}");
+}
+
+#[test]
+fn a_drifting_encoder_is_stopped_by_its_joint_side_encoder() {
+    // The drift that nothing else sees (tests/check_shots.rs) with the default sensors: the
+    // two encoders part at 0.05 mm/s and pass their 7 um bound after 0.14 s.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("scenarios/default.toml")).unwrap();
+    let file = dir.path().join("drift.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "{text}\n[[fault]]\nkind = \"encoder_offset\"\nactuator = \"arm1_extend\"\noffset_mm = 0.0\ndrift_mm_per_s = 0.05\nat_s = 0.0\n"
+        ),
+    )
+    .unwrap();
+    let (code, r, stderr) = run_with_report(&file, dir.path());
+    assert_eq!(code, Some(1), "{stderr}");
+    let first = &r["safety"]["events"][0];
+    assert_eq!(first["trigger"], "encoder_disagreement", "{first}");
+    assert_eq!(first["subject"], "arm1_extend", "{first}");
+    let t = first["time_s"].as_f64().unwrap();
+    assert!((0.06..=0.142).contains(&t), "tripped at {t} s");
+    assert!(stderr.contains("encoder offset or drift"), "{stderr}");
 }

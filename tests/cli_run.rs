@@ -653,3 +653,25 @@ fn regression_the_default_recording_path_failed_where_its_directory_did_not_exis
     assert!(dir.path().join("out/cylinder_shaft.rrd").is_file());
     assert!(dir.path().join("out/cylinder_shaft.json").is_file());
 }
+
+#[test]
+fn regression_oblique_malrotation_passed_every_preflight_check_and_the_monitor_stopped_it() {
+    // A fault-free shipped reduction was stopped by the monitor at 540.06 N against its 540 N
+    // trip level: no pre-flight check knew the monitor's limits. It is now refused before it
+    // runs, at the bone force, saying that slowing does not help (the load is the stretch).
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_in(&scenario("oblique_malrotation.toml"), dir.path());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let v = &r["checks"]["violations"][0];
+    assert_eq!(v["check"], "bone_force", "{v}");
+    assert_eq!(v["step"], "distract", "{v}");
+    assert!(
+        v["message"].as_str().unwrap().contains("not the speed"),
+        "{v}"
+    );
+    assert!(r.get("safety").is_none(), "the refused plan was run");
+    assert!(stderr.contains("trip level"), "{stderr}");
+}

@@ -33,7 +33,8 @@ pub use plan::{
     StepKind, TrajectoryError, Violation, check_plan, quasi_static_budget,
 };
 pub use twin::{
-    FaultEntry, FaultKindChoice, FaultRecord, FaultSchedule, PinCompliance, RunSummary,
-    SafetyEvent, SafetyLimits, SafetyRecord, SafetySection, StopCategory, Trigger, Twin, TwinError,
-    TwinEvent, TwinModel, TwinObserver, TwinOptions, TwinState,
+    FaultEntry, FaultKindChoice, FaultRecord, FaultSchedule, LoadPrediction, PinCompliance,
+    RunSummary, SafetyEvent, SafetyLimits, SafetyRecord, SafetySection, SensorModel,
+    SensorsSection, StopCategory, Trigger, Twin, TwinError, TwinEvent, TwinModel, TwinObserver,
+    TwinOptions, TwinState,
 };

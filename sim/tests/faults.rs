@@ -15,7 +15,7 @@ use sim::{
 };
 
 mod common;
-use common::{relaxed_weightless, robot};
+use common::{home_setpoints, relaxed_weightless, robot};
 
 fn fault(effect: FaultEffect, start_s: f64, end_s: f64) -> FaultSchedule {
     FaultSchedule {
@@ -40,15 +40,6 @@ fn twin(
         .unwrap()
         .with_supervision(faults, safety);
     Twin::new(Arc::new(model), &at).unwrap()
-}
-
-fn home_setpoints() -> [f64; 6] {
-    let robot = robot();
-    robot
-        .inverse_kinematics(&robot.base_from_ring_home)
-        .unwrap()
-        .joints
-        .actuated()
 }
 
 /// Hold `q` for `steps` steps.

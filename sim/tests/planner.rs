@@ -468,3 +468,46 @@ fn bad_planner_input_is_an_error() {
         UnitQuaternion::<f64>::identity(),
     );
 }
+
+#[test]
+fn the_pull_on_the_bone_is_refused_where_it_and_its_margin_pass_the_monitors_trip_level() {
+    // The plan's peak pull, recomputed here from the muscle model at every sample, is the
+    // check's; a trip level just above it with the margin passes, just below refuses at the
+    // sample where the pull with the margin first passes it.
+    let m = model();
+    let a = anatomy(Fracture::default());
+    let plan = Plan::new(&m, &truth_input(&m, &a), &PlanOptions::default()).unwrap();
+    let mut muscles = sim::anatomy::muscles::MuscleState::default();
+    let pulls: Vec<f64> = plan
+        .samples
+        .iter()
+        .map(|s| {
+            a.muscles.evaluate(
+                &s.proximal_from_distal,
+                Some(s.twist_in_proximal),
+                &mut muscles,
+            );
+            muscles.force_on_distal_n.norm()
+        })
+        .collect();
+    let peak = pulls.iter().copied().fold(0.0, f64::max);
+    let free = check(&m, &a, &plan, CheckOptions::default());
+    assert!((free.peak_pin_pull_n - peak).abs() <= 1e-9 * peak);
+    let margin = 0.02;
+    let at = |trip: f64| CheckOptions {
+        bone_force_trip_n: Some(trip),
+        bone_force_margin_fraction: margin,
+        ..CheckOptions::default()
+    };
+    let above = check(&m, &a, &plan, at(peak * (1.0 + margin) * 1.001));
+    assert!(above.passed(), "{:?}", above.violations);
+    let trip = peak * (1.0 + margin) * 0.999;
+    let below = check(&m, &a, &plan, at(trip));
+    let v = &below.violations[0];
+    assert_eq!(v.check, CheckKind::BoneForce, "{v}");
+    let first = pulls
+        .iter()
+        .position(|p| p * (1.0 + margin) > trip)
+        .unwrap();
+    assert_eq!(v.time_s, plan.samples[first].time_s, "{v}");
+}

@@ -47,12 +47,40 @@ pub enum Verdict {
     /// The monitor stopped the robot, and held it, before any rating or the bone-force limit
     /// was reached.
     Caught,
+    /// Nothing tripped and the reduction ended beyond the tolerance, but a check shot found it
+    /// before the reduction was declared done (and a correction may have brought it back).
+    Found,
     /// Nothing reached a rating or the bone-force limit, the monitor did not stop, and the
     /// reduction still ended within tolerance.
     Harmless,
+    /// A push that overloaded the bone or a drive faster than any stop could end: outside the
+    /// robot's control, whatever its monitor does.
+    BeyondControl,
     /// A rating or the bone-force limit was reached first, the robot could not be stopped, or
-    /// the reduction ended beyond tolerance with nothing tripped.
+    /// the reduction ended beyond tolerance and no check shot found it.
     Missed,
+}
+
+impl Verdict {
+    /// Every verdict, in table order.
+    const ALL: [Verdict; 5] = [
+        Verdict::Caught,
+        Verdict::Found,
+        Verdict::Harmless,
+        Verdict::BeyondControl,
+        Verdict::Missed,
+    ];
+
+    /// The name in the table and the JSON.
+    fn name(self) -> &'static str {
+        match self {
+            Verdict::Caught => "caught",
+            Verdict::Found => "found",
+            Verdict::Harmless => "harmless",
+            Verdict::BeyondControl => "beyond_control",
+            Verdict::Missed => "missed",
+        }
+    }
 }
 
 /// One case: the fault and what came of it.
@@ -66,6 +94,13 @@ pub struct FaultCase {
     pub verdict: Verdict,
     /// Why (for a miss), or what happened.
     pub why: String,
+    /// What caught or found it: `monitor: <trigger>`, `check shot`, or `nothing`.
+    pub caught_by: String,
+    /// The check shots taken after the run (none when the run stopped or the base scenario
+    /// takes none): each one's measured translation, mm (`None`: not read).
+    pub check_shots_mm: Vec<Option<f64>>,
+    /// The final translation error after the corrections, mm.
+    pub after_corrections_mm: Option<f64>,
     /// When the monitor tripped, s.
     pub tripped_s: Option<f64>,
     /// From the fault to the end of the stop, s.
@@ -149,16 +184,28 @@ pub fn draw_faults(file: &FaultSweepFile, plan_s: f64) -> Vec<FaultEntry> {
         .collect()
 }
 
-/// Judge one simulated case.
+/// How long the scenario's stop takes from a trip to its end, s.
+fn safety_stop_s(scenario: &sim::scenario::Scenario) -> f64 {
+    sim::SafetyLimits::of(&scenario.safety).stop_duration_s()
+}
+
+/// Judge one simulated case, with the check shots that followed it (`None`: none taken).
 fn judge(
     index: usize,
     fault: FaultEntry,
     scenario: &sim::scenario::Scenario,
     simulated: &pipeline::Simulated,
+    checked: Option<&pipeline::Checked>,
 ) -> FaultCase {
     let summary = &simulated.summary;
     let safety = summary.safety.clone().unwrap_or_default();
-    let fault_s = summary.faults.first().map_or(0.0, |f| f.time_s);
+    // The fault's start as drawn (the run's own record lists it only once it has started).
+    let fault_s = summary
+        .faults
+        .first()
+        .map(|f| f.time_s)
+        .or(fault.at_s)
+        .unwrap_or(0.0);
     let tripped_s = safety.events.first().map(|e| e.time_s);
     let stopped_s = safety.stop_completed_s;
     let held = safety.held_at_stop.unwrap_or(false);
@@ -175,11 +222,32 @@ fn judge(
     .filter(|(t, _)| *t >= fault_s)
     .min_by(|a, b| a.0.total_cmp(&b.0));
     let (verdict, why) = match (tripped_s, stopped_s, exceeded) {
+        (Some(trip), _, _) if trip < fault_s => (
+            Verdict::Missed,
+            format!(
+                "a false trip: {} of {} tripped at {trip:.3} s, before the fault started at {fault_s:.3} s",
+                safety.events[0].trigger.name(),
+                safety.events[0].subject,
+            ),
+        ),
         (Some(_), Some(_), _) if !held => (
             Verdict::Missed,
             "the monitor tripped, but with neither power nor brakes nothing could stop the robot"
                 .to_string(),
         ),
+        (Some(_), Some(stop), Some((t, what)))
+            if t < stop && fault.kind == FaultKindChoice::ExternalPush
+                && t - fault_s < safety_stop_s(scenario) =>
+        {
+            (
+                Verdict::BeyondControl,
+                format!(
+                    "{what} {:.0} ms after the push, sooner than any stop can end ({:.0} ms from a trip): outside the robot's control",
+                    (t - fault_s) * 1e3,
+                    safety_stop_s(scenario) * 1e3
+                ),
+            )
+        }
         (Some(_), Some(stop), Some((t, what))) if t < stop => (
             Verdict::Missed,
             format!(
@@ -210,14 +278,33 @@ fn judge(
                 format!("the twin stopped: {}", e.chain().replace('\n', " ")),
             ),
             None => match summary.final_state.as_ref().map(|s| s.alignment) {
-                Some(e) if !pipeline::within_tolerance(scenario, &e) => (
-                    Verdict::Missed,
-                    format!(
+                Some(e) if !pipeline::within_tolerance(scenario, &e) => {
+                    let ended = format!(
                         "nothing the robot senses crossed a limit, but the reduction ended {:.2} mm / {:.2} deg off (beyond the tolerance)",
                         e.translation_m * 1e3,
                         e.angulation_rad.to_degrees()
-                    ),
-                ),
+                    );
+                    match checked {
+                        Some(c) if !c.shots.first().is_some_and(|s| s.within_tolerance) => (
+                            Verdict::Found,
+                            format!(
+                                "{ended}; check shot 1 did not confirm it ({}), and after {} correction(s) it ended {:.2} mm / {:.2} deg off",
+                                c.shots.first().and_then(|s| s.measured).map_or_else(
+                                    || "its views were not read".to_string(),
+                                    |m| format!("it read {:.2} mm / {:.2} deg", m.translation_mm, m.angulation_deg)
+                                ),
+                                c.shots.iter().filter(|s| s.correction.is_some()).count(),
+                                c.end.error.translation_m * 1e3,
+                                c.end.error.angulation_rad.to_degrees()
+                            ),
+                        ),
+                        Some(_) => (
+                            Verdict::Missed,
+                            format!("{ended}, and the check shot confirmed it within the tolerance"),
+                        ),
+                        None => (Verdict::Missed, format!("{ended}, and no check shot was taken")),
+                    }
+                }
                 _ => (
                     Verdict::Harmless,
                     "no rating or bone-force limit reached, no limit crossed, and the reduction ended within tolerance".into(),
@@ -225,11 +312,29 @@ fn judge(
             },
         },
     };
+    let caught_by = match verdict {
+        Verdict::Caught => safety.events.first().map_or_else(
+            || "monitor".to_string(),
+            |e| format!("monitor: {}", e.trigger.name()),
+        ),
+        Verdict::Found => "check shot".to_string(),
+        _ => "nothing".to_string(),
+    };
     FaultCase {
         index,
         fault,
         verdict,
         why,
+        caught_by,
+        check_shots_mm: checked
+            .map(|c| {
+                c.shots
+                    .iter()
+                    .map(|s| s.measured.map(|m| m.translation_mm))
+                    .collect()
+            })
+            .unwrap_or_default(),
+        after_corrections_mm: checked.map(|c| c.end.error.translation_m * 1e3),
         tripped_s,
         fault_to_stop_s: stopped_s.map(|s| s - fault_s),
         at_rating_s: summary.first_at_rating_s,
@@ -330,8 +435,16 @@ pub fn run(args: &FaultSweepArgs) -> Result<String> {
                 let prep = pipeline::prepare(scenario, base_dir.as_deref())?;
                 let (plan, _) = pipeline::plan(&prep, &proximal, &distal)?;
                 let simulated = pipeline::simulate(&prep, &plan, false, false)?;
+                // The check shots the run would take, from the frames the plan was made from.
+                let checked = pipeline::check(&prep, (&plan, &(proximal, distal)), &simulated)?;
                 bar.inc(1);
-                Ok(judge(index, fault.clone(), &prep.scenario, &simulated))
+                Ok(judge(
+                    index,
+                    fault.clone(),
+                    &prep.scenario,
+                    &simulated,
+                    checked.as_ref(),
+                ))
             })
             .collect()
     });
@@ -370,16 +483,23 @@ fn summarize(file: &FaultSweepFile, cases: &[FaultCase]) -> serde_json::Value {
     let of = |pick: &dyn Fn(&FaultCase) -> bool| {
         let chosen: Vec<&FaultCase> = cases.iter().filter(|c| pick(c)).collect();
         let count = |v: Verdict| chosen.iter().filter(|c| c.verdict == v).count();
-        let (caught, missed) = (count(Verdict::Caught), count(Verdict::Missed));
-        json!({
+        let (caught, found, missed) = (
+            count(Verdict::Caught),
+            count(Verdict::Found),
+            count(Verdict::Missed),
+        );
+        let mut out = json!({
             "cases": chosen.len(),
-            "caught": caught,
-            "harmless": count(Verdict::Harmless),
-            "missed": missed,
             "caught_share_of_threatening": if caught + missed > 0 { json!(caught as f64 / (caught + missed) as f64) } else { json!(null) },
+            "ended_silently": missed,
+            "found_or_caught": caught + found,
             "median_fault_to_stop_s": median(chosen.iter().filter_map(|c| c.fault_to_stop_s).collect()),
             "max_overshoot_after_stop": chosen.iter().filter_map(|c| c.overshoot_after_stop).fold(0.0, f64::max),
-        })
+        });
+        for v in Verdict::ALL {
+            out[v.name()] = json!(count(v));
+        }
+        out
     };
     let per_kind: serde_json::Map<String, serde_json::Value> = kinds
         .iter()
@@ -395,7 +515,7 @@ fn summarize(file: &FaultSweepFile, cases: &[FaultCase]) -> serde_json::Value {
 
 fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value) -> String {
     let mut s = format!(
-        "fault sweep: {} ({} faults, seed {})\n\n  kind              cases  caught  harmless  missed  caught share  fault to stop (median)  overshoot after stop (max)\n",
+        "fault sweep: {} ({} faults, seed {})\n\n  kind              cases  caught  found  harmless  beyond control  missed  caught share  fault to stop (median)  overshoot after stop (max)\n",
         file.description,
         cases.len(),
         file.seed
@@ -407,10 +527,12 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
         let n = |k: &str| v[k].as_u64().unwrap_or(0);
         let _ = writeln!(
             s,
-            "  {name:<16} {:>6} {:>7} {:>9} {:>7} {share:>13} {:>19.1} ms {:>24.1} %",
+            "  {name:<16} {:>6} {:>7} {:>6} {:>9} {:>15} {:>7} {share:>13} {:>19.1} ms {:>24.1} %",
             n("cases"),
             n("caught"),
+            n("found"),
             n("harmless"),
+            n("beyond_control"),
             n("missed"),
             v["median_fault_to_stop_s"].as_f64().unwrap_or(f64::NAN) * 1e3,
             v["max_overshoot_after_stop"].as_f64().unwrap_or(f64::NAN) * 100.0
@@ -422,6 +544,18 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
         }
     }
     row(&mut s, "all", &summary["all"]);
+    let mut by: Vec<(String, usize)> = Vec::new();
+    for c in cases {
+        match by.iter_mut().find(|(k, _)| *k == c.caught_by) {
+            Some((_, n)) => *n += 1,
+            None => by.push((c.caught_by.clone(), 1)),
+        }
+    }
+    by.sort();
+    let _ = writeln!(s, "\n  what caught or found each fault:");
+    for (k, n) in by {
+        let _ = writeln!(s, "    {k:<34} {n:>4}");
+    }
     let missed: Vec<&FaultCase> = cases
         .iter()
         .filter(|c| c.verdict == Verdict::Missed)
@@ -444,17 +578,18 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
 
 fn csv(cases: &[FaultCase]) -> String {
     let mut out = String::from(
-        "index,kind,at_s,verdict,tripped_s,fault_to_stop_s,at_rating_s,over_bone_limit_s,overshoot_after_stop,final_translation_mm,why\n",
+        "index,kind,at_s,verdict,caught_by,tripped_s,fault_to_stop_s,at_rating_s,over_bone_limit_s,overshoot_after_stop,final_translation_mm,why\n",
     );
     let opt = |v: Option<f64>| v.map_or_else(String::new, |x| x.to_string());
     for c in cases {
         let _ = writeln!(
             out,
-            "{},{},{},{:?},{},{},{},{},{},{},\"{}\"",
+            "{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
             c.index,
             c.fault.kind.name(),
             opt(c.fault.at_s),
-            c.verdict,
+            c.verdict.name(),
+            c.caught_by,
             opt(c.tripped_s),
             opt(c.fault_to_stop_s),
             opt(c.at_rating_s),

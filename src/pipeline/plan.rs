@@ -2,7 +2,7 @@
 //! pre-flight checks, and where it would put the true fragment with a perfect robot.
 
 use nalgebra::Isometry3;
-use sim::{CheckReport, CheckWorkspace, Plan, PlanInput};
+use sim::{CheckKind, CheckReport, CheckWorkspace, Plan, PlanInput};
 
 use crate::error::{Result, ResultExt};
 use crate::pipeline::prepare::Prepared;
@@ -36,16 +36,55 @@ pub fn plan_from(
         base_from_ring_start: *base_from_ring_start,
         proximal_from_distal_target: prep.proximal_from_distal_target,
     };
-    let plan = Plan::new(&prep.robot, &input, &prep.plan_options).bad_input("the plan")?;
-    let report = sim::check_plan(
-        &prep.robot,
-        &prep.anatomy,
-        &plan,
-        &prep.check_options,
-        &mut CheckWorkspace::default(),
-    );
+    let checked = |options: &sim::PlanOptions| -> Result<(Plan, CheckReport)> {
+        let plan = Plan::new(&prep.robot, &input, options).bad_input("the plan")?;
+        let report = sim::check_plan(
+            &prep.robot,
+            &prep.anatomy,
+            &plan,
+            &prep.check_options,
+            &mut CheckWorkspace::default(),
+        );
+        Ok((plan, report))
+    };
+    let (plan, mut report) = checked(&prep.plan_options)?;
+    // Slowed where slowing helps: the muscles' damping is the part of a load the speed sets, so
+    // a plan that passes a trip level only by its loads is tried at a half and a quarter of its
+    // speeds. A load that comes from the pose (a stretch) stays, and the plan is refused.
+    let by_load = |r: &CheckReport| {
+        !r.passed()
+            && r.violations
+                .iter()
+                .all(|v| matches!(v.check, CheckKind::BoneForce | CheckKind::ActuatorEffort))
+    };
+    if by_load(&report) {
+        for share in SLOWER {
+            let options = sim::PlanOptions {
+                max_speed_m_per_s: prep.plan_options.max_speed_m_per_s * share,
+                max_rate_rad_per_s: prep.plan_options.max_rate_rad_per_s * share,
+                ..prep.plan_options
+            };
+            // A plan too long to sample is not a way out.
+            let Ok((slow, mut slow_report)) = checked(&options) else {
+                break;
+            };
+            if slow_report.passed() {
+                slow_report.slowed_to = Some(share);
+                return Ok((slow, slow_report));
+            }
+        }
+        for v in &mut report.violations {
+            v.message.push_str(&format!(
+                " (at {:.0} % of the speeds it still does: the load comes from the pose, not the speed)",
+                100.0 * SLOWER[SLOWER.len() - 1]
+            ));
+        }
+    }
     Ok((plan, report))
 }
+
+/// The shares of the scenario's speeds a plan over a trip level is tried at.
+const SLOWER: [f64; 2] = [0.5, 0.25];
 
 /// Where the plan would put the true distal fragment (in the true proximal frame) if the
 /// robot tracked it exactly: its last ring pose carrying the fragment as it is held.

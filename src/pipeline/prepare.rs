@@ -163,6 +163,15 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         proximal_from_distal_target,
         check_options: CheckOptions {
             min_inverse_condition: p.min_inverse_condition,
+            bone_force_trip_n: scenario
+                .safety
+                .enabled
+                .then_some(scenario.safety.bone_force_fraction * scenario.safety.bone_force_n),
+            bone_force_margin_fraction: scenario.safety.preflight_margin_fraction,
+            effort_trip_fraction: scenario
+                .safety
+                .enabled
+                .then_some(scenario.safety.effort_fraction),
             ..CheckOptions::default()
         },
         scenario,

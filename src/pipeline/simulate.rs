@@ -143,7 +143,16 @@ pub fn simulate(prep: &Prepared, plan: &Plan, progress: bool, csv: bool) -> Resu
         },
     )
     .map_err(Error::bad_input)?
-    .with_supervision(faults, safety);
+    .with_supervision(faults, safety)
+    .with_sensors(
+        sim::SensorModel::of(&prep.scenario.sensors),
+        Some(sim::LoadPrediction {
+            anatomy: prep.anatomy.clone(),
+            base_from_proximal: plan.base_from_proximal,
+            ring_from_distal: plan.ring_from_distal,
+            pins: prep.twin_options.pin_compliance,
+        }),
+    );
     let mut twin = sim::Twin::new(Arc::new(model), &prep.robot.base_from_ring_home)
         // A twin that diverges while it settles is a simulation that stopped, with its
         // diagnosis.

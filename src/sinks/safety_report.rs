@@ -41,6 +41,8 @@ pub fn safety_json(prep: &Prepared, simulated: &Simulated) -> Value {
         "enabled": true,
         "stopped": record.stopped,
         "limits": prep.scenario.safety,
+        "sensors": prep.scenario.sensors,
+        "peak_pin_load_departure_n": record.pin_load_departure_n,
         "events": record.events,
         "first_crossing_s": first_crossing,
         "stop_completed_s": record.stop_completed_s,
@@ -67,10 +69,11 @@ pub fn stop_failure(simulated: &Simulated) -> Option<Error> {
     }
     let (value, limit, unit) = first.in_display_units();
     Some(Error::stopped(format!(
-        "the safety monitor stopped the robot at {:.3} s: {} of {} was {value:.3} {unit}, over its limit {limit:.3} {unit}",
+        "the safety monitor stopped the robot at {:.3} s: {} of {} was {value:.3} {unit}, over its limit {limit:.3} {unit} ({})",
         first.time_s,
         first.trigger.name(),
         first.subject,
+        first.trigger.meaning(),
     )))
 }
 

@@ -30,6 +30,9 @@ pub enum CheckKind {
     ActuatorEffort,
     /// An actuator's planned speed exceeds its rating.
     ActuatorSpeed,
+    /// The quasi-static pull on the distal pins, with the margin, passes the level at which
+    /// the safety monitor stops the robot.
+    BoneForce,
 }
 
 /// One failed check at one sample.
@@ -72,6 +75,14 @@ pub struct CheckOptions {
     pub penetration_tolerance_m: f64,
     /// Collect every violation (true) or stop at the first (false).
     pub all_violations: bool,
+    /// The safety monitor's bone-force trip level, N (`None`: no monitor to keep under).
+    pub bone_force_trip_n: Option<f64>,
+    /// The margin the quasi-static pull and efforts keep under the monitor's trip levels, a
+    /// fraction of them.
+    pub bone_force_margin_fraction: f64,
+    /// The safety monitor's effort trip level, a fraction of each rating (`None`: the
+    /// ratings themselves).
+    pub effort_trip_fraction: Option<f64>,
 }
 
 impl Default for CheckOptions {
@@ -80,6 +91,9 @@ impl Default for CheckOptions {
             min_inverse_condition: 0.05,
             penetration_tolerance_m: 1e-4,
             all_violations: false,
+            bone_force_trip_n: None,
+            bone_force_margin_fraction: 0.0,
+            effort_trip_fraction: None,
         }
     }
 }
@@ -104,6 +118,11 @@ pub struct CheckReport {
     pub quasi_static: Vec<QuasiStatic>,
     /// Peak |effort| per step and actuator, N·m or N.
     pub peak_efforts: Vec<[f64; ACTUATOR_COUNT]>,
+    /// Peak quasi-static pull on the distal pins (the muscles' force on the fragment), N.
+    pub peak_pin_pull_n: f64,
+    /// The share of the scenario's speeds the plan was slowed to so that it passes (`None`:
+    /// as planned).
+    pub slowed_to: Option<f64>,
 }
 
 impl CheckReport {
@@ -201,6 +220,8 @@ pub fn check_plan(
         samples_checked: 0,
         quasi_static: Vec::with_capacity(plan.samples.len()),
         peak_efforts: vec![[0.0; ACTUATOR_COUNT]; plan.steps.len()],
+        peak_pin_pull_n: 0.0,
+        slowed_to: None,
     };
     let start_overlap = (-plan.steps[0].start.translation.z).max(0.0);
     let reach =
@@ -221,6 +242,19 @@ pub fn check_plan(
             sample,
             &mut workspace.muscles,
         );
+        // What the monitor's bone-force estimate reads at this sample (the muscles' pull; the
+        // weights are taken out of it), with the margin.
+        let pull = workspace.muscles.force_on_distal_n.norm();
+        report.peak_pin_pull_n = report.peak_pin_pull_n.max(pull);
+        if let Some(trip) = options.bone_force_trip_n {
+            let with_margin = pull * (1.0 + options.bone_force_margin_fraction);
+            if with_margin > trip {
+                found.push((CheckKind::BoneForce, "distal pins".into(), with_margin, trip, "N", format!(
+                    "the quasi-static pull on the bone {pull:.1} N, with its {:.0} % margin {with_margin:.1} N, passes the safety monitor's trip level {trip:.1} N: the monitor would stop the robot here",
+                    100.0 * options.bone_force_margin_fraction
+                )));
+            }
+        }
         match model.inverse_kinematics(&sample.base_from_ring) {
             Err(e) => found.push((
                 CheckKind::Reach,
@@ -263,12 +297,22 @@ pub fn check_plan(
                             let effort = statics.actuator_efforts[k];
                             let peak = &mut report.peak_efforts[sample.step][k];
                             *peak = peak.max(effort.abs());
+                            let unit = robot_model::ActuatorId::ALL[k].kind.effort_unit();
                             if effort.abs() > joint.effort_rating {
-                                let unit = robot_model::ActuatorId::ALL[k].kind.effort_unit();
                                 found.push((CheckKind::ActuatorEffort, joint.name.clone(), effort, joint.effort_rating, unit, format!(
                                     "actuator \"{}\": quasi-static effort {effort:.1} {unit} exceeds its rating {:.1} {unit}",
                                     joint.name, joint.effort_rating
                                 )));
+                            } else if let Some(fraction) = options.effort_trip_fraction {
+                                let trip = fraction * joint.effort_rating;
+                                let with_margin =
+                                    effort.abs() * (1.0 + options.bone_force_margin_fraction);
+                                if with_margin > trip {
+                                    found.push((CheckKind::ActuatorEffort, joint.name.clone(), with_margin, trip, unit, format!(
+                                        "actuator \"{}\": quasi-static effort {:.1} {unit}, with its {:.0} % margin {with_margin:.1} {unit}, passes the safety monitor's trip level {trip:.1} {unit}",
+                                        joint.name, effort.abs(), 100.0 * options.bone_force_margin_fraction
+                                    )));
+                                }
                             }
                         }
                     }

@@ -455,6 +455,12 @@ pub const RANGES: &[FieldRange] = &[
         5000.0,
         "above the fragment's weight, below a femur's strength",
     ),
+    range(
+        "safety.preflight_margin_fraction",
+        0.0,
+        1.0,
+        "none to twice the pull",
+    ),
     range("safety.stop_ramp_ms", 1.0, 1000.0, "a step to a second"),
     range(
         "safety.brake_engage_ms",
@@ -474,6 +480,49 @@ pub const RANGES: &[FieldRange] = &[
         0.0,
         60.0,
         "the stop itself to a minute after it",
+    ),
+    range("sensors.seed", 0.0, u64::MAX as f64, "any 64-bit seed"),
+    range(
+        "sensors.joint_encoder_noise_deg",
+        0.0,
+        1.0,
+        "a perfect encoder to a coarse resolver",
+    ),
+    range(
+        "sensors.joint_encoder_resolution_deg",
+        0.0,
+        1.0,
+        "continuous to 360 counts a turn",
+    ),
+    range(
+        "sensors.joint_encoder_noise_mm",
+        0.0,
+        1.0,
+        "a perfect scale to a coarse potentiometer",
+    ),
+    range(
+        "sensors.joint_encoder_resolution_mm",
+        0.0,
+        1.0,
+        "continuous to a millimetre",
+    ),
+    range(
+        "sensors.force_noise_n",
+        0.0,
+        50.0,
+        "a perfect sensor to a tenth of the muscles' pull",
+    ),
+    range(
+        "sensors.force_resolution_n",
+        0.0,
+        10.0,
+        "continuous to 10 N",
+    ),
+    range(
+        "sensors.force_model_uncertainty_fraction",
+        0.01,
+        2.0,
+        "the tone known to 1 % to known within a factor of three",
     ),
 ];
 
@@ -575,11 +624,33 @@ impl Scenario {
         one("safety.velocity_fraction", y.velocity_fraction);
         one("safety.bone_force_n", y.bone_force_n);
         one("safety.bone_force_fraction", y.bone_force_fraction);
+        one(
+            "safety.preflight_margin_fraction",
+            y.preflight_margin_fraction,
+        );
         one("safety.stop_ramp_ms", y.stop_ramp_ms);
         one("safety.brake_engage_ms", y.brake_engage_ms);
         one("safety.brake_holding_ratio", y.brake_holding_ratio);
         one("safety.resume_delay_s", y.resume_delay_s);
         one("safety.run_after_stop_s", y.run_after_stop_s);
+        let z = &self.sensors;
+        one("sensors.seed", z.seed as f64);
+        one("sensors.joint_encoder_noise_deg", z.joint_encoder_noise_deg);
+        one(
+            "sensors.joint_encoder_resolution_deg",
+            z.joint_encoder_resolution_deg,
+        );
+        one("sensors.joint_encoder_noise_mm", z.joint_encoder_noise_mm);
+        one(
+            "sensors.joint_encoder_resolution_mm",
+            z.joint_encoder_resolution_mm,
+        );
+        one("sensors.force_noise_n", z.force_noise_n);
+        one("sensors.force_resolution_n", z.force_resolution_n);
+        one(
+            "sensors.force_model_uncertainty_fraction",
+            z.force_model_uncertainty_fraction,
+        );
         for (k, e) in self.faults.iter().enumerate() {
             let mut entry = |field: &'static str, key: &str, v: Option<f64>| {
                 if let Some(v) = v {

@@ -44,6 +44,8 @@ pub struct Scenario {
     pub outputs: OutputsSection,
     /// The safety monitor.
     pub safety: crate::twin::spec::SafetySection,
+    /// The sensors beside each drive's own encoder and effort.
+    pub sensors: crate::twin::sensors::SensorsSection,
     /// Faults injected into the run (`[[fault]]`, none by default).
     #[serde(rename = "fault")]
     pub faults: Vec<crate::twin::spec::FaultEntry>,

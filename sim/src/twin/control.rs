@@ -3,6 +3,7 @@
 //! only encoder positions, motor efforts and optional force sensors, never the simulation's
 //! truth.
 
+use nalgebra::Vector3;
 use robot_model::ACTUATOR_COUNT;
 
 use crate::twin::input::Drive;
@@ -12,13 +13,16 @@ use crate::twin::input::Drive;
 pub struct Sensed {
     /// Simulated time of the reading, s.
     pub time_s: f64,
-    /// Encoder positions of the actuated joints (swing rad, extend m, per arm).
+    /// The drives' own encoders: positions of the actuated joints (swing rad, extend m, per
+    /// arm), as the servo closes on them.
     pub positions: [f64; ACTUATOR_COUNT],
+    /// The joint-side encoders after the transmissions, same units (`None` without them).
+    pub joint_positions: Option<[f64; ACTUATOR_COUNT]>,
     /// Motor efforts (swing N·m, extend N, per arm).
     pub efforts: [f64; ACTUATOR_COUNT],
-    /// A force sensor between the moving ring and the distal pins: the magnitude of the force
-    /// the pins carry, N (`None` without a sensor).
-    pub pin_force_n: Option<f64>,
+    /// A force/torque sensor between the moving ring and the distal pins: the force the pins
+    /// carry, base frame, N (`None` without a sensor).
+    pub pin_force_in_base_n: Option<Vector3<f64>>,
 }
 
 /// What the controller runs with besides its sensors: its integral rate and each drive's gains

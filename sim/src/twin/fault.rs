@@ -467,20 +467,19 @@ impl FaultState {
     }
 }
 
-/// Sensor readings of the plant after a step at `t`: encoders through the faults, efforts as
-/// measured, and the optional pin force sensor (the muscles' pull and any push on the
-/// fragment: the load the pins carry, inertia aside).
+/// The drives' own sensors after a step at `t`: the encoders through the faults and the
+/// efforts as measured (the extra sensors of [`crate::twin::sensors`] are read by the twin).
 pub fn sensed(
     schedule: &FaultSchedule,
     t: f64,
     positions: &[f64; ACTUATOR_COUNT],
     efforts: &[f64; ACTUATOR_COUNT],
-    pin_force: Option<Vector3<f64>>,
 ) -> Sensed {
     Sensed {
         time_s: t,
         positions: schedule.sense(t, positions),
+        joint_positions: None,
         efforts: *efforts,
-        pin_force_n: pin_force.map(|f| (f + schedule.fragment_push_n(t)).norm()),
+        pin_force_in_base_n: None,
     }
 }

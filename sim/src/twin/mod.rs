@@ -5,7 +5,7 @@
 //!
 //! It is a small Drake diagram: the plant ([`plant`], the rapier world under a
 //! [`PlantInput`](input::PlantInput)), the controller ([`control`]), the faults between them
-//! ([`fault`], compiled from the scenario's [`spec`]) and the safety monitor ([`safety`]).
+//! ([`fault`], compiled from the scenario's [`spec`]) the safety monitor ([`safety`]) and the sensors it reads ([`sensors`]).
 //! The controller and the monitor see only [`Sensed`](control::Sensed) readings and the robot's
 //! model, never the [`TwinModel`] they run in. Model and state are split as in MuJoCo: a
 //! [`TwinModel`] is built once and shared; each [`Twin`] owns its rapier world and per-step
@@ -21,6 +21,7 @@ pub mod input;
 pub mod model;
 pub(crate) mod plant;
 pub mod safety;
+pub mod sensors;
 pub mod series;
 pub mod spec;
 pub mod state;
@@ -31,6 +32,7 @@ pub use events::{EventLevel, TwinEvent};
 pub use fault::{Fault, FaultEffect, FaultRecord, FaultSchedule};
 pub use model::{PinCompliance, TwinModel, TwinOptions};
 pub use safety::{SafetyEvent, SafetyLimits, SafetyRecord, Trigger};
+pub use sensors::{LoadPrediction, SensorModel, SensorsSection};
 pub use series::{trajectory_csv, twin_header, twin_row};
 pub use spec::{
     ActuatorChoice, FaultEntry, FaultKindChoice, PushTarget, SafetySection, StopCategory,

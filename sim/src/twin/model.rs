@@ -1,5 +1,5 @@
 //! The twin's model: everything a run shares and never changes (robot, anatomy, how the
-//! fragment sits on the ring, the options, the compiled faults and the monitor's limits), as
+//! fragment sits on the ring, the options, the compiled faults, the monitor's limits and the sensors), as
 //! MuJoCo's `mjModel` is to its `mjData`.
 
 use std::sync::Arc;
@@ -14,6 +14,7 @@ use crate::twin::control::ServoSettings;
 use crate::twin::error::TwinError;
 use crate::twin::fault::FaultSchedule;
 use crate::twin::safety::{SafetyLimits, Watched};
+use crate::twin::sensors::{LoadPrediction, SensorModel};
 
 /// An effort at this share of its limit counts as at the limit: a force-limited rapier motor
 /// reaches its limit only to within the solver's rounding.
@@ -146,6 +147,11 @@ pub struct TwinModel {
     pub faults: FaultSchedule,
     /// The safety monitor's limits (`None`: no monitor).
     pub safety: Option<SafetyLimits>,
+    /// The sensors beside the drives' own (none by default).
+    pub sensors: SensorModel,
+    /// The plan's prediction of the pins' load, that the monitor holds the measured one
+    /// against (`None`: no prediction).
+    pub load_prediction: Option<LoadPrediction>,
 }
 
 impl TwinModel {
@@ -205,6 +211,8 @@ impl TwinModel {
             options,
             faults: FaultSchedule::default(),
             safety: None,
+            sensors: SensorModel::default(),
+            load_prediction: None,
         })
     }
 
@@ -212,6 +220,18 @@ impl TwinModel {
     pub fn with_supervision(mut self, faults: FaultSchedule, safety: Option<SafetyLimits>) -> Self {
         self.faults = faults;
         self.safety = safety;
+        self
+    }
+
+    /// This model with the extra `sensors` fitted and the plan's `load_prediction` for the
+    /// monitor.
+    pub fn with_sensors(
+        mut self,
+        sensors: SensorModel,
+        load_prediction: Option<LoadPrediction>,
+    ) -> Self {
+        self.sensors = sensors;
+        self.load_prediction = load_prediction;
         self
     }
 
@@ -276,6 +296,8 @@ impl TwinModel {
             robot: &self.robot,
             gravity_in_base: self.anatomy.gravity_in_base,
             distal_mass_kg: self.anatomy.distal.mass_kg,
+            sensors: &self.sensors,
+            load_prediction: self.load_prediction.as_ref(),
         }
     }
 

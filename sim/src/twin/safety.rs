@@ -1,5 +1,6 @@
 //! The safety monitor: a component beside the controller that watches only what the robot's own
-//! sensors report (encoders, motor efforts, an optional force sensor) against the scenario's
+//! sensors report (both encoders, motor efforts, an optional force/torque sensor, and the load
+//! the plan predicts) against the scenario's
 //! `[safety]` limits, and stops the robot in the chosen IEC 60204-1 category when one is
 //! crossed; optionally it resumes the plan once the faults have cleared.
 
@@ -7,8 +8,10 @@ use nalgebra::{Isometry3, Vector3};
 use robot_model::{ACTUATOR_COUNT, ActuatorId, ActuatorKind, RobotModel};
 use serde::Serialize;
 
+use crate::anatomy::muscles::MuscleState;
 use crate::twin::control::Sensed;
 use crate::twin::input::Drive;
+use crate::twin::sensors::{LoadPrediction, PinSag, SensorModel};
 use crate::twin::spec::{SafetySection, StopCategory};
 
 /// The monitor's limits and stop settings, SI.
@@ -26,8 +29,6 @@ pub struct SafetyLimits {
     pub bone_force_n: f64,
     /// The monitor trips at this fraction of it.
     pub bone_force_fraction: f64,
-    /// Whether the bone force comes from a pin force sensor (else from the efforts).
-    pub force_sensor: bool,
     /// How the robot stops.
     pub stop_category: StopCategory,
     /// Controlled-stop length, s.
@@ -54,7 +55,6 @@ impl SafetyLimits {
             velocity_fraction: s.velocity_fraction,
             bone_force_n: s.bone_force_n,
             bone_force_fraction: s.bone_force_fraction,
-            force_sensor: s.force_sensor,
             stop_category: s.stop_category,
             stop_ramp_s: s.stop_ramp_ms * 1e-3,
             brake_engage_s: s.brake_engage_ms * 1e-3,
@@ -87,15 +87,22 @@ pub enum Trigger {
     Velocity,
     /// The force on the bone.
     BoneForce,
+    /// A drive's encoder and its joint-side encoder disagree (an offset or a drift).
+    EncoderDisagreement,
+    /// The load the distal pins carry departs from the plan's quasi-static prediction at the
+    /// scenario's muscle tone (a loosening pin, a spasm, or a push on the fragment).
+    PinLoad,
 }
 
 impl Trigger {
     /// Every trigger, in report order.
-    pub const ALL: [Trigger; 4] = [
+    pub const ALL: [Trigger; 6] = [
         Trigger::Effort,
         Trigger::TrackingError,
         Trigger::Velocity,
         Trigger::BoneForce,
+        Trigger::EncoderDisagreement,
+        Trigger::PinLoad,
     ];
 
     /// The name in reports.
@@ -105,6 +112,24 @@ impl Trigger {
             Trigger::TrackingError => "tracking_error",
             Trigger::Velocity => "velocity",
             Trigger::BoneForce => "bone_force",
+            Trigger::EncoderDisagreement => "encoder_disagreement",
+            Trigger::PinLoad => "pin_load",
+        }
+    }
+
+    /// What a crossing of it means, for the report and the log.
+    pub fn meaning(self) -> &'static str {
+        match self {
+            Trigger::Effort => "an actuator's effort passed its share of the rating",
+            Trigger::TrackingError => "an actuator was too far from its setpoint",
+            Trigger::Velocity => "an actuator moved too fast",
+            Trigger::BoneForce => "the force on the bone passed its share of the limit",
+            Trigger::EncoderDisagreement => {
+                "a drive's encoder disagreed with its joint-side encoder: an encoder offset or drift"
+            }
+            Trigger::PinLoad => {
+                "the distal pins' load departed from the plan's prediction: a loosening pin, a spasm or a push"
+            }
         }
     }
 }
@@ -164,6 +189,9 @@ pub struct SafetyRecord {
     pub peak_after_stop_actuator: Option<String>,
     /// The last estimate of the force on the bone, N.
     pub bone_force_estimate_n: f64,
+    /// The largest departure of the pins' measured load from the plan's prediction over the
+    /// run, N.
+    pub pin_load_departure_n: f64,
     /// Per trigger, the largest value over limit seen while watching (1 = at the limit).
     pub peak_ratio: Vec<(Trigger, f64)>,
 }
@@ -187,6 +215,10 @@ pub struct Watched<'a> {
     pub gravity_in_base: Vector3<f64>,
     /// Mass of the distal fragment the ring carries, kg.
     pub distal_mass_kg: f64,
+    /// The sensors beside the drives' own, with their noise and resolution.
+    pub sensors: &'a SensorModel,
+    /// The plan's prediction of the pins' load (`None`: none to compare with).
+    pub load_prediction: Option<&'a LoadPrediction>,
 }
 
 /// The monitor of one run (its state; the limits are in the shared model).
@@ -197,6 +229,10 @@ pub struct SafetyMonitor {
     last: Option<(f64, [f64; ACTUATOR_COUNT])>,
     pose_guess: Option<Isometry3<f64>>,
     clear_since: Option<f64>,
+    /// Scratch of the load prediction.
+    muscles: MuscleState,
+    /// The prediction's sag on compliant pins, from step to step.
+    sag: PinSag,
     /// The record so far.
     pub record: SafetyRecord,
 }
@@ -213,6 +249,8 @@ impl SafetyMonitor {
             last: None,
             pose_guess: None,
             clear_since: None,
+            muscles: MuscleState::default(),
+            sag: PinSag::default(),
             record: SafetyRecord {
                 peak_ratio: Trigger::ALL.iter().map(|t| (*t, 0.0)).collect(),
                 ..SafetyRecord::default()
@@ -280,18 +318,29 @@ impl SafetyMonitor {
         }
     }
 
-    /// The force on the bone as the robot can tell it: from the pin force sensor, or from the
-    /// motor efforts through the statics at the encoders' pose, less the ring's and fragment's
-    /// weight (N); `None` when the pose or the statics cannot be solved.
-    fn bone_force(&mut self, watched: &Watched<'_>, sensed: &Sensed) -> Option<f64> {
-        if self.limits.force_sensor {
-            return sensed.pin_force_n;
+    /// The ring's pose as the encoders tell it (the joint-side ones where fitted), by the
+    /// forward kinematics from the last pose; `None` when it cannot be solved.
+    fn ring_pose(&mut self, watched: &Watched<'_>, sensed: &Sensed) -> Option<Isometry3<f64>> {
+        let positions = sensed.joint_positions.unwrap_or(sensed.positions);
+        let ik = watched
+            .robot
+            .forward_kinematics(&positions, self.pose_guess.as_ref())
+            .ok()?;
+        self.pose_guess = Some(ik.base_from_ring);
+        Some(ik.base_from_ring)
+    }
+
+    /// The force the distal pins carry as the robot can tell it (base frame, N): from the
+    /// force/torque sensor, or from the motor efforts through the statics at the encoders'
+    /// pose, less the ring's and fragment's weight; `None` when the statics cannot be solved.
+    fn pin_load(&self, watched: &Watched<'_>, sensed: &Sensed) -> Option<Vector3<f64>> {
+        if let Some(f) = sensed.pin_force_in_base_n {
+            return Some(f);
         }
         let robot = &watched.robot;
         let ik = robot
             .forward_kinematics(&sensed.positions, self.pose_guess.as_ref())
             .ok()?;
-        self.pose_guess = Some(ik.base_from_ring);
         let g = watched.gravity_in_base;
         // Virtual work: the efforts hold the ring against the load, J^T efforts + load + the
         // arms' weight (as a ring wrench) = 0, with J the inverse Jacobian (q_dot = J twist).
@@ -299,7 +348,7 @@ impl SafetyMonitor {
         let arms = robot.arm_weight_wrench(&ik, &g).ok()?;
         let load = -(robot.jacobian(&ik).transpose() * efforts) - arms;
         let weight = (robot.moving_ring_inertial.mass_kg + watched.distal_mass_kg) * g;
-        Some((Vector3::new(load[0], load[1], load[2]) - weight).norm())
+        Some(Vector3::new(load[0], load[1], load[2]) - weight)
     }
 
     /// Every monitored value after a step.
@@ -342,14 +391,48 @@ impl SafetyMonitor {
                 ));
             }
         }
-        if let Some(force) = self.bone_force(watched, sensed) {
-            self.record.bone_force_estimate_n = force;
+        if let Some(joints) = sensed.joint_positions {
+            for id in ActuatorId::ALL {
+                let k = id.index();
+                if let Some(channel) = watched.sensors.joint_channel(id) {
+                    out.push((
+                        Trigger::EncoderDisagreement,
+                        k,
+                        (sensed.positions[k] - joints[k]).abs(),
+                        channel.bound(),
+                    ));
+                }
+            }
+        }
+        let pose = self.ring_pose(watched, sensed);
+        if let Some(load) = self.pin_load(watched, sensed) {
+            self.record.bone_force_estimate_n = load.norm();
             out.push((
                 Trigger::BoneForce,
                 ACTUATOR_COUNT,
-                force,
+                load.norm(),
                 l.bone_force_fraction * l.bone_force_n,
             ));
+            if let (Some(prediction), Some(fraction), Some(pose)) = (
+                watched.load_prediction,
+                watched.sensors.force_model_fraction,
+                pose,
+            ) {
+                let predicted = prediction.pull_n(&pose, &mut self.muscles, &mut self.sag);
+                // The sensor's own bound on each axis, over the three axes.
+                let sensor = watched
+                    .sensors
+                    .force_torque
+                    .map_or(0.0, |c| c.bound() * 3f64.sqrt());
+                let departure = (load - predicted).norm();
+                self.record.pin_load_departure_n = self.record.pin_load_departure_n.max(departure);
+                out.push((
+                    Trigger::PinLoad,
+                    ACTUATOR_COUNT,
+                    departure,
+                    fraction * predicted.norm() + sensor,
+                ));
+            }
         }
         self.last = Some((sensed.time_s, sensed.positions));
         out
@@ -386,9 +469,10 @@ impl SafetyMonitor {
                             time_s: t,
                             step,
                             trigger,
-                            subject: match ActuatorId::at(subject) {
-                                Some(id) => watched.robot.actuator(id).name.clone(),
-                                None => "bone".into(),
+                            subject: match (ActuatorId::at(subject), trigger) {
+                                (Some(id), _) => watched.robot.actuator(id).name.clone(),
+                                (None, Trigger::PinLoad) => "distal pins".into(),
+                                (None, _) => "bone".into(),
                             },
                             value,
                             limit,
@@ -448,11 +532,11 @@ impl SafetyMonitor {
 fn unit_of(trigger: Trigger, subject: usize) -> &'static str {
     let kind = ActuatorId::at(subject).map(|id| id.kind);
     match (trigger, kind) {
-        (Trigger::BoneForce, _) => "N",
+        (Trigger::BoneForce | Trigger::PinLoad, _) => "N",
         (Trigger::Effort, Some(ActuatorKind::Swing)) => "N m",
         (Trigger::Effort, _) => "N",
-        (Trigger::TrackingError, Some(ActuatorKind::Swing)) => "rad",
-        (Trigger::TrackingError, _) => "m",
+        (Trigger::TrackingError | Trigger::EncoderDisagreement, Some(ActuatorKind::Swing)) => "rad",
+        (Trigger::TrackingError | Trigger::EncoderDisagreement, _) => "m",
         (Trigger::Velocity, Some(ActuatorKind::Swing)) => "rad/s",
         (Trigger::Velocity, _) => "m/s",
     }

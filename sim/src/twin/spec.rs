@@ -361,9 +361,11 @@ pub struct SafetySection {
     /// that the stop can end before the limit itself is reached (as `effort_fraction` does for
     /// the ratings).
     pub bone_force_fraction: f64,
-    /// Read the bone force from a force sensor between the ring and the pins (default false:
-    /// estimated from the motor efforts through the statics).
-    pub force_sensor: bool,
+    /// The margin a plan's quasi-static pull on the bone keeps under the trip level
+    /// (`bone_force_fraction` of `bone_force_n`) in the pre-flight checks, a fraction of the pull
+    /// (default 0.02: the twin's dynamic pull, with the imaging's pose error, against the
+    /// quasi-static one; see the README). A plan that needs more is refused before it runs.
+    pub preflight_margin_fraction: f64,
     /// How the robot stops (default category_1).
     pub stop_category: StopCategory,
     /// Length of a controlled stop, ms (default 20).
@@ -390,7 +392,7 @@ impl Default for SafetySection {
             velocity_fraction: 1.5,
             bone_force_n: 600.0,
             bone_force_fraction: 0.9,
-            force_sensor: false,
+            preflight_margin_fraction: 0.02,
             stop_category: StopCategory::Category1,
             stop_ramp_ms: 20.0,
             brake_engage_ms: 10.0,

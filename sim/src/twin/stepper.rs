@@ -17,6 +17,7 @@ use crate::twin::input;
 use crate::twin::model::{AT_LIMIT, TwinModel, TwinOptions};
 use crate::twin::plant::Plant;
 use crate::twin::safety::SafetyMonitor;
+use crate::twin::sensors::SensorNoise;
 use crate::twin::state::{RunSummary, TwinObserver, TwinState};
 
 /// A running twin: the plant, the controller that drives it, the faults injected between them
@@ -28,6 +29,8 @@ pub struct Twin {
     /// The controller's settings, compiled from the model once.
     servo: ServoSettings,
     fault_state: FaultState,
+    /// The extra sensors' noise.
+    noise: SensorNoise,
     monitor: Option<SafetyMonitor>,
     /// An extra constant wrench on the moving ring (force N, moment about its origin N·m, base
     /// frame), for tests and calibration.
@@ -74,6 +77,7 @@ impl Twin {
             controller,
             servo: model.servo_settings(),
             fault_state: FaultState::default(),
+            noise: SensorNoise::new(&model.sensors),
             monitor: None,
             extra_load: None,
             events: Vec::new(),
@@ -117,21 +121,22 @@ impl Twin {
         self.extra_load = load;
     }
 
-    /// What the robot's sensors read now, at `t` (the faults' encoder errors included).
-    fn sense(&self, t: f64) -> Sensed {
-        let state = &self.plant.state;
-        let sensor = self
-            .model
-            .safety
-            .is_some_and(|s| s.force_sensor)
-            .then(|| self.plant.muscle_force_n());
-        crate::twin::fault::sensed(
+    /// What the robot's sensors read now, at `t`: the drives' encoders through the faults,
+    /// their efforts, and the extra sensors with their noise. The force/torque sensor carries
+    /// the muscles' pull and any push on the fragment: the load the pins carry, inertia aside.
+    fn sense(&mut self, t: f64) -> Sensed {
+        let positions = self.plant.actuated_positions();
+        let mut sensed = crate::twin::fault::sensed(
             &self.model.faults,
             t,
-            &self.plant.actuated_positions(),
-            &state.actuator_efforts,
-            sensor,
-        )
+            &positions,
+            &self.plant.state.actuator_efforts,
+        );
+        let sensors = &self.model.sensors;
+        sensed.joint_positions = self.noise.joint_encoders(sensors, &positions);
+        let pull = self.plant.muscle_force_n() + self.model.faults.fragment_push_n(t);
+        sensed.pin_force_in_base_n = self.noise.force(sensors, &pull);
+        sensed
     }
 
     /// Advance one step towards `setpoints` (moving at `rates`): the sensors read, the

@@ -21,3 +21,13 @@ pub fn relaxed_weightless() -> Arc<Anatomy> {
     spec.gravity_in_base = Vector3::zeros();
     Arc::new(Anatomy::new(&spec).unwrap())
 }
+
+/// The actuated joints' values at the robot's home pose.
+pub fn home_setpoints() -> [f64; 6] {
+    let robot = robot();
+    robot
+        .inverse_kinematics(&robot.base_from_ring_home)
+        .unwrap()
+        .joints
+        .actuated()
+}

@@ -25,6 +25,21 @@ pub enum FinalFrom {
     Twin,
     /// The plan's end pose applied to the true fragments (no dynamics).
     Plan,
+    /// The twin's last state after the check shots and their corrections.
+    Checked,
+}
+
+/// The check shots of a case: what they cost and what they found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckOutcome {
+    /// Corrections run.
+    pub corrections: usize,
+    /// X-ray exposures, the first pair included.
+    pub exposures: usize,
+    /// Whether the last check confirmed the reduction within the tolerance.
+    pub confirmed: bool,
+    /// The twin's error before the first check.
+    pub before: AlignmentError,
 }
 
 /// What one case gave.
@@ -44,6 +59,8 @@ pub struct CaseResult {
     pub dynamic: Option<StepPeaks>,
     /// Final alignment error and its source.
     pub final_error: Option<(AlignmentError, FinalFrom)>,
+    /// The check shots, where they were taken.
+    pub checks: Option<CheckOutcome>,
     /// Imaging errors: proximal axis deg, proximal point mm, distal axis deg, distal point mm.
     pub imaging: Option<[f64; 4]>,
     /// Quasi-static poses evaluated.
@@ -78,6 +95,7 @@ pub fn evaluate(sweep: &Sweep, case: &Case) -> CaseResult {
         quasi_static: None,
         dynamic: None,
         final_error: None,
+        checks: None,
         imaging: None,
         poses: 0,
         simulated_s: 0.0,
@@ -128,27 +146,23 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
         r.reason = format!("plan refused: {first}");
         return Ok(());
     }
+    let mut simulated = None;
     if sweep.file.fidelity.dynamic() {
         // A case beyond the memory budget is refused (the sweep's time was checked as a whole).
         crate::pipeline::simulate::estimate_simulations(&prep, &plan, false, 1)
             .check("this case", true)
             .map_err(|e| reason(&e))?;
         r.simulated_s = plan.duration_s() + prep.scenario.simulation.hold_s;
-        let simulated = pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;
-        if let Some(e) = &simulated.failure {
+        let run = pipeline::simulate(&prep, &plan, false, false).map_err(|e| reason(&e))?;
+        if let Some(e) = &run.failure {
             return Err(reason(e));
         }
         r.dynamic = Some(StepPeaks {
-            efforts: simulated.peaks.efforts,
-            muscle_n: simulated.peaks.muscle_n,
+            efforts: run.peaks.efforts.clone(),
+            muscle_n: run.peaks.muscle_n.clone(),
         });
-        r.final_error = Some((simulated.end.error, FinalFrom::Twin));
-        if let Some(stop) = simulated
-            .summary
-            .safety
-            .as_ref()
-            .and_then(|s| s.events.first())
-        {
+        r.final_error = Some((run.end.error, FinalFrom::Twin));
+        if let Some(stop) = run.summary.safety.as_ref().and_then(|s| s.events.first()) {
             r.reason = format!(
                 "safety stop at {:.3} s: {} of {} over its limit",
                 stop.time_s,
@@ -157,6 +171,7 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
             );
             return Ok(());
         }
+        simulated = Some(run);
     }
     // Refused by consequence: the twin rehearsed the plan all the same (as `run` does); the
     // robot would not have run it.
@@ -164,12 +179,41 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
         r.reason = format!("refused by consequence: {refusal}");
         return Ok(());
     }
+    // The check shots and corrections, as `run` takes them, from the frames the plan was made
+    // from (views from the images only: a plan from the truth has nothing to check).
+    if let (EstimateFrom::Imaging, Some(simulated)) = (sweep.file.estimate_from, &simulated)
+        && let Some(checked) = pipeline::check(&prep, (&plan, &(proximal, distal)), simulated)
+            .map_err(|e| reason(&e))?
+    {
+        r.checks = Some(CheckOutcome {
+            corrections: checked
+                .shots
+                .iter()
+                .filter(|s| s.correction.as_ref().is_some_and(|c| c.completed))
+                .count(),
+            exposures: checked.exposures,
+            confirmed: checked.confirmed,
+            before: simulated.end.error,
+        });
+        r.final_error = Some((checked.end.error, FinalFrom::Checked));
+        if !checked.confirmed {
+            let last = checked.shots.last();
+            r.reason = format!(
+                "the check shots did not confirm the reduction: {}",
+                last.and_then(|s| s.problem.clone()).unwrap_or_else(|| {
+                    "the last check measured it beyond the tolerance".to_string()
+                })
+            );
+            return Ok(());
+        }
+    }
     if let Some((e, from)) = r.final_error
         && !pipeline::within_tolerance(&prep.scenario, &e)
     {
         let from = match from {
             FinalFrom::Twin => "the twin",
             FinalFrom::Plan => "the plan",
+            FinalFrom::Checked => "the twin after the check shots",
         };
         r.reason = format!(
             "final error from {from} beyond tolerance: translation {:.3} mm, angulation {:.3} deg, rotation {:.3} deg, length {:.3} mm",

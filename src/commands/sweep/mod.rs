@@ -111,6 +111,18 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
             );
         }
     }
+    let checks = &summary["check_shots"];
+    if checks.is_object() {
+        let _ = writeln!(
+            s,
+            "\ncheck shots: {} of {} cases confirmed; corrections median {}, max {}; exposures median {}",
+            checks["confirmed"],
+            checks["cases"],
+            checks["corrections"]["median"],
+            checks["corrections"]["max"],
+            checks["exposures"]["median"]
+        );
+    }
     for (_, name) in FIDELITIES {
         let Some(actuators) = summary["fidelities"][name]["actuators"].as_object() else {
             continue;

@@ -174,6 +174,28 @@ pub fn summary(table: &Table) -> Value {
         "headline": headline,
         "quasi_static_vs_dynamic": compare(table),
         "final_error": accuracy::summary(table),
+        "check_shots": check_shots(table),
+    })
+}
+
+/// Over the cases that took check shots: how many, how many confirmed, and the corrections
+/// and exposures they took (median and largest).
+fn check_shots(table: &Table) -> Value {
+    let corrections = sorted(table.numbers("check_corrections").into_iter().flatten());
+    if corrections.is_empty() {
+        return Value::Null;
+    }
+    let exposures = sorted(table.numbers("check_exposures").into_iter().flatten());
+    let confirmed = table
+        .texts("check_confirmed")
+        .iter()
+        .filter(|t| **t == "true")
+        .count();
+    json!({
+        "cases": corrections.len(),
+        "confirmed": confirmed,
+        "corrections": stats(&corrections),
+        "exposures": stats(&exposures),
     })
 }
 

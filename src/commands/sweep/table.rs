@@ -79,6 +79,12 @@ fn header(fields: &[String]) -> Vec<String> {
             "imaging_distal_point_mm",
             "poses",
             "simulated_s",
+            "check_corrections",
+            "check_exposures",
+            "check_confirmed",
+            "before_checks_translation_mm",
+            "before_checks_angulation_deg",
+            "before_checks_rotation_deg",
         ]
         .map(String::from),
     );
@@ -142,6 +148,7 @@ impl Table {
                     row.push(match from {
                         FinalFrom::Twin => "twin".into(),
                         FinalFrom::Plan => "plan".into(),
+                        FinalFrom::Checked => "checked".into(),
                     });
                     row.extend(
                         [
@@ -161,6 +168,22 @@ impl Table {
             }
             row.push(r.poses.to_string());
             row.push(number(r.simulated_s));
+            match r.checks {
+                Some(c) => {
+                    row.push(c.corrections.to_string());
+                    row.push(c.exposures.to_string());
+                    row.push(c.confirmed.to_string());
+                    row.extend(
+                        [
+                            c.before.translation_m * 1e3,
+                            c.before.angulation_rad.to_degrees(),
+                            c.before.rotation_rad.to_degrees(),
+                        ]
+                        .map(number),
+                    );
+                }
+                None => row.extend(std::iter::repeat_n(String::new(), 6)),
+            }
             rows.push(row);
         }
         Self {

@@ -1,0 +1,208 @@
+//! The sensors beside the drives' own (`[sensors]`) against first principles: a joint-side
+//! encoder catches a drift when the drift passes its noise bound, the pins' load held still
+//! is the plan's quasi-static prediction, a spasm departs from it by its factor and trips
+//! the monitor where the muscle law says, and the noise is repeatable from its seed.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::sync::Arc;
+
+use robot_model::ActuatorId;
+use sim::twin::sensors::NOISE_SIGMAS;
+use sim::twin::{Fault, FaultEffect};
+use sim::{
+    Anatomy, AnatomySpec, FaultSchedule, LoadPrediction, PinCompliance, SafetyLimits,
+    SafetySection, SensorModel, SensorsSection, Trigger, Twin, TwinModel, TwinOptions,
+};
+
+mod common;
+use common::{home_setpoints, robot};
+
+/// A twin at the home pose with the default anatomy, `effect` from `start_s`, the monitor at
+/// its defaults, the `sensors`, and the prediction from the true poses.
+fn twin(effect: Option<FaultEffect>, sensors: &SensorsSection) -> (Twin, Arc<Anatomy>) {
+    twin_on_pins(effect, sensors, false, false)
+}
+
+/// [`twin`] on compliant pins (`compliant`), the prediction knowing they give or not
+/// (`predicted_compliant`).
+fn twin_on_pins(
+    effect: Option<FaultEffect>,
+    sensors: &SensorsSection,
+    compliant: bool,
+    predicted_compliant: bool,
+) -> (Twin, Arc<Anatomy>) {
+    let robot = robot();
+    // The scenario's default pins, 35 and 70 mm from the fracture.
+    let spec = AnatomySpec {
+        distal_pins: [0.035, 0.070]
+            .map(|d| sim::anatomy::model::PinSpec {
+                distance_from_fracture_m: d,
+                stiffness_n_per_m: 18e3,
+            })
+            .to_vec(),
+        ..AnatomySpec::default()
+    };
+    let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
+    let pins = PinCompliance::of_pins(&anatomy.distal_pins);
+    let options = TwinOptions {
+        pin_compliance: if compliant { pins } else { None },
+        ..TwinOptions::default()
+    };
+    let at = robot.base_from_ring_home;
+    let faults = FaultSchedule {
+        faults: effect
+            .map(|effect| Fault {
+                effect,
+                start_s: 0.0,
+                end_s: f64::INFINITY,
+            })
+            .into_iter()
+            .collect(),
+    };
+    let model = TwinModel::new(robot, anatomy.clone(), &at, options).unwrap();
+    let prediction = LoadPrediction {
+        anatomy: anatomy.clone(),
+        base_from_proximal: anatomy.base_from_proximal,
+        ring_from_distal: model.ring_from_distal,
+        pins: if predicted_compliant { pins } else { None },
+    };
+    let model = model
+        .with_supervision(faults, Some(SafetyLimits::of(&SafetySection::default())))
+        .with_sensors(SensorModel::of(sensors), Some(prediction));
+    (Twin::new(Arc::new(model), &at).unwrap(), anatomy)
+}
+
+/// Hold the home pose for `steps` steps or until the monitor stops the robot.
+fn hold(twin: &mut Twin, steps: usize) {
+    let q = home_setpoints();
+    for _ in 0..steps {
+        twin.step(&q, &[0.0; 6]).unwrap();
+    }
+}
+
+#[test]
+fn a_joint_encoder_catches_a_drift_when_the_drift_passes_its_noise_bound() {
+    let drift = 0.05e-3; // m/s
+    let (mut twin, _) = twin(
+        Some(FaultEffect::EncoderOffset {
+            actuator: ActuatorId::ALL[1],
+            offset: 0.0,
+            drift_per_s: drift,
+        }),
+        &SensorsSection::default(),
+    );
+    hold(&mut twin, 200);
+    let safety = twin.summary().safety.unwrap();
+    let first = safety.events.first().expect("the drift was not caught");
+    assert_eq!(first.trigger, Trigger::EncoderDisagreement, "{first:?}");
+    assert_eq!(first.subject, "arm1_extend");
+    // The two readings part by drift * t plus the joint encoder's noise and rounding: the
+    // trip comes once drift * t passes the bound less what the noise adds, within a few of its
+    // standard deviations of the bound's own time.
+    let s = SensorsSection::default();
+    let (noise, resolution) = (
+        s.joint_encoder_noise_mm * 1e-3,
+        s.joint_encoder_resolution_mm * 1e-3,
+    );
+    let bound = NOISE_SIGMAS * noise + 0.5 * resolution;
+    let at_bound = bound / drift;
+    let earliest = (bound - 4.0 * noise - 0.5 * resolution) / drift;
+    assert!(
+        (earliest..=at_bound + 0.002).contains(&first.time_s),
+        "tripped at {} s, the bound is passed at {at_bound} s",
+        first.time_s
+    );
+}
+
+#[test]
+fn held_still_the_pins_load_is_the_plans_quasi_static_prediction() {
+    // With the prediction made from the true poses, what is left is the estimate's own error
+    // (virtual work through the efforts, 1 % in the monitor's own test) and the settling.
+    let (mut twin, _) = twin(None, &SensorsSection::default());
+    hold(&mut twin, 500);
+    let safety = twin.summary().safety.unwrap();
+    assert!(!safety.stopped, "{:?}", safety.events);
+    let pull = twin.state().bone_force_n;
+    assert!(pull > 100.0, "{pull} N");
+    assert!(
+        safety.pin_load_departure_n <= 0.01 * pull,
+        "departure {} N of a {pull} N pull",
+        safety.pin_load_departure_n
+    );
+}
+
+#[test]
+fn a_spasm_departs_from_the_prediction_by_its_factor_and_trips_where_the_muscle_law_says() {
+    // Tone x 1.35 ramped over 0.5 s: the muscles' pull (linear in the tone, the fragment held
+    // still) departs from the prediction by 0.35 of it times the ramp's share, and passes the
+    // stated 30 % at 0.30 / 0.35 of the ramp. The bone force is 1.3 times the pull there,
+    // still under its own trip level.
+    let (factor, ramp_s) = (1.35, 0.5);
+    let (mut twin, _) = twin(
+        Some(FaultEffect::MuscleSpasm { factor, ramp_s }),
+        &SensorsSection::default(),
+    );
+    hold(&mut twin, 400);
+    let safety = twin.summary().safety.unwrap();
+    let first = safety.events.first().expect("the spasm was not caught");
+    assert_eq!(first.trigger, Trigger::PinLoad, "{first:?}");
+    assert_eq!(first.subject, "distal pins");
+    let fraction = SensorsSection::default().force_model_uncertainty_fraction;
+    let expected = fraction / (factor - 1.0) * ramp_s;
+    assert!(
+        (first.time_s - expected).abs() <= 0.01,
+        "tripped at {} s, the muscle law says {expected} s",
+        first.time_s
+    );
+}
+
+#[test]
+fn the_sensors_noise_is_the_same_from_the_same_seed_and_differs_from_another() {
+    let run = |seed: u64| {
+        let sensors = SensorsSection {
+            force_torque: true,
+            seed,
+            ..SensorsSection::default()
+        };
+        let (mut twin, _) = twin(None, &sensors);
+        hold(&mut twin, 100);
+        let s = twin.summary().safety.unwrap();
+        (s.pin_load_departure_n, s.bone_force_estimate_n)
+    };
+    let a = run(1);
+    assert_eq!(a.0.to_bits(), run(1).0.to_bits());
+    assert_eq!(a.1.to_bits(), run(1).1.to_bits());
+    assert_ne!(a.1.to_bits(), run(2).1.to_bits());
+}
+
+#[test]
+fn on_compliant_pins_the_prediction_follows_the_fragments_sag_on_them() {
+    // The pins give under the muscles (about 10 mm at 400 N on two 18 N/mm pins), the muscles
+    // shorten and pull less: a prediction that takes the pins as rigid departs by that, one
+    // that balances the muscles against the pins' springs does not.
+    let sensors = SensorsSection::default();
+    let departure = |predicted_compliant: bool| {
+        let (mut twin, _) = twin_on_pins(None, &sensors, true, predicted_compliant);
+        hold(&mut twin, 1000);
+        let safety = twin.summary().safety.unwrap();
+        (
+            safety.pin_load_departure_n,
+            safety.bone_force_estimate_n,
+            safety.stopped,
+        )
+    };
+    let (sagged, pull, stopped) = departure(true);
+    let (rigid, _, _) = departure(false);
+    eprintln!(
+        "departure on compliant pins: {sagged:.2} N sagged, {rigid:.2} N rigid, pull {pull:.1} N"
+    );
+    assert!(!stopped, "the monitor stopped a fault-free hold");
+    // The plant on compliant pins flickers from step to step (its muscle pull alternates
+    // between about 140 and 211 N, the efforts' estimate between 173.3 and 177.3 N, seen in
+    // this hold): the prediction, 172.8 N, lies within that flicker and no closer.
+    assert!(
+        sagged <= 0.05 * pull,
+        "departure {sagged} N of a {pull} N pull"
+    );
+    assert!(rigid >= 3.0 * sagged, "rigid {rigid} N, sagged {sagged} N");
+}

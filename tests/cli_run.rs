@@ -433,6 +433,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
         "simulation.substeps",
         "simulation.pgs_iterations",
         "carm.seed",
+        "sensors.seed",
         "plan.max_corrections",
     ];
     let lengths = [
@@ -448,7 +449,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
     ];
     let mut tried = 0;
     for r in sim::scenario::RANGES {
-        if r.field == "carm.seed" {
+        if r.field == "carm.seed" || r.field == "sensors.seed" {
             continue; // every u64 is a seed
         }
         let (section, key) = r.field.split_once('.').unwrap();

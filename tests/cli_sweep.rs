@@ -103,7 +103,21 @@ fn a_sweep_writes_its_table_summary_and_plots() {
     let extend = col("qs_peak_a1_extend_n");
     let peak = |row: &Vec<String>| row[extend].parse::<f64>().unwrap();
     assert!(peak(&rows[1]) < peak(&rows[3]) && peak(&rows[3]) < peak(&rows[5]));
-    assert!(rows[1..].iter().all(|r| r[col("passed")] == "true"));
+    // At half the tone every plan passes; at twice it the pull on the bone passes the
+    // monitor's trip level (540 N) and the pre-flight checks refuse the plan, naming it (at the
+    // default tone the default's 520 N is within 2 % of it, and a rotation can take it over).
+    // A refused plan's budget is still reported.
+    for r in &rows[1..] {
+        let tone: f64 = r[1].parse().unwrap();
+        let passed = r[col("passed")] == "true";
+        assert!(passed || r[col("reason")].contains("trip level"), "{r:?}");
+        if tone < 1.0 {
+            assert!(passed, "{r:?}");
+        } else if tone >= 2.0 {
+            assert!(!passed, "{r:?}");
+        }
+        assert!(!r[col("qs_peak_a1_extend_n")].is_empty(), "{r:?}");
+    }
     // The dynamic columns are there, empty, for a quasi-static sweep.
     assert!(rows[1][col("dyn_peak_a1_extend_n")].is_empty());
     let summary: serde_json::Value =

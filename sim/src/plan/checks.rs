@@ -249,9 +249,16 @@ pub fn check_plan(
         if let Some(trip) = options.bone_force_trip_n {
             let with_margin = pull * (1.0 + options.bone_force_margin_fraction);
             if with_margin > trip {
+                let margin = if options.bone_force_margin_fraction > 0.0 {
+                    format!(
+                        ", with its {:.0} % margin {with_margin:.1} N,",
+                        100.0 * options.bone_force_margin_fraction
+                    )
+                } else {
+                    String::new()
+                };
                 found.push((CheckKind::BoneForce, "distal pins".into(), with_margin, trip, "N", format!(
-                    "the quasi-static pull on the bone {pull:.1} N, with its {:.0} % margin {with_margin:.1} N, passes the safety monitor's trip level {trip:.1} N: the monitor would stop the robot here",
-                    100.0 * options.bone_force_margin_fraction
+                    "the quasi-static pull on the bone {pull:.1} N{margin} passes the safety monitor's trip level {trip:.1} N: the monitor would stop the robot here"
                 )));
             }
         }

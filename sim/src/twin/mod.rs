@@ -19,6 +19,7 @@ pub mod events;
 pub mod fault;
 pub mod input;
 pub mod model;
+pub mod pins;
 pub(crate) mod plant;
 pub mod safety;
 pub mod sensors;

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::anatomy::model::Anatomy;
 use crate::anatomy::muscles::MuscleState;
-use crate::twin::model::PinCompliance;
+use crate::twin::pins::PinCompliance;
 
 /// How many standard deviations of a reading's noise a comparison allows before it trips: the
 /// two-sided Gaussian tail beyond 6.5 sigma is 8e-11 per sample, so six encoders read every

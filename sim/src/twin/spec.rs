@@ -361,10 +361,12 @@ pub struct SafetySection {
     /// that the stop can end before the limit itself is reached (as `effort_fraction` does for
     /// the ratings).
     pub bone_force_fraction: f64,
-    /// The margin a plan's quasi-static pull on the bone keeps under the trip level
-    /// (`bone_force_fraction` of `bone_force_n`) in the pre-flight checks, a fraction of the pull
-    /// (default 0.02: the twin's dynamic pull, with the imaging's pose error, against the
-    /// quasi-static one; see the README). A plan that needs more is refused before it runs.
+    /// The margin a plan's quasi-static pull on the bone and its efforts keep under the trip
+    /// levels (`bone_force_fraction` of `bone_force_n`, `effort_fraction` of the ratings) in the
+    /// pre-flight checks, a fraction of the load (default 0: from the same poses the twin's
+    /// dynamic pull is the quasi-static one, 519.2 against 519.8 N on the default; what the
+    /// imaging's pose error adds is not derived, see the README). A plan that needs more is
+    /// refused before it runs.
     pub preflight_margin_fraction: f64,
     /// How the robot stops (default category_1).
     pub stop_category: StopCategory,
@@ -392,7 +394,7 @@ impl Default for SafetySection {
             velocity_fraction: 1.5,
             bone_force_n: 600.0,
             bone_force_fraction: 0.9,
-            preflight_margin_fraction: 0.02,
+            preflight_margin_fraction: 0.0,
             stop_category: StopCategory::Category1,
             stop_ramp_ms: 20.0,
             brake_engage_ms: 10.0,

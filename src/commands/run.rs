@@ -285,6 +285,13 @@ pub fn run(args: &RunArgs) -> Result<String> {
         imaging::io::write_atomic(&report_path, &text).environment("cannot write the report")
     };
     if !checks.passed() {
+        // Where the refused plan would have put the fragment (the images' and the plan's share
+        // of the error, with a perfect robot): a refusal is the robot's, not the imaging's.
+        report["final_error_parts"] = json!({
+            "plan_end_against_intact": report::error_json(
+                &prep.anatomy.alignment_error(&pipeline::planned_end(&prep, &plan))
+            ),
+        });
         write(&report)?;
         let list: Vec<String> = checks.violations.iter().map(ToString::to_string).collect();
         return Err(Error::check_failed(format!(

@@ -675,4 +675,47 @@ fn regression_oblique_malrotation_passed_every_preflight_check_and_the_monitor_s
     );
     assert!(r.get("safety").is_none(), "the refused plan was run");
     assert!(stderr.contains("trip level"), "{stderr}");
+    // It comes in from the slope's high side: even the least clearance pulls past the trip.
+    assert!(
+        v["message"]
+            .as_str()
+            .unwrap()
+            .contains("the least that the tolerance's pose error could take up"),
+        "{v}"
+    );
+}
+
+#[test]
+fn a_distraction_that_would_pull_past_the_trip_level_keeps_the_faces_less_far_apart() {
+    // The default reduction against a bone-force limit of 570 N (trip level 513 N): its 10 mm
+    // of clearance pulls past it, so the plan keeps the faces as far apart as the trip level
+    // allows. The bisection finds the edge: the peak pull sits just under the trip level.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.toml");
+    let mut text = std::fs::read_to_string(scenario("default.toml")).unwrap();
+    text.push_str("\n[safety]\nbone_force_n = 570.0\n");
+    std::fs::write(&file, text).unwrap();
+    let out = run_in(&file, dir.path());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let checks = &r["checks"];
+    let kept = checks["clearance_shortened_to_mm"].as_f64().unwrap();
+    // Above the least clearance the tolerance allows (1 mm + 1 deg over the face), below the 10
+    // mm sought.
+    assert!(
+        kept > 1.0 + 14.0 * 1f64.to_radians().tan() && kept < 10.0,
+        "{kept}"
+    );
+    let trip = 0.9 * 570.0;
+    let pull = checks["peak_pin_pull_n"].as_f64().unwrap();
+    assert!(pull <= trip && pull > trip - 1.0, "{pull} against {trip}");
+    // The distraction parts the ends by at least the clearance kept (transverse faces: more only
+    // where the turn about the distal end dips the rim over the proximal face).
+    let parted = r["plan"][0]["end"]["translation_mm"][2].as_f64().unwrap();
+    assert!(
+        parted >= kept - 1e-9 && parted < kept + 0.5,
+        "{parted} against {kept}"
+    );
 }

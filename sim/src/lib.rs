@@ -29,8 +29,8 @@ pub use anatomy::{
 pub use error::{AnatomyError, PlanError};
 pub use plan::{
     ActuatorTrajectory, BudgetError, BudgetWorkspace, CheckKind, CheckOptions, CheckReport,
-    CheckWorkspace, Plan, PlanInput, PlanOptions, PoseRecord, QuasiStaticBudget, Sample, Step,
-    StepKind, TrajectoryError, Violation, check_plan, quasi_static_budget,
+    CheckWorkspace, Faces, Plan, PlanInput, PlanOptions, PoseRecord, QuasiStaticBudget, Sample,
+    Step, StepKind, TrajectoryError, Violation, check_plan, quasi_static_budget,
 };
 pub use twin::{
     FaultEntry, FaultKindChoice, FaultRecord, FaultSchedule, LoadPrediction, PinCompliance,

@@ -349,22 +349,32 @@ fn regression_oblique_faces_met_in_the_translation_at_the_default_margin() {
         obliquity_rad: obliquity,
         ..Fracture::default()
     });
-    let reach = a.model.shaft_radius_m * obliquity.tan();
     let plan = Plan::new(&m, &truth_input(&m, &a), &PlanOptions::default()).unwrap();
     let report = check(&m, &a, &plan, CheckOptions::default());
     assert_eq!(
         first(&report, CheckKind::Interpenetration).step,
         "translate"
     );
+    // The distal fragment comes in from the slope's high side (+y): its face's low rim passes
+    // over the proximal face's high rim, so the ends part by the margin and both reaches (to
+    // the 0.12 mm the poses are sampled at, times the slope).
+    let faces = sim::Faces {
+        normal_in_proximal: a.fracture.plane_normal(),
+        radius_m: a.model.face_extent_m,
+    };
     let options = PlanOptions {
-        face_reach_m: reach,
+        faces,
         ..PlanOptions::default()
     };
     let plan = Plan::new(&m, &truth_input(&m, &a), &options).unwrap();
     let report = check(&m, &a, &plan, CheckOptions::default());
     assert_no(&report, CheckKind::Interpenetration);
     let parted = plan.steps[0].end.translation.z;
-    assert!((parted - (0.010 + 2.0 * reach)).abs() < 1e-12, "{parted}");
+    let both = 0.010 + 2.0 * faces.reach_m();
+    assert!(
+        parted <= both + 1e-12 && parted > both - 0.12e-3 * obliquity.tan(),
+        "{parted}"
+    );
 }
 
 #[test]

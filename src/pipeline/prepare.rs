@@ -70,8 +70,11 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
     let p = &scenario.plan;
     let plan_options = PlanOptions {
         distraction_margin_m: p.distraction_margin_mm * 1e-3,
-        // The CT shows the fragments' faces: each reaches this far along the axis.
-        face_reach_m: anatomy.face_reach_m(),
+        // The CT shows the fragments' faces: their plane and how far they reach across.
+        faces: sim::Faces {
+            normal_in_proximal: anatomy.fracture.plane_normal(),
+            radius_m: anatomy.model.face_extent_m,
+        },
         compression_m: p.compression_mm * 1e-3,
         max_speed_m_per_s: p.max_speed_mm_per_s * 1e-3,
         max_rate_rad_per_s: p.max_rate_deg_per_s.to_radians(),

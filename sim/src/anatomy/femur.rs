@@ -91,6 +91,10 @@ pub struct FemurModel {
     pub distal: FragmentModel,
     /// The mean outer radius of the shaft at the fracture, m (the cylinder's radius).
     pub shaft_radius_m: f64,
+    /// The fracture face's greatest distance from the proximal fragment's axis, m: the
+    /// radius of the disc about the axis that holds the whole face (the real section is not
+    /// round, nor centred on the fitted axis).
+    pub face_extent_m: f64,
 }
 
 /// What a femur model is built from. SI units.
@@ -208,6 +212,7 @@ impl FemurModel {
         let distal_from_proximal = proximal_from_distal_intact.inverse();
         let distal_mesh = distal_in_proximal.transformed(&distal_from_proximal);
         let shaft_radius_m = section_radius(&in_proximal);
+        let face_extent_m = face_extent(&proximal_mesh, &normal);
         if canal_radius_m >= shaft_radius_m {
             return Err(AnatomyError::OutOfRange {
                 field: "femur canal radius".into(),
@@ -242,6 +247,7 @@ impl FemurModel {
             proximal,
             distal,
             shaft_radius_m,
+            face_extent_m,
         })
     }
 }
@@ -305,6 +311,20 @@ fn describe_length(m: f64) -> String {
 
 /// The mean radius of the mesh's outline in the plane z = 0 (its frame's fracture plane at
 /// right angles to the axis): the square root of the enclosed area over pi, m.
+/// The greatest distance from the z axis of `mesh`'s vertices on the plane through the origin
+/// with `normal` (the cap that the split leaves), m.
+fn face_extent(mesh: &TriangleMesh, normal: &Vector3<f64>) -> f64 {
+    // The split puts the cap's vertices on the plane, moved by at most the 8 nm it shifts the
+    // plane to keep vertices off it; a vertex of the mesh's own that near the plane is at the
+    // face's edge anyway.
+    const ON_PLANE_M: f64 = 1e-8;
+    mesh.vertices
+        .iter()
+        .filter(|v| normal.dot(&v.coords).abs() <= ON_PLANE_M)
+        .map(|v| v.coords.xy().norm())
+        .fold(0.0, f64::max)
+}
+
 fn section_radius(mesh: &TriangleMesh) -> f64 {
     // Each crossing triangle gives a segment of the outline, directed as the boundary of the
     // part below the plane runs (as in `split_by_plane`), so the shoelace sums consistently.

@@ -123,6 +123,9 @@ pub struct CheckReport {
     /// The share of the scenario's speeds the plan was slowed to so that it passes (`None`:
     /// as planned).
     pub slowed_to: Option<f64>,
+    /// The faces' clearance the distraction was shortened to so that the muscles' pull stays
+    /// under the monitor's trip level, m (`None`: the plan's `distraction_margin_m` as set).
+    pub clearance_shortened_to_m: Option<f64>,
 }
 
 impl CheckReport {
@@ -222,10 +225,13 @@ pub fn check_plan(
         peak_efforts: vec![[0.0; ACTUATOR_COUNT]; plan.steps.len()],
         peak_pin_pull_n: 0.0,
         slowed_to: None,
+        clearance_shortened_to_m: None,
     };
     let start_overlap = (-plan.steps[0].start.translation.z).max(0.0);
-    let reach =
-        start_overlap + plan.options.distraction_margin_m + 2.0 * plan.options.face_reach_m + 0.02;
+    let reach = start_overlap
+        + plan.options.distraction_margin_m
+        + 2.0 * plan.options.faces.reach_m()
+        + 0.02;
     let actuators = model.actuators();
     let start_depth = plan.samples.first().map_or(0.0, |s| {
         anatomy.penetration_m(&s.proximal_from_distal, reach)

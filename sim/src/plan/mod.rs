@@ -5,6 +5,7 @@
 
 pub mod budget;
 pub mod checks;
+pub mod clearance;
 pub mod planner;
 pub mod pose;
 pub mod trajectory;
@@ -13,6 +14,7 @@ pub use budget::{BudgetError, BudgetWorkspace, QuasiStaticBudget, quasi_static_b
 pub use checks::{
     CheckKind, CheckOptions, CheckReport, CheckWorkspace, Violation, check_plan, ring_load_at,
 };
+pub use clearance::Faces;
 pub use planner::{Plan, PlanInput, PlanOptions, Sample, Step, StepKind};
 pub use pose::PoseRecord;
 pub use trajectory::{ActuatorTrajectory, TrajectoryError};

@@ -3,8 +3,9 @@
 //!
 //! All steps are rigid motions of the distal fragment written in the proximal fragment's frame
 //! and applied on the left of `proximal_from_distal`:
-//! 1. distract along +z until the fracture faces clear by a margin (an oblique face reaches
-//!    along the axis either side of its end: the ends part by the margin and both reaches);
+//! 1. distract along +z until the fracture faces keep a margin apart wherever they overlap
+//!    across the shaft in steps 2 to 4 (for an oblique face that depends on the path:
+//!    [`crate::plan::clearance`]);
 //! 2. rotate about the distal fracture end until the axes are parallel (alpha, beta);
 //! 3. translate in x-y until the axes coincide;
 //! 4. rotate about the common axis to correct the axial rotation (gamma);
@@ -15,6 +16,7 @@ use robot_model::{ACTUATOR_COUNT, RobotModel};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PlanError;
+use crate::plan::clearance::{Faces, POSES_PER_STEP};
 use crate::plan::pose::PoseRecord;
 
 /// The five steps, in order.
@@ -58,14 +60,13 @@ impl StepKind {
 /// Speeds, clearances and sampling of the planner.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlanOptions {
-    /// How far the fracture faces are pulled apart in step 1, beyond touching, m.
+    /// The least gap, along the shaft's axis, that step 1 leaves between the fracture faces
+    /// wherever they overlap across the shaft while steps 2 to 4 move the distal fragment, m.
     pub distraction_margin_m: f64,
-    /// How far each fracture face reaches along the shaft axis beyond its end (the fracture's
-    /// origin on the axis), m: the shaft's outer radius times the tangent of the obliquity (0
-    /// for a transverse fracture). Step 1 parts the ends by the margin plus both reaches, so
-    /// that the faces clear while the distal fragment moves across.
+    /// The fracture faces (plane and extent), which set how far the ends must part for the
+    /// margin to hold along the path.
     #[serde(default)]
-    pub face_reach_m: f64,
+    pub faces: Faces,
     /// How far past touching step 5 pushes the ends together, m (0 = they just meet).
     pub compression_m: f64,
     /// Peak translational speed of the distal fragment, m/s.
@@ -83,7 +84,7 @@ impl Default for PlanOptions {
     fn default() -> Self {
         Self {
             distraction_margin_m: 0.010,
-            face_reach_m: 0.0,
+            faces: Faces::default(),
             compression_m: 0.0,
             max_speed_m_per_s: 0.005,
             max_rate_rad_per_s: 2f64.to_radians(),
@@ -205,8 +206,46 @@ impl Step {
     }
 }
 
-/// Decompose the estimated relative pose into the five steps and their durations.
+/// Decompose the estimated relative pose into the five steps and their durations, with the
+/// least distraction that keeps the faces `distraction_margin_m` apart along the path.
 fn steps(start: &Isometry3<f64>, options: &PlanOptions) -> Vec<Step> {
+    // Moving the distal fragment further along +z in step 1 moves all of steps 2 to 4 along +z
+    // by as much (step 2 turns about the distal end, step 4 about the proximal axis), so the
+    // lift each overlap needs is read off one path and the path built again; the gaps under the
+    // distal face rise slightly slower than the lift, hence a few rounds.
+    let margin = options.distraction_margin_m;
+    let mut lift = (margin - start.translation.z).max(0.0);
+    let mut built = steps_lifted(start, options, lift);
+    for _ in 0..MAX_LIFT_ROUNDS {
+        let path = built[1..4].iter().flat_map(|step| {
+            (0..POSES_PER_STEP)
+                .map(move |k| step.motion(k as f64 / (POSES_PER_STEP - 1) as f64) * step.start)
+        });
+        let Some(more) = options.faces.lift_needed_m(path, margin) else {
+            break;
+        };
+        let next = (lift + more).max(0.0);
+        if (next - lift).abs() <= LIFT_TOLERANCE_M {
+            if next > lift {
+                built = steps_lifted(start, options, next);
+            }
+            break;
+        }
+        lift = next;
+        built = steps_lifted(start, options, lift);
+    }
+    built
+}
+
+/// Rounds of [`steps`]'s lift: each closes all but the cosine of the fragments' relative tilt
+/// of what is left (under 1 % at 8 deg), so three reach a nanometre.
+const MAX_LIFT_ROUNDS: usize = 8;
+
+/// When the lift is found, m.
+const LIFT_TOLERANCE_M: f64 = 1e-9;
+
+/// The five steps with step 1 moving the distal fragment `lift` along +z.
+fn steps_lifted(start: &Isometry3<f64>, options: &PlanOptions, lift: f64) -> Vec<Step> {
     let mut steps = Vec::with_capacity(5);
     let mut pose = *start;
     let mut time = 0.0;
@@ -234,13 +273,9 @@ fn steps(start: &Isometry3<f64>, options: &PlanOptions) -> Vec<Step> {
         steps.push(step);
     };
     let zero = Vector3::zeros();
-    // 1. Distract until the distal end is `margin` past the proximal end along z, and past
-    //    both faces' reach along it.
-    let clear = options.distraction_margin_m + 2.0 * options.face_reach_m;
-    let distraction = (clear - pose.translation.z).max(0.0);
     push(
         StepKind::Distract,
-        Vector3::z() * distraction,
+        Vector3::z() * lift,
         zero,
         zero,
         &mut pose,

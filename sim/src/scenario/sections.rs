@@ -328,8 +328,11 @@ pub struct PlanSection {
     pub max_speed_mm_per_s: f64,
     /// Peak rotational speed of the fragment, deg/s (default 2).
     pub max_rate_deg_per_s: f64,
-    /// How far the fracture faces part in the distraction, beyond touching, mm (default 10;
-    /// an oblique fracture's ends part by this and both faces' reach along the axis).
+    /// The gap the distraction keeps between the fracture faces, along the shaft, wherever they
+    /// overlap across it while the distal fragment moves across, mm (default 10). An oblique
+    /// fracture's ends part by more where the path climbs its slope. Where the muscles' pull
+    /// at this gap passes the monitor's bone-force trip level, the plan keeps the faces less
+    /// far apart, down to the least that the tolerance's pose error could take up.
     pub distraction_margin_mm: f64,
     /// Compression at the end, mm (default 0).
     pub compression_mm: f64,

@@ -88,6 +88,17 @@ fn anatomy(fracture: Fracture) -> Anatomy {
     .unwrap()
 }
 
+/// The same on the built-in gait2392 femur's mesh, whose section is neither round nor centred
+/// on the fitted axis.
+fn anatomy_on_mesh(fracture: Fracture) -> Anatomy {
+    Anatomy::new(&AnatomySpec {
+        fracture,
+        shape: sim::FemurShape::gait2392().unwrap(),
+        ..AnatomySpec::default()
+    })
+    .unwrap()
+}
+
 fn faces_of(a: &Anatomy) -> Faces {
     Faces {
         normal_in_proximal: a.fracture.plane_normal(),
@@ -210,11 +221,14 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     #[test]
-    fn the_meshes_keep_apart_along_every_path_at_a_millimetre_of_clearance(
+    fn the_gait2392_meshes_keep_apart_along_every_path_at_a_millimetre_of_clearance(
         fracture in surgeons_fracture()
     ) {
         let m = model();
-        let a = anatomy(fracture);
+        let a = anatomy_on_mesh(fracture);
+        // Only starts a leg can have: shafts that intersect at the start (side by side closer
+        // than a diameter and overlapping) are not the planner's doing.
+        prop_assume!(a.penetration_m(&a.proximal_from_distal_start, 0.1) == 0.0);
         let p = plan(&m, &a, 0.001);
         let depth = mesh_penetration(&m, &a, &p);
         prop_assert!(depth == 0.0, "meshes interpenetrate by {:.3} mm", depth * 1e3);

@@ -399,14 +399,69 @@ fn power_loss_with_brakes_holds_the_load_and_without_them_the_drives_carry_nothi
     assert_efforts_match(&last.actuator_efforts, &want, "braked");
     let moved =
         (last.base_from_ring.translation.vector - before.base_from_ring.translation.vector).norm();
-    // The brakes are 100 times stiffer than the servos: the ring settles within 0.1 mm.
-    assert!(moved < 1e-4, "the braked ring moved {moved} m");
+    // The brakes' friction builds from nothing over their engagement time, so the ring gives
+    // way at first: by less than the ring alone would fall under the load in that time (the
+    // arms' inertia and the growing friction only slow it), 1/2 (F / m) t^2.
+    let engage_s = SafetySection::default().brake_engage_ms * 1e-3;
+    let ring_kg = robot().moving_ring_inertial.mass_kg;
+    let free_fall = 0.5 * force.norm() / ring_kg * engage_s * engage_s;
+    assert!(
+        moved < free_fall,
+        "the braked ring moved {moved} m, free fall {free_fall} m"
+    );
+    // Once engaged, it holds: still over the last 0.4 s.
+    let settled = (last.base_from_ring.translation.vector
+        - after[after.len() - 200].base_from_ring.translation.vector)
+        .norm();
+    assert!(settled < 1e-7, "the braked ring crept {settled} m");
     let (_, limp) = run(false);
     let first = &limp[0];
     assert!(
         first.actuator_efforts.iter().all(|e| e.abs() < 1e-9),
         "limp drives carry {:?}",
         first.actuator_efforts
+    );
+}
+
+#[test]
+fn a_brake_loaded_past_its_holding_effort_slips_at_it_and_never_loads_its_drive_past_the_rating() {
+    // Power lost with brakes under a load on the ring that the extends' brakes cannot hold
+    // (they hold their rating): the ring keeps moving, and no drive carries more than its
+    // rating at any step.
+    let robot = robot();
+    let rating = robot.actuators().map(|a| a.effort_rating);
+    // A load whose statics at home ask each extend for more than its rating (the three share
+    // it), put on once the brakes have engaged (the power goes at 0.2 s, and they take 10 ms).
+    let force = Vector3::new(0.0, 0.0, -3.3 * rating[1]);
+    let mut twin = twin(
+        relaxed_weightless(),
+        fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
+        None,
+        TwinOptions::default(),
+    );
+    let q = home_setpoints();
+    hold(&mut twin, &q, 110);
+    twin.set_extra_load(Some((force, Vector3::zeros())));
+    let mut rings = Vec::new();
+    for _ in 0..40 {
+        // The slipping ring runs out of an extend's range in a few tens of ms.
+        let Ok(s) = twin.step(&q, &[0.0; 6]) else {
+            break;
+        };
+        for (e, r) in s.actuator_efforts.iter().zip(rating) {
+            assert!(
+                e.abs() <= r * (1.0 + 1e-6),
+                "an effort of {e} against a rating of {r}"
+            );
+        }
+        rings.push(s.base_from_ring.translation.vector);
+    }
+    // Under the load it keeps moving: the brakes slip.
+    assert!(rings.len() > 3, "{} steps", rings.len());
+    let late = (rings[rings.len() - 1] - rings[rings.len() - 2]).norm();
+    assert!(
+        late > 1e-6,
+        "the ring held ({late} m in the last step): the brakes did not slip"
     );
 }
 

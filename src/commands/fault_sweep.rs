@@ -111,6 +111,11 @@ pub struct FaultCase {
     pub over_bone_limit_s: Option<f64>,
     /// Largest |effort| / rating after the stop ended.
     pub overshoot_after_stop: Option<f64>,
+    /// The robot's own share of the bone force when it first passed the limit (the muscles'
+    /// pull its traction holds), N; the rest was a push's.
+    pub robot_share_n: Option<f64>,
+    /// The largest slip of an extend drive after the stop (a brake at its holding effort), mm.
+    pub extend_slip_after_stop_mm: Option<f64>,
     /// The final translation error, mm (at the end of the simulation).
     pub final_translation_mm: Option<f64>,
 }
@@ -239,10 +244,19 @@ fn judge(
             if t < stop && fault.kind == FaultKindChoice::ExternalPush
                 && t - fault_s < safety_stop_s(scenario) =>
         {
+            let share = summary
+                .bone_force_at_overload
+                .filter(|_| what.starts_with("the bone force"))
+                .map_or_else(String::new, |p| {
+                    format!(
+                        "; of the {:.0} N on the bone the robot's own share (the muscles' pull its traction holds) was {:.0} N and the push's {:.0} N",
+                        p.total_n, p.muscles_n, p.push_n
+                    )
+                });
             (
                 Verdict::BeyondControl,
                 format!(
-                    "{what} {:.0} ms after the push, sooner than any stop can end ({:.0} ms from a trip): outside the robot's control",
+                    "{what} {:.0} ms after the push, sooner than any stop can end ({:.0} ms from a trip): outside the robot's control{share}",
                     (t - fault_s) * 1e3,
                     safety_stop_s(scenario) * 1e3
                 ),
@@ -340,6 +354,15 @@ fn judge(
         at_rating_s: summary.first_at_rating_s,
         over_bone_limit_s: summary.first_over_bone_limit_s,
         overshoot_after_stop: stopped_s.map(|_| safety.peak_effort_ratio_after_stop),
+        robot_share_n: summary.bone_force_at_overload.map(|p| p.muscles_n),
+        extend_slip_after_stop_mm: stopped_s.map(|_| {
+            robot_model::ActuatorId::ALL
+                .iter()
+                .zip(safety.slip_after_stop)
+                .filter(|(id, _)| id.kind == robot_model::ActuatorKind::Extend)
+                .map(|(_, slip)| slip * 1e3)
+                .fold(0.0, f64::max)
+        }),
         final_translation_mm: summary
             .final_state
             .as_ref()
@@ -578,13 +601,13 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
 
 fn csv(cases: &[FaultCase]) -> String {
     let mut out = String::from(
-        "index,kind,at_s,verdict,caught_by,tripped_s,fault_to_stop_s,at_rating_s,over_bone_limit_s,overshoot_after_stop,final_translation_mm,why\n",
+        "index,kind,at_s,verdict,caught_by,tripped_s,fault_to_stop_s,at_rating_s,over_bone_limit_s,overshoot_after_stop,robot_share_n,extend_slip_after_stop_mm,final_translation_mm,why\n",
     );
     let opt = |v: Option<f64>| v.map_or_else(String::new, |x| x.to_string());
     for c in cases {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
             c.index,
             c.fault.kind.name(),
             opt(c.fault.at_s),
@@ -595,6 +618,8 @@ fn csv(cases: &[FaultCase]) -> String {
             opt(c.at_rating_s),
             opt(c.over_bone_limit_s),
             opt(c.overshoot_after_stop),
+            opt(c.robot_share_n),
+            opt(c.extend_slip_after_stop_mm),
             opt(c.final_translation_mm),
             c.why.replace('"', "'")
         );

@@ -53,10 +53,30 @@ pub fn safety_json(prep: &Prepared, simulated: &Simulated) -> Value {
         "peak_effort_ratio_during_stop": record.peak_effort_ratio_during_stop,
         "peak_effort_ratio_after_stop": record.peak_effort_ratio_after_stop,
         "peak_after_stop_actuator": record.peak_after_stop_actuator,
+        "slip_after_stop": slip_json(prep, &record.slip_after_stop),
         "peak_ratio_to_limit_while_watching": peaks,
         "peak_bone_force_n": summary.peak_bone_force_n,
         "state_at_stop": summary.state_at_stop.as_ref().map(state_json),
     })
+}
+
+/// How far each drive moved after the stop ended, by name, in mm or deg.
+fn slip_json(prep: &Prepared, slip: &[f64; robot_model::ACTUATOR_COUNT]) -> Value {
+    let mut out = serde_json::Map::new();
+    for ((spec, id), &value) in prep
+        .robot
+        .actuators()
+        .iter()
+        .zip(robot_model::ActuatorId::ALL)
+        .zip(slip)
+    {
+        let (unit, shown) = match id.kind {
+            robot_model::ActuatorKind::Swing => ("deg", value.to_degrees()),
+            robot_model::ActuatorKind::Extend => ("mm", value * 1e3),
+        };
+        out.insert(format!("{}_{unit}", spec.name), json!(shown));
+    }
+    Value::Object(out)
 }
 
 /// The run's failure when the monitor stopped it (exit 1, also when the plan resumed after),

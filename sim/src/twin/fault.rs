@@ -320,7 +320,7 @@ impl FaultSchedule {
         robot: &RobotModel,
         t0: f64,
         t1: f64,
-        brake_holding_ratio: f64,
+        brake_spec: &crate::twin::brakes::Brakes,
         drives: [Drive; ACTUATOR_COUNT],
     ) -> PlantInput {
         let mut input = PlantInput::idle();
@@ -379,9 +379,12 @@ impl FaultSchedule {
                             continue;
                         }
                         *drive = if brakes {
+                            // The brakes engage from the power cut.
                             Drive::Brake {
-                                holding_effort: brake_holding_ratio
-                                    * robot.actuator(ActuatorId::ALL[k]).effort_rating,
+                                holding_effort: brake_spec.holding(
+                                    robot.actuator(ActuatorId::ALL[k]).effort_rating,
+                                    t1 - f.start_s,
+                                ),
                             }
                         } else {
                             Drive::Limp

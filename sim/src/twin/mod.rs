@@ -11,6 +11,7 @@
 //! [`TwinModel`] is built once and shared; each [`Twin`] owns its rapier world and per-step
 //! [`TwinState`], so runs can go in parallel.
 
+pub mod brakes;
 pub(crate) mod build;
 pub mod control;
 mod convert;
@@ -28,6 +29,7 @@ pub mod spec;
 pub mod state;
 pub mod stepper;
 
+pub use brakes::Brakes;
 pub use error::TwinError;
 pub use events::{EventLevel, TwinEvent};
 pub use fault::{Fault, FaultEffect, FaultRecord, FaultSchedule};
@@ -38,5 +40,5 @@ pub use series::{trajectory_csv, twin_header, twin_row};
 pub use spec::{
     ActuatorChoice, FaultEntry, FaultKindChoice, PushTarget, SafetySection, StopCategory,
 };
-pub use state::{RunSummary, TwinObserver, TwinState};
+pub use state::{BoneLoadParts, RunSummary, TwinObserver, TwinState};
 pub use stepper::Twin;

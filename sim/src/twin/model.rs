@@ -199,12 +199,15 @@ impl TwinModel {
         self
     }
 
-    /// The brakes' holding effort, times the ratings (the monitor's, else its default).
-    pub(crate) fn brake_holding_ratio(&self) -> f64 {
-        self.safety.map_or_else(
-            || SafetyLimits::of(&crate::twin::spec::SafetySection::default()).brake_holding_ratio,
-            |s| s.brake_holding_ratio,
-        )
+    /// The holding brakes (the monitor's settings, else their defaults).
+    pub(crate) fn brakes(&self) -> crate::twin::brakes::Brakes {
+        let l = self
+            .safety
+            .unwrap_or_else(|| SafetyLimits::of(&crate::twin::spec::SafetySection::default()));
+        crate::twin::brakes::Brakes {
+            holding_ratio: l.brake_holding_ratio,
+            engage_s: l.brake_engage_s,
+        }
     }
 
     /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium

@@ -366,6 +366,16 @@ impl Plant {
         self.state.time_s = self.state.step as f64 * options.dt_s;
         self.measure();
         self.state.actuator_efforts = mean.efforts;
+        // A brake at its holding effort slips: it holds from where the joint has got to, as
+        // friction does, rather than pulling it back.
+        let positions = self.actuated_positions();
+        for (k, drive) in input.drives.iter().enumerate() {
+            if let Drive::Brake { holding_effort } = *drive
+                && mean.efforts[k].abs() >= crate::twin::model::AT_LIMIT * holding_effort
+            {
+                self.held_at[k] = Some(positions[k]);
+            }
+        }
         self.state.ball_forces_n = mean.balls;
         self.state.universal_forces_n = mean.universals;
         self.check(input)?;

@@ -187,6 +187,9 @@ pub struct SafetyRecord {
     pub peak_effort_ratio_after_stop: f64,
     /// The actuator of that peak.
     pub peak_after_stop_actuator: Option<String>,
+    /// How far each drive's encoder moved after its stop ended, rad or m (swing, extend, per
+    /// arm): a brake slipping under a load above its holding effort, or a limp drive.
+    pub slip_after_stop: [f64; ACTUATOR_COUNT],
     /// The last estimate of the force on the bone, N.
     pub bone_force_estimate_n: f64,
     /// The largest departure of the pins' measured load from the plan's prediction over the
@@ -229,6 +232,8 @@ pub struct SafetyMonitor {
     last: Option<(f64, [f64; ACTUATOR_COUNT])>,
     pose_guess: Option<Isometry3<f64>>,
     clear_since: Option<f64>,
+    /// The encoders when the last stop ended.
+    at_stop: Option<[f64; ACTUATOR_COUNT]>,
     /// Scratch of the load prediction.
     muscles: MuscleState,
     /// The prediction's sag on compliant pins, from step to step.
@@ -249,6 +254,7 @@ impl SafetyMonitor {
             last: None,
             pose_guess: None,
             clear_since: None,
+            at_stop: None,
             muscles: MuscleState::default(),
             sag: PinSag::default(),
             record: SafetyRecord {
@@ -292,28 +298,35 @@ impl SafetyMonitor {
         drives: &mut [Drive; ACTUATOR_COUNT],
     ) {
         let l = &self.limits;
-        let brake = |drives: &mut [Drive; ACTUATOR_COUNT]| {
+        let brakes = crate::twin::brakes::Brakes {
+            holding_ratio: l.brake_holding_ratio,
+            engage_s: l.brake_engage_s,
+        };
+        // Power cut `since_s` ago: each brake holds what its friction has built up to.
+        let brake = |drives: &mut [Drive; ACTUATOR_COUNT], since_s: f64| {
             for (k, d) in drives.iter_mut().enumerate() {
                 *d = Drive::Brake {
-                    holding_effort: l.brake_holding_ratio
-                        * watched.robot.actuator(ActuatorId::ALL[k]).effort_rating,
+                    holding_effort: brakes.holding(
+                        watched.robot.actuator(ActuatorId::ALL[k]).effort_rating,
+                        since_s,
+                    ),
                 };
             }
         };
         match (self.phase, l.stop_category) {
+            // Category 0 cuts the power at the trip; the brakes engage from then.
             (Phase::Stopping { tripped_s }, StopCategory::Category0) => {
-                if t >= tripped_s + l.brake_engage_s {
-                    brake(drives);
-                } else {
-                    *drives = [Drive::Limp; ACTUATOR_COUNT];
-                }
+                brake(drives, t - tripped_s)
             }
+            // Category 1 holds on the servos until the brakes have engaged, then cuts power.
             (Phase::Stopping { tripped_s }, StopCategory::Category1)
                 if t >= tripped_s + l.stop_ramp_s + l.brake_engage_s =>
             {
-                brake(drives);
+                brake(drives, f64::INFINITY);
             }
-            (Phase::Stopped, StopCategory::Category0 | StopCategory::Category1) => brake(drives),
+            (Phase::Stopped, StopCategory::Category0 | StopCategory::Category1) => {
+                brake(drives, f64::INFINITY);
+            }
             _ => {}
         }
     }
@@ -500,9 +513,20 @@ impl SafetyMonitor {
                     self.phase = Phase::Stopped;
                     self.record.stop_completed_s = Some(t);
                     self.clear_since = None;
+                    self.at_stop = Some(sensed.positions);
                 }
             }
             Phase::Stopped => {
+                if let Some(at_stop) = self.at_stop {
+                    for (slip, (now, then)) in self
+                        .record
+                        .slip_after_stop
+                        .iter_mut()
+                        .zip(sensed.positions.iter().zip(at_stop))
+                    {
+                        *slip = slip.max((now - then).abs());
+                    }
+                }
                 if worst_effort.0 > self.record.peak_effort_ratio_after_stop {
                     self.record.peak_effort_ratio_after_stop = worst_effort.0;
                     self.record.peak_after_stop_actuator = ActuatorId::at(worst_effort.1)

@@ -372,9 +372,12 @@ pub struct SafetySection {
     pub stop_category: StopCategory,
     /// Length of a controlled stop, ms (default 20).
     pub stop_ramp_ms: f64,
-    /// Time the holding brakes take to engage, ms (default 10).
+    /// Time the holding brakes take from the power cut to their full holding effort, ms
+    /// (default 10; their friction rises linearly over it).
     pub brake_engage_ms: f64,
-    /// A brake holds this times its actuator's rating (default 2).
+    /// A brake holds this times its actuator's rating and slips above it (default 1: the
+    /// brakes sit on the motors, so what they hold goes through the drives' transmissions,
+    /// and a brake that held more would load a drive past its rating).
     pub brake_holding_ratio: f64,
     /// Resume the plan once every fault has cleared and the limits hold again (default false).
     pub resume_after_clear: bool,
@@ -398,7 +401,7 @@ impl Default for SafetySection {
             stop_category: StopCategory::Category1,
             stop_ramp_ms: 20.0,
             brake_engage_ms: 10.0,
-            brake_holding_ratio: 2.0,
+            brake_holding_ratio: 1.0,
             resume_after_clear: false,
             resume_delay_s: 0.5,
             run_after_stop_s: 1.0,

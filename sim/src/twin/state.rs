@@ -7,6 +7,19 @@ use serde::Serialize;
 use crate::anatomy::alignment::AlignmentError;
 use crate::twin::model::TwinModel;
 
+/// The force on the bone and its parts at one moment, N.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BoneLoadParts {
+    /// When, s.
+    pub time_s: f64,
+    /// The force the pins carry to the bone, N.
+    pub total_n: f64,
+    /// The muscles' pull, which the robot's traction holds: the robot's own share, N.
+    pub muscles_n: f64,
+    /// The push on the fragment, N.
+    pub push_n: f64,
+}
+
 /// Everything the twin knows after a step (the `mjData` of this project).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TwinState {
@@ -42,6 +55,10 @@ pub struct TwinState {
     /// The force the distal pins carry to the bone (the muscles' pull and any push on the
     /// fragment), N: the truth the safety monitor estimates.
     pub bone_force_n: f64,
+    /// The muscles' part of it, N: the pull that the robot's traction holds.
+    pub muscle_pull_n: f64,
+    /// A push's part of it (a fault's force on the fragment), N.
+    pub push_n: f64,
 }
 
 impl TwinState {
@@ -63,6 +80,8 @@ impl TwinState {
             loop_residual_m: 0.0,
             alignment: AlignmentError::default(),
             bone_force_n: 0.0,
+            muscle_pull_n: 0.0,
+            push_n: 0.0,
         }
     }
 
@@ -141,6 +160,9 @@ pub struct RunSummary {
     pub first_at_rating_s: Option<f64>,
     /// When the force on the bone first passed the monitor's limit, s.
     pub first_over_bone_limit_s: Option<f64>,
+    /// The bone force then and its parts: the total, the muscles' pull the robot's traction
+    /// holds (the robot's own share), and a push's, N.
+    pub bone_force_at_overload: Option<BoneLoadParts>,
     /// The state when the safety monitor's stop ended.
     pub state_at_stop: Option<TwinState>,
     /// The last state.
@@ -159,6 +181,7 @@ impl RunSummary {
             safety: None,
             first_at_rating_s: None,
             first_over_bone_limit_s: None,
+            bone_force_at_overload: None,
             state_at_stop: None,
             final_state: None,
         }

@@ -163,10 +163,9 @@ impl Twin {
         if let Some(monitor) = &self.monitor {
             monitor.override_drives(&model.watched(), t1, &mut drives);
         }
-        let mut input =
-            model
-                .faults
-                .actuate(&model.robot, t0, t1, model.brake_holding_ratio(), drives);
+        let mut input = model
+            .faults
+            .actuate(&model.robot, t0, t1, &model.brakes(), drives);
         if let Some((force_n, moment_nm)) = self.extra_load {
             input.ring_wrench.force_n += force_n;
             input.ring_wrench.moment_nm += moment_nm;
@@ -178,6 +177,8 @@ impl Twin {
         let result = self.plant.step(&input).map(|_| ());
         let push = model.faults.fragment_push_n(t1);
         self.plant.state.bone_force_n = (self.plant.muscle_force_n() + push).norm();
+        self.plant.state.muscle_pull_n = self.plant.muscle_force_n().norm();
+        self.plant.state.push_n = push.norm();
         self.summary.absorb(&self.plant.state);
         self.note_exceedances(&model);
         result?;
@@ -231,6 +232,12 @@ impl Twin {
                 .is_some_and(|l| s.bone_force_n > l.bone_force_n)
         {
             self.summary.first_over_bone_limit_s = Some(s.time_s);
+            self.summary.bone_force_at_overload = Some(crate::twin::state::BoneLoadParts {
+                time_s: s.time_s,
+                total_n: s.bone_force_n,
+                muscles_n: s.muscle_pull_n,
+                push_n: s.push_n,
+            });
         }
     }
 

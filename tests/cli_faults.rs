@@ -103,15 +103,16 @@ fn every_shipped_fault_scenario_runs_to_its_exit_code_and_stops_in_time() {
             assert_eq!(safety["held_at_stop"].as_bool(), Some(*held), "{name}");
         }
         if *stops == Some(true) {
-            // The target: a stop within 50 ms of the crossing. The largest effort after the
-            // stop is a measured figure (the README's, to its rounding): a load beyond the
-            // drives' ratings stays beyond them however fast the robot stops.
+            // The targets: a stop within 50 ms of the crossing, and no drive loaded past 105 %
+            // of its rating after it (the brakes slip at their ratings). The largest effort
+            // after the stop is a measured figure too (the README's, to its rounding).
             let to_stop = safety["time_to_stop_s"].as_f64().unwrap();
             assert!(
                 to_stop <= 0.050,
                 "{name}: stopped {to_stop} s after the crossing"
             );
             let after = safety["peak_effort_ratio_after_stop"].as_f64().unwrap();
+            assert!(after <= 1.05, "{name}: {after} of a rating after the stop");
             let (ms, percent) = figures.unwrap_or_else(|| panic!("{name}: no stop figures"));
             assert!(
                 (to_stop * 1e3 - ms).abs() <= 0.5,

@@ -689,7 +689,9 @@ fn regression_oblique_malrotation_passed_every_preflight_check_and_the_monitor_s
 fn a_distraction_that_would_pull_past_the_trip_level_keeps_the_faces_less_far_apart() {
     // The default reduction against a bone-force limit of 570 N (trip level 513 N): its 10 mm
     // of clearance pulls past it, so the plan keeps the faces as far apart as the trip level
-    // allows. The bisection finds the edge: the peak pull sits just under the trip level.
+    // allows. The bisection finds the edge: the peak pull with the fragment 1 mm further out
+    // (the tolerance's length error) sits just under the trip level, and the pull at the
+    // estimated poses under it by about the muscles' axial stiffness times that millimetre.
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("s.toml");
     let mut text = std::fs::read_to_string(scenario("default.toml")).unwrap();
@@ -709,8 +711,10 @@ fn a_distraction_that_would_pull_past_the_trip_level_keeps_the_faces_less_far_ap
         "{kept}"
     );
     let trip = 0.9 * 570.0;
+    let off = checks["peak_pin_pull_off_n"].as_f64().unwrap();
+    assert!(off <= trip && off > trip - 1.0, "{off} against {trip}");
     let pull = checks["peak_pin_pull_n"].as_f64().unwrap();
-    assert!(pull <= trip && pull > trip - 1.0, "{pull} against {trip}");
+    assert!(pull < off, "{pull} against {off}");
     // The distraction parts the ends by at least the clearance kept (transverse faces: more only
     // where the turn about the distal end dips the rim over the proximal face).
     let parted = r["plan"][0]["end"]["translation_mm"][2].as_f64().unwrap();

@@ -20,13 +20,14 @@ use common::{home_setpoints, robot};
 /// A twin at the home pose with the default anatomy, `effect` from `start_s`, the monitor at
 /// its defaults, the `sensors`, and the prediction from the true poses.
 fn twin(effect: Option<FaultEffect>, sensors: &SensorsSection) -> (Twin, Arc<Anatomy>) {
-    twin_on_pins(effect, sensors, false, false)
+    twin_on_pins(effect, 0.0, sensors, false, false)
 }
 
 /// [`twin`] on compliant pins (`compliant`), the prediction knowing they give or not
 /// (`predicted_compliant`).
 fn twin_on_pins(
     effect: Option<FaultEffect>,
+    start_s: f64,
     sensors: &SensorsSection,
     compliant: bool,
     predicted_compliant: bool,
@@ -53,7 +54,7 @@ fn twin_on_pins(
         faults: effect
             .map(|effect| Fault {
                 effect,
-                start_s: 0.0,
+                start_s,
                 end_s: f64::INFINITY,
             })
             .into_iter()
@@ -111,6 +112,92 @@ fn a_joint_encoder_catches_a_drift_when_the_drift_passes_its_noise_bound() {
         (earliest..=at_bound + 0.002).contains(&first.time_s),
         "tripped at {} s, the bound is passed at {at_bound} s",
         first.time_s
+    );
+}
+
+#[test]
+fn a_dual_loop_drive_closes_on_its_joint_side_encoder_when_its_motor_encoder_jumps() {
+    // Arm 1's extend encoder jumps by 3 mm 20 ms in. A drive with only its own encoder
+    // closes on the jump: its servo pulls towards 3 mm times its stiffness until the stop
+    // takes it off. A drive with a joint-side encoder sees the two disagree beyond their bound and
+    // closes on the joint side, so its effort stays the load's, and the monitor names the
+    // cause.
+    let jump = 3e-3;
+    let rating = robot().actuator(ActuatorId::ALL[1]).effort_rating;
+    let extend = |joint_encoders: bool| {
+        let (mut twin, _) = twin_on_pins(
+            Some(FaultEffect::EncoderOffset {
+                actuator: ActuatorId::ALL[1],
+                offset: jump,
+                drift_per_s: 0.0,
+            }),
+            0.02,
+            &SensorsSection {
+                joint_encoders,
+                ..SensorsSection::default()
+            },
+            false,
+            false,
+        );
+        let held = twin.state().actuator_efforts[1].abs();
+        hold(&mut twin, 50);
+        let summary = twin.summary();
+        let events = summary.safety.unwrap().events;
+        (held, summary.peak_efforts[1], events)
+    };
+    let (held, single, _) = extend(false);
+    assert!(
+        single > held + 0.2 * rating,
+        "the single-loop drive peaked at {single} N, held {held} N"
+    );
+    let (held, dual, events) = extend(true);
+    assert!(
+        dual < held + 0.05 * rating,
+        "the dual-loop drive peaked at {dual} N, held {held} N"
+    );
+    // The stop's first step names the disagreement (the motor encoder is also 3 mm from its
+    // setpoint, so tracking trips with it).
+    let first = events.first().expect("the jump was not caught");
+    assert!(
+        events
+            .iter()
+            .any(|e| e.time_s == first.time_s && e.trigger == Trigger::EncoderDisagreement),
+        "{events:?}"
+    );
+}
+
+#[test]
+fn a_drive_weakened_under_its_load_trips_on_its_current_limit_at_once() {
+    // Arm 1's extend weakened to 5 % of its rating 20 ms in, under the muscles' pull (about
+    // 200 N on it, over the 75 N it can now give): its amplifier sits at its current limit
+    // from the next step, far under the effort trigger's 95 % of the rating.
+    let (mut twin, _) = twin_on_pins(
+        Some(FaultEffect::ActuatorWeak {
+            actuator: ActuatorId::ALL[1],
+            fraction: 0.05,
+        }),
+        0.02,
+        &SensorsSection::default(),
+        false,
+        false,
+    );
+    let held = twin.state().actuator_efforts[1].abs();
+    let limit = 0.05 * robot().actuator(ActuatorId::ALL[1]).effort_rating;
+    assert!(held > limit, "held {held} N, under the weakened {limit} N");
+    hold(&mut twin, 50);
+    let safety = twin.summary().safety.unwrap();
+    // The drive gives way at once, so its speed trips with it.
+    let first = safety
+        .events
+        .first()
+        .expect("the weak drive was not caught");
+    assert!(first.time_s <= 0.02 + 2.0 * 0.002 + 1e-9, "{first:?}");
+    assert!(
+        safety.events.iter().any(|e| e.time_s == first.time_s
+            && e.trigger == Trigger::CurrentLimit
+            && e.subject == "arm1_extend"),
+        "{:?}",
+        safety.events
     );
 }
 
@@ -182,7 +269,7 @@ fn on_compliant_pins_the_prediction_follows_the_fragments_sag_on_them() {
     // that balances the muscles against the pins' springs does not.
     let sensors = SensorsSection::default();
     let departure = |predicted_compliant: bool| {
-        let (mut twin, _) = twin_on_pins(None, &sensors, true, predicted_compliant);
+        let (mut twin, _) = twin_on_pins(None, 0.0, &sensors, true, predicted_compliant);
         hold(&mut twin, 1000);
         let safety = twin.summary().safety.unwrap();
         (

@@ -53,11 +53,12 @@ pub enum Verdict {
     /// Nothing reached a rating or the bone-force limit, the monitor did not stop, and the
     /// reduction still ended within tolerance.
     Harmless,
-    /// A push that overloaded the bone or a drive faster than any stop could end: outside the
-    /// robot's control, whatever its monitor does.
+    /// A push that overloaded the bone or a drive faster than any stop could end, a spasm whose
+    /// pull passed the bone's limit with the robot stopped and held, or a power loss with no
+    /// brakes to hold the robot: outside the robot's control, whatever its monitor does.
     BeyondControl,
-    /// A rating or the bone-force limit was reached first, the robot could not be stopped, or
-    /// the reduction ended beyond tolerance and no check shot found it.
+    /// A rating or the bone-force limit was reached first, or the reduction ended beyond
+    /// tolerance and no check shot found it.
     Missed,
 }
 
@@ -194,6 +195,11 @@ fn safety_stop_s(scenario: &sim::scenario::Scenario) -> f64 {
     sim::SafetyLimits::of(&scenario.safety).stop_duration_s()
 }
 
+/// The force the bone must never carry, N (the monitor trips at its share of it).
+fn bone_limit_n(scenario: &sim::scenario::Scenario) -> f64 {
+    sim::SafetyLimits::of(&scenario.safety).bone_force_n
+}
+
 /// Judge one simulated case, with the check shots that followed it (`None`: none taken).
 fn judge(
     index: usize,
@@ -235,9 +241,11 @@ fn judge(
                 safety.events[0].subject,
             ),
         ),
+        // Nothing the robot has can act: it is a design's gap (fit brakes), not a miss of the
+        // monitor's.
         (Some(_), Some(_), _) if !held => (
-            Verdict::Missed,
-            "the monitor tripped, but with neither power nor brakes nothing could stop the robot"
+            Verdict::BeyondControl,
+            "the monitor tripped, but with neither power nor brakes nothing could stop the robot: outside its control (fit holding brakes)"
                 .to_string(),
         ),
         (Some(_), Some(stop), Some((t, what)))
@@ -259,6 +267,25 @@ fn judge(
                     "{what} {:.0} ms after the push, sooner than any stop can end ({:.0} ms from a trip): outside the robot's control{share}",
                     (t - fault_s) * 1e3,
                     safety_stop_s(scenario) * 1e3
+                ),
+            )
+        }
+        // A spasm whose own pull passes the limit also once the robot is stopped and held: no
+        // stop keeps it under, since a held robot cannot lower the muscles' pull.
+        (Some(_), Some(stop), Some((t, what)))
+            if t < stop
+                && held
+                && fault.kind == FaultKindChoice::MuscleSpasm
+                && what.starts_with("the bone force")
+                && summary.peak_bone_force_after_stop_n > bone_limit_n(scenario) =>
+        {
+            (
+                Verdict::BeyondControl,
+                format!(
+                    "{what} {:.0} ms after the spasm began, and its pull reached {:.0} N with the robot stopped and held (limit {:.0} N): no stop keeps it under; deeper relaxation would",
+                    (t - fault_s) * 1e3,
+                    summary.peak_bone_force_after_stop_n,
+                    bone_limit_n(scenario)
                 ),
             )
         }

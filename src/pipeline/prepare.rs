@@ -175,6 +175,8 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
                 .safety
                 .enabled
                 .then_some(scenario.safety.effort_fraction),
+            // The imaging accepts an estimate whose error stays within the tolerance.
+            pose_error_along_axis_m: scenario.tolerance.length_mm * 1e-3,
             ..CheckOptions::default()
         },
         scenario,

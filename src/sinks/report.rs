@@ -93,7 +93,7 @@ pub fn intensifier_json(
 
 /// The plan's pre-flight checks in report form: passed, the samples checked, the violations.
 pub fn checks_json(report: &sim::CheckReport) -> serde_json::Value {
-    json!({ "passed": report.passed(), "samples_checked": report.samples_checked, "peak_pin_pull_n": report.peak_pin_pull_n, "slowed_to": report.slowed_to, "clearance_shortened_to_mm": report.clearance_shortened_to_m.map(|m| m * 1e3), "violations": report.violations })
+    json!({ "passed": report.passed(), "samples_checked": report.samples_checked, "peak_pin_pull_n": report.peak_pin_pull_n, "peak_pin_pull_off_n": report.peak_pin_pull_off_n, "slowed_to": report.slowed_to, "clearance_shortened_to_mm": report.clearance_shortened_to_m.map(|m| m * 1e3), "violations": report.violations })
 }
 
 /// One line of the run summary: each alignment component's 95 % bound from the images'

@@ -83,6 +83,11 @@ pub struct CheckOptions {
     /// The safety monitor's effort trip level, a fraction of each rating (`None`: the
     /// ratings themselves).
     pub effort_trip_fraction: Option<f64>,
+    /// How far along the proximal axis the estimated poses may put the distal fragment from
+    /// where it truly is, m (the alignment tolerance's length, within which the imaging accepts
+    /// an estimate): the pull is checked with the fragment that much further out too, where the
+    /// muscles pull harder.
+    pub pose_error_along_axis_m: f64,
 }
 
 impl Default for CheckOptions {
@@ -94,6 +99,7 @@ impl Default for CheckOptions {
             bone_force_trip_n: None,
             bone_force_margin_fraction: 0.0,
             effort_trip_fraction: None,
+            pose_error_along_axis_m: 0.0,
         }
     }
 }
@@ -120,6 +126,10 @@ pub struct CheckReport {
     pub peak_efforts: Vec<[f64; ACTUATOR_COUNT]>,
     /// Peak quasi-static pull on the distal pins (the muscles' force on the fragment), N.
     pub peak_pin_pull_n: f64,
+    /// The same with the fragment as far out along the axis as the estimate's accepted error
+    /// could put it ([`CheckOptions::pose_error_along_axis_m`]), N: what the bone-force check
+    /// holds under the monitor's trip level.
+    pub peak_pin_pull_off_n: f64,
     /// The share of the scenario's speeds the plan was slowed to so that it passes (`None`:
     /// as planned).
     pub slowed_to: Option<f64>,
@@ -139,6 +149,8 @@ impl CheckReport {
 #[derive(Debug, Default)]
 pub struct CheckWorkspace {
     muscles: MuscleState,
+    /// The muscles with the fragment where the estimate's error could put it.
+    muscles_off: MuscleState,
 }
 
 /// The load on the moving ring (force N, moment about the ring origin N·m, base frame) with the
@@ -224,6 +236,7 @@ pub fn check_plan(
         quasi_static: Vec::with_capacity(plan.samples.len()),
         peak_efforts: vec![[0.0; ACTUATOR_COUNT]; plan.steps.len()],
         peak_pin_pull_n: 0.0,
+        peak_pin_pull_off_n: 0.0,
         slowed_to: None,
         clearance_shortened_to_m: None,
     };
@@ -253,8 +266,32 @@ pub fn check_plan(
         let pull = workspace.muscles.force_on_distal_n.norm();
         report.peak_pin_pull_n = report.peak_pin_pull_n.max(pull);
         if let Some(trip) = options.bone_force_trip_n {
-            let with_margin = pull * (1.0 + options.bone_force_margin_fraction);
+            // The fragment may truly be further out than estimated by the accepted error.
+            let error = options.pose_error_along_axis_m;
+            let off = if error > 0.0 {
+                let further =
+                    nalgebra::Translation3::new(0.0, 0.0, error) * sample.proximal_from_distal;
+                anatomy.muscles.evaluate(
+                    &further,
+                    Some(sample.twist_in_proximal),
+                    &mut workspace.muscles_off,
+                );
+                workspace.muscles_off.force_on_distal_n.norm()
+            } else {
+                pull
+            };
+            let worst = pull.max(off);
+            report.peak_pin_pull_off_n = report.peak_pin_pull_off_n.max(worst);
+            let with_margin = worst * (1.0 + options.bone_force_margin_fraction);
             if with_margin > trip {
+                let further = if off > pull {
+                    format!(
+                        " ({off:.1} N with the fragment {:.2} mm further out, as far as the tolerance's length error could put it)",
+                        error * 1e3
+                    )
+                } else {
+                    String::new()
+                };
                 let margin = if options.bone_force_margin_fraction > 0.0 {
                     format!(
                         ", with its {:.0} % margin {with_margin:.1} N,",
@@ -264,7 +301,7 @@ pub fn check_plan(
                     String::new()
                 };
                 found.push((CheckKind::BoneForce, "distal pins".into(), with_margin, trip, "N", format!(
-                    "the quasi-static pull on the bone {pull:.1} N{margin} passes the safety monitor's trip level {trip:.1} N: the monitor would stop the robot here"
+                    "the quasi-static pull on the bone {pull:.1} N{further}{margin} passes the safety monitor's trip level {trip:.1} N: the monitor would stop the robot here"
                 )));
             }
         }

@@ -23,6 +23,9 @@ pub struct Sensed {
     /// A force/torque sensor between the moving ring and the distal pins: the force the pins
     /// carry, base frame, N (`None` without a sensor).
     pub pin_force_in_base_n: Option<Vector3<f64>>,
+    /// Each drive's amplifier current limit as an effort, N·m or N, as the drive reports it
+    /// (`None`: unpowered, braked or jammed).
+    pub current_limits: [Option<f64>; ACTUATOR_COUNT],
 }
 
 /// What the controller runs with besides its sensors: its integral rate and each drive's gains

@@ -315,17 +315,30 @@ impl FaultSchedule {
     /// Turn the controller's drive commands (encoder coordinates) for the step from `t0` to
     /// `t1` into the plant's input: the encoders' errors taken out of the targets, then each
     /// active fault's effect on the drives, loads, tone and pins.
+    ///
+    /// `joint_side` gives, for drives with a joint-side encoder, how far their two encoders
+    /// may disagree (rad or m): a drive whose motor encoder is further off than that closes
+    /// on its joint-side encoder instead (a dual-loop drive checks them against each other
+    /// at its own rate), so the error never reaches its servo.
     pub fn actuate(
         &self,
         robot: &RobotModel,
         t0: f64,
         t1: f64,
         brake_spec: &crate::twin::brakes::Brakes,
+        joint_side: Option<[f64; ACTUATOR_COUNT]>,
         drives: [Drive; ACTUATOR_COUNT],
     ) -> PlantInput {
         let mut input = PlantInput::idle();
-        let (e0, rate) = self.encoder_errors(t0);
-        let (e1, _) = self.encoder_errors(t1);
+        let (mut e0, mut rate) = self.encoder_errors(t0);
+        let (mut e1, _) = self.encoder_errors(t1);
+        if let Some(bound) = joint_side {
+            for k in 0..ACTUATOR_COUNT {
+                if e0[k].abs() > bound[k] || e1[k].abs() > bound[k] {
+                    (e0[k], e1[k], rate[k]) = (0.0, 0.0, 0.0);
+                }
+            }
+        }
         input.drives = std::array::from_fn(|k| match drives[k] {
             Drive::Servo {
                 target_start,
@@ -484,5 +497,6 @@ pub fn sensed(
         joint_positions: None,
         efforts: *efforts,
         pin_force_in_base_n: None,
+        current_limits: [None; ACTUATOR_COUNT],
     }
 }

@@ -92,17 +92,22 @@ pub enum Trigger {
     /// The load the distal pins carry departs from the plan's quasi-static prediction at the
     /// scenario's muscle tone (a loosening pin, a spasm, or a push on the fragment).
     PinLoad,
+    /// A drive reports its amplifier at its current limit: it can give no more, so it no
+    /// longer follows the path with authority (a weakened drive whose limit sits under the
+    /// effort trigger's share of the rating).
+    CurrentLimit,
 }
 
 impl Trigger {
     /// Every trigger, in report order.
-    pub const ALL: [Trigger; 6] = [
+    pub const ALL: [Trigger; 7] = [
         Trigger::Effort,
         Trigger::TrackingError,
         Trigger::Velocity,
         Trigger::BoneForce,
         Trigger::EncoderDisagreement,
         Trigger::PinLoad,
+        Trigger::CurrentLimit,
     ];
 
     /// The name in reports.
@@ -114,6 +119,7 @@ impl Trigger {
             Trigger::BoneForce => "bone_force",
             Trigger::EncoderDisagreement => "encoder_disagreement",
             Trigger::PinLoad => "pin_load",
+            Trigger::CurrentLimit => "current_limit",
         }
     }
 
@@ -129,6 +135,9 @@ impl Trigger {
             }
             Trigger::PinLoad => {
                 "the distal pins' load departed from the plan's prediction: a loosening pin, a spasm or a push"
+            }
+            Trigger::CurrentLimit => {
+                "a drive's amplifier was at its current limit: the drive could give no more"
             }
         }
     }
@@ -161,6 +170,7 @@ impl SafetyEvent {
             "rad" => (1f64.to_degrees(), "deg"),
             "m/s" => (1e3, "mm/s"),
             "rad/s" => (1f64.to_degrees(), "deg/s"),
+            "fraction" => (100.0, "% of its current limit"),
             other => (1.0, other),
         };
         (self.value * scale, self.limit * scale, unit)
@@ -417,6 +427,17 @@ impl SafetyMonitor {
                 }
             }
         }
+        for (k, limit) in sensed.current_limits.iter().enumerate() {
+            if let Some(limit) = limit.filter(|l| *l > 0.0) {
+                // At the limit to within the solver's rounding ([`AT_LIMIT`]).
+                out.push((
+                    Trigger::CurrentLimit,
+                    k,
+                    sensed.efforts[k].abs() / limit,
+                    crate::twin::model::AT_LIMIT,
+                ));
+            }
+        }
         let pose = self.ring_pose(watched, sensed);
         if let Some(load) = self.pin_load(watched, sensed) {
             self.record.bone_force_estimate_n = load.norm();
@@ -557,6 +578,7 @@ fn unit_of(trigger: Trigger, subject: usize) -> &'static str {
     let kind = ActuatorId::at(subject).map(|id| id.kind);
     match (trigger, kind) {
         (Trigger::BoneForce | Trigger::PinLoad, _) => "N",
+        (Trigger::CurrentLimit, _) => "fraction",
         (Trigger::Effort, Some(ActuatorKind::Swing)) => "N m",
         (Trigger::Effort, _) => "N",
         (Trigger::TrackingError | Trigger::EncoderDisagreement, Some(ActuatorKind::Swing)) => "rad",

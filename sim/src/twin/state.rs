@@ -163,6 +163,8 @@ pub struct RunSummary {
     /// The bone force then and its parts: the total, the muscles' pull the robot's traction
     /// holds (the robot's own share), and a push's, N.
     pub bone_force_at_overload: Option<BoneLoadParts>,
+    /// The largest force on the bone once the monitor's stop had ended (the robot held), N.
+    pub peak_bone_force_after_stop_n: f64,
     /// The state when the safety monitor's stop ended.
     pub state_at_stop: Option<TwinState>,
     /// The last state.
@@ -182,6 +184,7 @@ impl RunSummary {
             first_at_rating_s: None,
             first_over_bone_limit_s: None,
             bone_force_at_overload: None,
+            peak_bone_force_after_stop_n: 0.0,
             state_at_stop: None,
             final_state: None,
         }

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
-use robot_model::{ACTUATOR_COUNT, RobotModel};
+use robot_model::{ACTUATOR_COUNT, ActuatorId, RobotModel};
 
 use crate::anatomy::model::Anatomy;
 use crate::plan::trajectory::ActuatorTrajectory;
@@ -39,6 +39,10 @@ pub struct Twin {
     events: Vec<TwinEvent>,
     /// The faults seen so far.
     fault_records: Vec<FaultRecord>,
+    /// Each drive's amplifier current limit in the last step, as an effort (`None`: no power).
+    current_limits: [Option<f64>; ACTUATOR_COUNT],
+    /// Whether the twin is settling before t = 0: the faults are read as they are at t = 0.
+    settling: bool,
     summary: RunSummary,
 }
 
@@ -82,6 +86,8 @@ impl Twin {
             extra_load: None,
             events: Vec::new(),
             fault_records: Vec::new(),
+            current_limits: [None; ACTUATOR_COUNT],
+            settling: true,
             summary: RunSummary::new(&model),
             model,
         };
@@ -90,6 +96,7 @@ impl Twin {
             twin.step(&hold, &[0.0; ACTUATOR_COUNT])?;
         }
         twin.plant.reset_clock();
+        twin.settling = false;
         twin.monitor = twin.model.safety.map(SafetyMonitor::new);
         twin.summary = RunSummary::new(&twin.model);
         twin.events.clear();
@@ -136,6 +143,7 @@ impl Twin {
         sensed.joint_positions = self.noise.joint_encoders(sensors, &positions);
         let pull = self.plant.muscle_force_n() + self.model.faults.fragment_push_n(t);
         sensed.pin_force_in_base_n = self.noise.force(sensors, &pull);
+        sensed.current_limits = self.current_limits;
         sensed
     }
 
@@ -151,8 +159,27 @@ impl Twin {
         let dt = model.options.dt_s;
         let t0 = self.plant.state.time_s;
         let t1 = (self.plant.state.step + 1) as f64 * dt;
+        // While settling, the plant's clock runs but the faults stay as they are at t = 0
+        // (regression: a fault drawn in the first 0.5 s acted on the settling twin too).
+        let (t0, t1) = if self.settling { (0.0, 0.0) } else { (t0, t1) };
         let supervised = self.monitor.is_some() || !model.faults.is_empty();
-        let sensed = self.sense(t0);
+        let mut sensed = self.sense(t0);
+        // A dual-loop drive closes on its joint-side encoder where the two disagree.
+        let joint_side = model.sensors.joint_encoders.map(|_| {
+            std::array::from_fn(|k| {
+                model
+                    .sensors
+                    .joint_channel(ActuatorId::ALL[k])
+                    .map_or(f64::INFINITY, |c| c.bound())
+            })
+        });
+        if let (Some(bound), Some(joints)) = (joint_side, sensed.joint_positions) {
+            for (k, (position, joint)) in sensed.positions.iter_mut().zip(joints).enumerate() {
+                if (*position - joint).abs() > bound[k] {
+                    *position = joint;
+                }
+            }
+        }
         let reference = Reference {
             setpoints: *setpoints,
             rates: *rates,
@@ -163,9 +190,10 @@ impl Twin {
         if let Some(monitor) = &self.monitor {
             monitor.override_drives(&model.watched(), t1, &mut drives);
         }
-        let mut input = model
-            .faults
-            .actuate(&model.robot, t0, t1, &model.brakes(), drives);
+        let mut input =
+            model
+                .faults
+                .actuate(&model.robot, t0, t1, &model.brakes(), joint_side, drives);
         if let Some((force_n, moment_nm)) = self.extra_load {
             input.ring_wrench.force_n += force_n;
             input.ring_wrench.moment_nm += moment_nm;
@@ -174,12 +202,22 @@ impl Twin {
             self.note_faults(t1);
         }
         self.plant.state.setpoints = *setpoints;
+        self.current_limits = input.drives.map(|d| match d {
+            input::Drive::Servo { max_effort, .. } => Some(max_effort),
+            _ => None,
+        });
         let result = self.plant.step(&input).map(|_| ());
         let push = model.faults.fragment_push_n(t1);
         self.plant.state.bone_force_n = (self.plant.muscle_force_n() + push).norm();
         self.plant.state.muscle_pull_n = self.plant.muscle_force_n().norm();
         self.plant.state.push_n = push.norm();
         self.summary.absorb(&self.plant.state);
+        if self.monitor.as_ref().is_some_and(SafetyMonitor::is_stopped) {
+            self.summary.peak_bone_force_after_stop_n = self
+                .summary
+                .peak_bone_force_after_stop_n
+                .max(self.plant.state.bone_force_n);
+        }
         self.note_exceedances(&model);
         result?;
         let sensed = self.sense(t1);

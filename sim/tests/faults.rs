@@ -465,6 +465,49 @@ fn a_brake_loaded_past_its_holding_effort_slips_at_it_and_never_loads_its_drive_
     );
 }
 
+#[test]
+fn regression_a_fault_in_the_first_half_second_acted_on_the_settling_twin() {
+    // The twin settles for 0.5 s before t = 0 on the same clock the faults read, so a drive
+    // weakened at 0.2 s was already weak when the run began. Settled, the drive still carries
+    // its full share of the muscles' pull, and the fault starts when it is set to.
+    let robot = robot();
+    let rating = robot.actuator(ActuatorId::ALL[1]).effort_rating;
+    let weak = FaultEffect::ActuatorWeak {
+        actuator: ActuatorId::ALL[1],
+        fraction: 1e-3,
+    };
+    let q = home_setpoints();
+    let (mut twin, clean) = (
+        twin(
+            Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap()),
+            fault(weak, 0.2, f64::INFINITY),
+            None,
+            TwinOptions::default(),
+        ),
+        twin(
+            Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap()),
+            FaultSchedule::default(),
+            None,
+            TwinOptions::default(),
+        ),
+    );
+    let (held, expected) = (
+        twin.state().actuator_efforts[1],
+        clean.state().actuator_efforts[1],
+    );
+    assert!(
+        expected.abs() > 1e-3 * rating,
+        "the load on the drive, {expected} N"
+    );
+    assert_eq!(held, expected, "settled under the fault's effect");
+    // 20 ms after the fault (the drive then gives way and, unmonitored, runs out of range).
+    hold(&mut twin, &q, 110);
+    assert!(
+        twin.state().actuator_efforts[1].abs() <= 1e-3 * rating * 1.000_001,
+        "the weakness did not start at 0.2 s"
+    );
+}
+
 /// The monitor's limits with a category and the rest at their defaults.
 fn limits(category: StopCategory) -> SafetyLimits {
     SafetyLimits {

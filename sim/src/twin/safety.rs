@@ -197,8 +197,9 @@ pub struct SafetyRecord {
     pub peak_effort_ratio_after_stop: f64,
     /// The actuator of that peak.
     pub peak_after_stop_actuator: Option<String>,
-    /// How far each drive's encoder moved after its stop ended, rad or m (swing, extend, per
-    /// arm): a brake slipping under a load above its holding effort, or a limp drive.
+    /// How far each joint moved after its stop ended, by its joint-side encoder where fitted
+    /// (else the drive's own), rad or m (swing, extend, per arm): a brake slipping under a load
+    /// above its holding effort, or a limp drive.
     pub slip_after_stop: [f64; ACTUATOR_COUNT],
     /// The last estimate of the force on the bone, N.
     pub bone_force_estimate_n: f64,
@@ -534,17 +535,20 @@ impl SafetyMonitor {
                     self.phase = Phase::Stopped;
                     self.record.stop_completed_s = Some(t);
                     self.clear_since = None;
-                    self.at_stop = Some(sensed.positions);
+                    // Where the joint-side encoders are fitted they read the joint itself,
+                    // not a faulty motor encoder's drift.
+                    self.at_stop = Some(sensed.joint_positions.unwrap_or(sensed.positions));
                 }
             }
             Phase::Stopped => {
                 if let Some(at_stop) = self.at_stop {
-                    for (slip, (now, then)) in self
-                        .record
-                        .slip_after_stop
-                        .iter_mut()
-                        .zip(sensed.positions.iter().zip(at_stop))
-                    {
+                    for (slip, (now, then)) in self.record.slip_after_stop.iter_mut().zip(
+                        sensed
+                            .joint_positions
+                            .unwrap_or(sensed.positions)
+                            .iter()
+                            .zip(at_stop),
+                    ) {
                         *slip = slip.max((now - then).abs());
                     }
                 }

@@ -5,6 +5,10 @@
 use nalgebra::Vector3;
 use robot_model::ACTUATOR_COUNT;
 
+/// An effort at this share of its limit counts as at the limit: a force-limited rapier motor
+/// reaches its limit only to within the solver's rounding.
+pub(crate) const AT_LIMIT: f64 = 0.999;
+
 /// What one drive does during a step. Positions are in the plant's true joint coordinates
 /// (rad for a swing, m for an extend); a faulty encoder is mapped in before the plant sees them.
 #[derive(Debug, Clone, Copy, PartialEq)]

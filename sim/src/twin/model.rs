@@ -17,10 +17,6 @@ pub use crate::twin::pins::PinCompliance;
 use crate::twin::safety::{SafetyLimits, Watched};
 use crate::twin::sensors::{LoadPrediction, SensorModel};
 
-/// An effort at this share of its limit counts as at the limit: a force-limited rapier motor
-/// reaches its limit only to within the solver's rounding.
-pub(crate) const AT_LIMIT: f64 = 0.999;
-
 /// Step, solver, servo and divergence settings of the twin.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TwinOptions {

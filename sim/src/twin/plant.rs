@@ -371,7 +371,7 @@ impl Plant {
         let positions = self.actuated_positions();
         for (k, drive) in input.drives.iter().enumerate() {
             if let Drive::Brake { holding_effort } = *drive
-                && mean.efforts[k].abs() >= crate::twin::model::AT_LIMIT * holding_effort
+                && mean.efforts[k].abs() >= crate::twin::input::AT_LIMIT * holding_effort
             {
                 self.held_at[k] = Some(positions[k]);
             }
@@ -404,7 +404,7 @@ impl Plant {
                 Drive::Servo { max_effort, .. } => max_effort.min(spec.effort_rating),
                 _ => f64::INFINITY,
             };
-            if s.actuator_efforts[k].abs() >= crate::twin::model::AT_LIMIT * limit {
+            if s.actuator_efforts[k].abs() >= crate::twin::input::AT_LIMIT * limit {
                 self.saturated_s[k] += self.model.options.dt_s;
                 if self.saturated_s[k] > self.model.options.saturation_limit_s {
                     return Err(TwinError::Saturated {

@@ -435,7 +435,7 @@ impl SafetyMonitor {
                     Trigger::CurrentLimit,
                     k,
                     sensed.efforts[k].abs() / limit,
-                    crate::twin::model::AT_LIMIT,
+                    crate::twin::input::AT_LIMIT,
                 ));
             }
         }

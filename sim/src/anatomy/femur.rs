@@ -309,8 +309,6 @@ fn describe_length(m: f64) -> String {
     }
 }
 
-/// The mean radius of the mesh's outline in the plane z = 0 (its frame's fracture plane at
-/// right angles to the axis): the square root of the enclosed area over pi, m.
 /// The greatest distance from the z axis of `mesh`'s vertices on the plane through the origin
 /// with `normal` (the cap that the split leaves), m.
 fn face_extent(mesh: &TriangleMesh, normal: &Vector3<f64>) -> f64 {
@@ -325,6 +323,8 @@ fn face_extent(mesh: &TriangleMesh, normal: &Vector3<f64>) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The mean radius of the mesh's outline in the plane z = 0 (its frame's fracture plane at
+/// right angles to the axis): the square root of the enclosed area over pi, m.
 fn section_radius(mesh: &TriangleMesh) -> f64 {
     // Each crossing triangle gives a segment of the outline, directed as the boundary of the
     // part below the plane runs (as in `split_by_plane`), so the shoelace sums consistently.

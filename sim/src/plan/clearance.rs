@@ -2,7 +2,8 @@
 //! faces wherever they overlap across the shaft while steps 2 to 4 move the distal fragment.
 //!
 //! The faces are one plane in the intact bone: through the fracture's point on the axis (the
-//! origin of both fragment frames once reduced), bounded by the shaft's outer radius. The
+//! origin of both fragment frames once reduced), bounded by a disc about the axis that holds the
+//! whole face (`FemurModel::face_extent_m`). The
 //! proximal fragment lies on the side `n . p <= 0` of its face, the distal one on the side
 //! `n . p >= 0` of its own. A lateral move along the face's slope closes the gap by the slope
 //! times the move, a lateral move across it leaves it, and an axial rotation of an oblique face
@@ -19,7 +20,8 @@ pub struct Faces {
     /// Unit normal of the fracture plane in the proximal frame (the distal frame's, too, once
     /// reduced); the proximal fragment lies where `normal . p <= 0`.
     pub normal_in_proximal: Vector3<f64>,
-    /// The shaft's outer radius at the fracture, m: the faces' extent about the axis.
+    /// The radius of the disc about the proximal axis that holds the whole face, m (the face's
+    /// greatest distance from the axis: the real section is neither round nor centred on it).
     pub radius_m: f64,
 }
 

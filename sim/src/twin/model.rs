@@ -197,13 +197,9 @@ impl TwinModel {
 
     /// The holding brakes (the monitor's settings, else their defaults).
     pub(crate) fn brakes(&self) -> crate::twin::brakes::Brakes {
-        let l = self
-            .safety
-            .unwrap_or_else(|| SafetyLimits::of(&crate::twin::spec::SafetySection::default()));
-        crate::twin::brakes::Brakes {
-            holding_ratio: l.brake_holding_ratio,
-            engage_s: l.brake_engage_s,
-        }
+        self.safety
+            .unwrap_or_else(|| SafetyLimits::of(&crate::twin::spec::SafetySection::default()))
+            .brakes()
     }
 
     /// The servo integrators that hold `base_from_ring_start` at rest in static equilibrium

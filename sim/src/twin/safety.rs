@@ -65,6 +65,14 @@ impl SafetyLimits {
         }
     }
 
+    /// The holding brakes these limits set.
+    pub fn brakes(&self) -> crate::twin::brakes::Brakes {
+        crate::twin::brakes::Brakes {
+            holding_ratio: self.brake_holding_ratio,
+            engage_s: self.brake_engage_s,
+        }
+    }
+
     /// How long a stop takes from the trip to its end (brakes engaged, or holding), s.
     pub fn stop_duration_s(&self) -> f64 {
         match self.stop_category {
@@ -309,10 +317,7 @@ impl SafetyMonitor {
         drives: &mut [Drive; ACTUATOR_COUNT],
     ) {
         let l = &self.limits;
-        let brakes = crate::twin::brakes::Brakes {
-            holding_ratio: l.brake_holding_ratio,
-            engage_s: l.brake_engage_s,
-        };
+        let brakes = l.brakes();
         // Power cut `since_s` ago: each brake holds what its friction has built up to.
         let brake = |drives: &mut [Drive; ACTUATOR_COUNT], since_s: f64| {
             for (k, d) in drives.iter_mut().enumerate() {
@@ -415,17 +420,17 @@ impl SafetyMonitor {
                 ));
             }
         }
-        if let Some(joints) = sensed.joint_positions {
-            for id in ActuatorId::ALL {
-                let k = id.index();
-                if let Some(channel) = watched.sensors.joint_channel(id) {
-                    out.push((
-                        Trigger::EncoderDisagreement,
-                        k,
-                        (sensed.positions[k] - joints[k]).abs(),
-                        channel.bound(),
-                    ));
-                }
+        if let (Some(joints), Some(bounds)) = (
+            sensed.joint_positions,
+            watched.sensors.disagreement_bounds(),
+        ) {
+            for (k, bound) in bounds.into_iter().enumerate() {
+                out.push((
+                    Trigger::EncoderDisagreement,
+                    k,
+                    (sensed.positions[k] - joints[k]).abs(),
+                    bound,
+                ));
             }
         }
         for (k, limit) in sensed.current_limits.iter().enumerate() {

@@ -151,6 +151,17 @@ impl SensorModel {
         }
     }
 
+    /// How far each drive's two encoders may disagree before the disagreement is a fault,
+    /// rad or m ([`Channel::bound`] of its joint-side channel); `None` without joint-side
+    /// encoders.
+    pub fn disagreement_bounds(&self) -> Option<[f64; ACTUATOR_COUNT]> {
+        self.joint_encoders?;
+        Some(std::array::from_fn(|k| {
+            self.joint_channel(ActuatorId::ALL[k])
+                .map_or(f64::INFINITY, |c| c.bound())
+        }))
+    }
+
     /// The joint encoder's channel of an actuator, if fitted.
     pub fn joint_channel(&self, id: ActuatorId) -> Option<Channel> {
         self.joint_encoders.map(|[swing, extend]| match id.kind {

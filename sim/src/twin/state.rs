@@ -10,8 +10,6 @@ use crate::twin::model::TwinModel;
 /// The force on the bone and its parts at one moment, N.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct BoneLoadParts {
-    /// When, s.
-    pub time_s: f64,
     /// The force the pins carry to the bone, N.
     pub total_n: f64,
     /// The muscles' pull, which the robot's traction holds: the robot's own share, N.
@@ -160,7 +158,7 @@ pub struct RunSummary {
     pub first_at_rating_s: Option<f64>,
     /// When the force on the bone first passed the monitor's limit, s.
     pub first_over_bone_limit_s: Option<f64>,
-    /// The bone force then and its parts: the total, the muscles' pull the robot's traction
+    /// The bone force at that moment and its parts: the total, the muscles' pull the robot's traction
     /// holds (the robot's own share), and a push's, N.
     pub bone_force_at_overload: Option<BoneLoadParts>,
     /// The largest force on the bone once the monitor's stop had ended (the robot held), N.

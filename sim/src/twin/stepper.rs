@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
-use robot_model::{ACTUATOR_COUNT, ActuatorId, RobotModel};
+use robot_model::{ACTUATOR_COUNT, RobotModel};
 
 use crate::anatomy::model::Anatomy;
 use crate::plan::trajectory::ActuatorTrajectory;
@@ -166,14 +166,7 @@ impl Twin {
         let supervised = self.monitor.is_some() || !model.faults.is_empty();
         let mut sensed = self.sense(t0);
         // A dual-loop drive closes on its joint-side encoder where the two disagree.
-        let joint_side = model.sensors.joint_encoders.map(|_| {
-            std::array::from_fn(|k| {
-                model
-                    .sensors
-                    .joint_channel(ActuatorId::ALL[k])
-                    .map_or(f64::INFINITY, |c| c.bound())
-            })
-        });
+        let joint_side = model.sensors.disagreement_bounds();
         if let (Some(bound), Some(joints)) = (joint_side, sensed.joint_positions) {
             for (k, (position, joint)) in sensed.positions.iter_mut().zip(joints).enumerate() {
                 if (*position - joint).abs() > bound[k] {
@@ -209,8 +202,9 @@ impl Twin {
         });
         let result = self.plant.step(&input).map(|_| ());
         let push = model.faults.fragment_push_n(t1);
-        self.plant.state.bone_force_n = (self.plant.muscle_force_n() + push).norm();
-        self.plant.state.muscle_pull_n = self.plant.muscle_force_n().norm();
+        let pull = self.plant.muscle_force_n();
+        self.plant.state.bone_force_n = (pull + push).norm();
+        self.plant.state.muscle_pull_n = pull.norm();
         self.plant.state.push_n = push.norm();
         self.summary.absorb(&self.plant.state);
         if self.monitor.as_ref().is_some_and(SafetyMonitor::is_stopped) {
@@ -272,7 +266,6 @@ impl Twin {
         {
             self.summary.first_over_bone_limit_s = Some(s.time_s);
             self.summary.bone_force_at_overload = Some(crate::twin::state::BoneLoadParts {
-                time_s: s.time_s,
                 total_n: s.bone_force_n,
                 muscles_n: s.muscle_pull_n,
                 push_n: s.push_n,

@@ -148,6 +148,10 @@ enum ExportCommand {
         /// Output MJCF file.
         #[arg(long, value_name = "OUT.xml")]
         out: PathBuf,
+        /// MuJoCo steps per control step (20: 0.1 ms at the 2 ms control step, where the
+        /// cross-check's limits were measured).
+        #[arg(long, default_value_t = sim::export::MUJOCO_SUBSTEPS as u32, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        substeps: u32,
     },
     /// The planned actuator setpoints and rates at every twin step, as `robossis run` plans them
     /// (imaging included), through the hold.
@@ -413,8 +417,16 @@ pub fn run(cli: Cli) -> Result<()> {
             )
         }
         Some(Command::Export {
-            command: ExportCommand::Mjcf { scenario, out },
-        }) => print(&(robossis::commands::export::mjcf(scenario.as_deref(), &out)? + "\n")),
+            command:
+                ExportCommand::Mjcf {
+                    scenario,
+                    out,
+                    substeps,
+                },
+        }) => print(
+            &(robossis::commands::export::mjcf(scenario.as_deref(), &out, substeps as usize)?
+                + "\n"),
+        ),
         Some(Command::Export {
             command: ExportCommand::Trajectory { scenario, out },
         }) => print(&(robossis::commands::export::trajectory(scenario.as_deref(), &out)? + "\n")),

@@ -7,6 +7,8 @@
 //! - `TWIN_SPEED_REPEATS` (default 5): timed runs, the median reported;
 //! - `TWIN_SPEED_SUBSTEPS`, `TWIN_SPEED_PGS`, `TWIN_SPEED_STEP_MS`: other settings than the
 //!   scenario's, to compare;
+//! - `TWIN_SPEED_ARMS` (`impulse` or `multibody`, default the scenario's): how the arms are
+//!   modelled;
 //! - `TWIN_SPEED_MUJOCO=0`: leave out the MuJoCo agreement (it needs `.venv` with mujoco).
 //!
 //! Writes `target/twin_speed/`: `twin_speed.json` (the figures), and for MuJoCo `model.xml`,
@@ -54,10 +56,21 @@ fn main() {
     let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
     let robot = Arc::new(RobotModel::robossis().unwrap());
     let s = &scenario.simulation;
+    let arms = match std::env::var("TWIN_SPEED_ARMS").as_deref() {
+        Ok("multibody") => sim::ArmFormulation::Multibody,
+        Ok("impulse") => sim::ArmFormulation::Impulse,
+        Ok(other) => panic!("TWIN_SPEED_ARMS = {other:?}: impulse or multibody"),
+        Err(_) => scenario.simulation.arms,
+    };
     let options = TwinOptions {
+        arms,
         dt_s: env_number::<f64>("TWIN_SPEED_STEP_MS").unwrap_or(s.step_ms) * 1e-3,
-        substeps: env_number("TWIN_SPEED_SUBSTEPS").unwrap_or(s.substeps),
-        pgs_iterations: env_number("TWIN_SPEED_PGS").unwrap_or(s.pgs_iterations),
+        substeps: env_number("TWIN_SPEED_SUBSTEPS").unwrap_or_else(|| {
+            s.substeps
+                .unwrap_or_else(|| arms.substeps(scenario.pins.compliant))
+        }),
+        pgs_iterations: env_number("TWIN_SPEED_PGS")
+            .unwrap_or_else(|| s.pgs_iterations.unwrap_or_else(|| arms.pgs_iterations())),
         record_every: 1,
         ..TwinOptions::default()
     };
@@ -66,9 +79,10 @@ fn main() {
     let duration = plan.duration_s() + s.hold_s;
     println!(
         "twin speed: default scenario (gait2392 femur, default muscles), plan {:.1} s + hold {:.1} s; \
-         {} ms steps x {} substeps ({:.0} us), {} Gauss-Seidel passes; one core, median of {repeats}",
+         {:?} arms, {} ms steps x {} substeps ({:.0} us), {} Gauss-Seidel passes; one core, median of {repeats}",
         plan.duration_s(),
         s.hold_s,
+        options.arms,
         options.dt_s * 1e3,
         options.substeps,
         options.dt_s / options.substeps as f64 * 1e6,
@@ -120,7 +134,7 @@ fn main() {
     println!("worst closure gap: {:.5} mm (target 0.01)", gap * 1e3);
 
     // The files for MuJoCo: the exported model, the setpoints, the twin's series.
-    let (xml, sidecar) = sim::export::to_mjcf(&model).unwrap();
+    let (xml, sidecar) = sim::export::to_mjcf(&model, sim::export::MUJOCO_SUBSTEPS).unwrap();
     std::fs::write(out.join("model.xml"), xml).unwrap();
     std::fs::write(
         out.join("model.json"),

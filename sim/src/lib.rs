@@ -33,8 +33,8 @@ pub use plan::{
     Step, StepKind, TrajectoryError, Violation, check_plan, quasi_static_budget,
 };
 pub use twin::{
-    FaultEntry, FaultKindChoice, FaultRecord, FaultSchedule, LoadPrediction, PinCompliance,
-    RunSummary, SafetyEvent, SafetyLimits, SafetyRecord, SafetySection, SensorModel,
+    ArmFormulation, FaultEntry, FaultKindChoice, FaultRecord, FaultSchedule, LoadPrediction,
+    PinCompliance, RunSummary, SafetyEvent, SafetyLimits, SafetyRecord, SafetySection, SensorModel,
     SensorsSection, StopCategory, Trigger, Twin, TwinError, TwinEvent, TwinModel, TwinObserver,
     TwinOptions, TwinState,
 };

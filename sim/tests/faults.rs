@@ -87,40 +87,48 @@ fn assert_efforts_match(got: &[f64; 6], want: &[f64; 6], what: &str) {
 
 #[test]
 fn after_a_stall_the_efforts_equal_the_statics_with_that_joint_locked() {
-    // Arm 2's extend jams; then a new load comes on. Five servos and the jammed screw hold it:
-    // every effort, the jammed joint's reaction included, is the statics at the measured pose.
-    let stalled = ActuatorId {
-        arm: 1,
-        kind: ActuatorKind::Extend,
-    };
-    let mut twin = twin(
-        relaxed_weightless(),
-        fault(
-            FaultEffect::ActuatorStall { actuator: stalled },
-            0.1,
-            f64::INFINITY,
-        ),
-        None,
-        TwinOptions::default(),
-    );
-    let q = home_setpoints();
-    hold(&mut twin, &q, 100);
-    let (force, moment) = (
-        Vector3::new(40.0, -30.0, -400.0),
-        Vector3::new(3.0, -2.0, 4.0),
-    );
-    twin.set_extra_load(Some((force, moment)));
-    let state = hold(&mut twin, &q, 1500);
-    let load = Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z);
-    let want = statics_at_measured(&state, &load);
-    assert_efforts_match(&state.actuator_efforts, &want, "stalled arm 2 extend");
-    // The jammed screw did not move under the new load (it is held, not servoed).
-    let moved = (state.joint_values[1][2] - q[stalled.index()]).abs();
-    assert!(moved < 2e-5, "the jammed joint moved {moved} m");
+    for base in common::each_formulation() {
+        // Arm 2's extend jams; then a new load comes on. Five servos and the jammed screw hold it:
+        // every effort, the jammed joint's reaction included, is the statics at the measured pose.
+        let stalled = ActuatorId {
+            arm: 1,
+            kind: ActuatorKind::Extend,
+        };
+        let mut twin = twin(
+            relaxed_weightless(),
+            fault(
+                FaultEffect::ActuatorStall { actuator: stalled },
+                0.1,
+                f64::INFINITY,
+            ),
+            None,
+            base,
+        );
+        let q = home_setpoints();
+        hold(&mut twin, &q, 100);
+        let (force, moment) = (
+            Vector3::new(40.0, -30.0, -400.0),
+            Vector3::new(3.0, -2.0, 4.0),
+        );
+        twin.set_extra_load(Some((force, moment)));
+        let state = hold(&mut twin, &q, 1500);
+        let load = Vector6::new(force.x, force.y, force.z, moment.x, moment.y, moment.z);
+        let want = statics_at_measured(&state, &load);
+        assert_efforts_match(&state.actuator_efforts, &want, "stalled arm 2 extend");
+        // The jammed screw did not move under the new load (it is held, not servoed).
+        let moved = (state.joint_values[1][2] - q[stalled.index()]).abs();
+        assert!(moved < 2e-5, "the jammed joint moved {moved} m");
+    }
 }
 
 #[test]
 fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_kinematics() {
+    for options in common::each_formulation() {
+        encoder_offset_moves_the_ring(options);
+    }
+}
+
+fn encoder_offset_moves_the_ring(options: TwinOptions) {
     // The controller holds what it believes: the true joint sits `offset` short of the
     // setpoint, and the ring moves where the forward kinematics of the true joints put it.
     let robot = robot();
@@ -141,7 +149,7 @@ fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_kinematics(
             f64::INFINITY,
         ),
         None,
-        TwinOptions::default(),
+        options,
     );
     let q = home_setpoints();
     let before = hold(&mut twin, &q, 50);
@@ -163,17 +171,21 @@ fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_kinematics(
     let moved = after.base_from_ring.translation.vector - before.base_from_ring.translation.vector;
     let turned =
         (after.base_from_ring.rotation * before.base_from_ring.rotation.inverse()).scaled_axis();
-    // Measured: the ring moves 0.98 % (4.9 um along z) more than the kinematics say, at every
-    // solver setting tried (20 x 2: 0.96 %, 10 x 8: 0.97 %), with every joint at its value to
-    // 1e-14: an effect of the twin's passive joints under the servo loads, not of the solver's
-    // convergence (open in the issue 16 note).
+    // Measured: 5e-9 of the motion off, with either formulation of the arms. At 6af3302 the
+    // ring moved 0.98 % more than this, at every solver setting. The one change on this path
+    // since is 4e50343: faults no longer act on the settling twin. This fault is due at 0.2 s,
+    // inside the 0.5 s settling, so it used to wind the servo integrators up against the
+    // offset before t = 0, and the "before" pose was not the setpoints' one. (Not re-run at the
+    // old commit.)
     assert!(
-        (moved - linear).norm() <= 0.01 * linear.norm(),
-        "ring moved {moved:?} m, the kinematics say {linear:?} m"
+        (moved - linear).norm() <= 1e-6 * linear.norm(),
+        "{:?} arms: ring moved {moved:?} m, the kinematics say {linear:?} m",
+        options.arms
     );
     assert!(
-        (turned - angular).norm() <= 0.01 * angular.norm() + 1e-7,
-        "ring turned {turned:?} rad, the kinematics say {angular:?} rad"
+        (turned - angular).norm() <= 1e-6 * angular.norm() + 1e-12,
+        "{:?} arms: ring turned {turned:?} rad, the kinematics say {angular:?} rad",
+        options.arms
     );
     let true_joint = after.joint_values[0][2];
     assert!(
@@ -185,56 +197,58 @@ fn an_encoder_offset_moves_the_ring_by_the_offset_mapped_through_the_kinematics(
 
 #[test]
 fn a_weak_drive_gives_no_more_than_its_fraction_of_the_rating_and_falls_behind() {
-    let robot = robot();
-    let actuator = ActuatorId {
-        arm: 0,
-        kind: ActuatorKind::Extend,
-    };
-    let fraction = 0.05;
-    let limit = fraction * robot.actuator(actuator).effort_rating;
-    let mut twin = twin(
-        relaxed_weightless(),
-        fault(
-            FaultEffect::ActuatorWeak { actuator, fraction },
-            0.1,
-            f64::INFINITY,
-        ),
-        None,
-        TwinOptions {
-            // The twin's own saturation stop is what this drive would hit: keep it out of the way.
-            saturation_limit_s: 100.0,
-            ..TwinOptions::default()
-        },
-    );
-    let q = home_setpoints();
-    hold(&mut twin, &q, 50);
-    // A load that needs more than the weakened drive has.
-    let force = Vector3::new(0.0, 0.0, -600.0);
-    twin.set_extra_load(Some((force, Vector3::zeros())));
-    let mut peak: f64 = 0.0;
-    // Until the joint, unable to hold, runs to its end stop (the twin stops there).
-    for _ in 0..500 {
-        let Ok(s) = twin.step(&q, &[0.0; 6]) else {
-            break;
+    for base in common::each_formulation() {
+        let robot = robot();
+        let actuator = ActuatorId {
+            arm: 0,
+            kind: ActuatorKind::Extend,
         };
-        peak = peak.max(s.actuator_efforts[actuator.index()].abs());
+        let fraction = 0.05;
+        let limit = fraction * robot.actuator(actuator).effort_rating;
+        let mut twin = twin(
+            relaxed_weightless(),
+            fault(
+                FaultEffect::ActuatorWeak { actuator, fraction },
+                0.1,
+                f64::INFINITY,
+            ),
+            None,
+            TwinOptions {
+                // The twin's own saturation stop is what this drive would hit: keep it out of the way.
+                saturation_limit_s: 100.0,
+                ..base
+            },
+        );
+        let q = home_setpoints();
+        hold(&mut twin, &q, 50);
+        // A load that needs more than the weakened drive has.
+        let force = Vector3::new(0.0, 0.0, -600.0);
+        twin.set_extra_load(Some((force, Vector3::zeros())));
+        let mut peak: f64 = 0.0;
+        // Until the joint, unable to hold, runs to its end stop (the twin stops there).
+        for _ in 0..500 {
+            let Ok(s) = twin.step(&q, &[0.0; 6]) else {
+                break;
+            };
+            peak = peak.max(s.actuator_efforts[actuator.index()].abs());
+        }
+        let state = twin.state();
+        let need = statics_at_measured(state, &Vector6::new(0.0, 0.0, -600.0, 0.0, 0.0, 0.0));
+        assert!(
+            need[actuator.index()].abs() > limit,
+            "the load must need more than the limit"
+        );
+        assert!(
+            peak <= limit * 1.001,
+            "peak {peak} N over the weakened limit {limit} N"
+        );
+        assert!(
+            peak >= limit * 0.99,
+            "peak {peak} N: the drive should be at its limit {limit} N"
+        );
+        let lag = (state.joint_values[0][2] - q[actuator.index()]).abs();
+        assert!(lag > 1e-4, "the weak drive should fall behind: {lag} m");
     }
-    let state = twin.state();
-    let need = statics_at_measured(state, &Vector6::new(0.0, 0.0, -600.0, 0.0, 0.0, 0.0));
-    assert!(
-        need[actuator.index()].abs() > limit,
-        "the load must need more than the limit"
-    );
-    assert!(
-        peak <= limit * 1.001,
-        "peak {peak} N over the weakened limit {limit} N"
-    );
-    assert!(
-        peak >= limit * 0.99,
-        "peak {peak} N: the drive should be at its limit {limit} N"
-    );
-    let lag = (state.joint_values[0][2] - q[actuator.index()]).abs();
-    assert!(lag > 1e-4, "the weak drive should fall behind: {lag} m");
 }
 
 #[test]
@@ -278,191 +292,201 @@ fn a_spasm_multiplies_every_muscle_tension_by_its_factor() {
 
 #[test]
 fn loosened_pins_let_the_fragment_slip_by_the_push_over_the_remaining_stiffness() {
-    // An axial push on the fragment through its axis: the pins' anchor gives way by F / k, and
-    // by F / (fraction k) once they have loosened.
-    let stiffness = 2.0e5;
-    let anatomy = relaxed_weightless();
-    let axis = anatomy.base_from_proximal * anatomy.proximal_from_distal_start * Vector3::z();
-    let force = axis * 150.0;
-    let fraction = 0.25;
-    let faults = FaultSchedule {
-        faults: vec![
-            Fault {
-                effect: FaultEffect::ExternalPush {
-                    force_n: force,
-                    on: PushTarget::Fragment,
+    for base in common::each_formulation() {
+        // An axial push on the fragment through its axis: the pins' anchor gives way by F / k, and
+        // by F / (fraction k) once they have loosened.
+        let stiffness = 2.0e5;
+        let anatomy = relaxed_weightless();
+        let axis = anatomy.base_from_proximal * anatomy.proximal_from_distal_start * Vector3::z();
+        let force = axis * 150.0;
+        let fraction = 0.25;
+        let faults = FaultSchedule {
+            faults: vec![
+                Fault {
+                    effect: FaultEffect::ExternalPush {
+                        force_n: force,
+                        on: PushTarget::Fragment,
+                    },
+                    start_s: 0.0,
+                    end_s: f64::INFINITY,
                 },
-                start_s: 0.0,
-                end_s: f64::INFINITY,
-            },
-            Fault {
-                effect: FaultEffect::PinLoosening {
-                    fraction,
-                    ramp_s: 0.0,
+                Fault {
+                    effect: FaultEffect::PinLoosening {
+                        fraction,
+                        ramp_s: 0.0,
+                    },
+                    start_s: 1.5,
+                    end_s: f64::INFINITY,
                 },
-                start_s: 1.5,
-                end_s: f64::INFINITY,
-            },
-        ],
-    };
-    let options = TwinOptions {
-        pin_compliance: Some(sim::PinCompliance {
-            stiffness_n_per_m: stiffness,
-            rotational_stiffness_nm_per_rad: 1e5,
-            anchor_from_fracture_m: 0.05,
-        }),
-        ..TwinOptions::default()
-    };
-    let mut twin = twin(anatomy, faults, None, options);
-    let q = home_setpoints();
-    let slip = |s: &TwinState| {
-        let ring_from_distal = s.base_from_ring.inverse() * s.base_from_distal;
-        let start = {
-            let robot = robot();
-            let a = relaxed_weightless();
-            robot.base_from_ring_home.inverse()
-                * a.base_from_proximal
-                * a.proximal_from_distal_start
+            ],
         };
-        (start.inverse() * ring_from_distal)
-            .translation
-            .vector
-            .norm()
-    };
-    let firm = hold(&mut twin, &q, 700);
-    let loose = hold(&mut twin, &q, 1500);
-    let (d_firm, d_loose) = (slip(&firm), slip(&loose));
-    let (want_firm, want_loose) = (
-        force.norm() / stiffness,
-        force.norm() / (fraction * stiffness),
-    );
-    assert!(
-        (d_firm - want_firm).abs() <= 0.02 * want_firm,
-        "firm pins: slip {d_firm} m, F/k {want_firm} m"
-    );
-    assert!(
-        (d_loose - want_loose).abs() <= 0.02 * want_loose,
-        "loosened pins: slip {d_loose} m, F/(fraction k) {want_loose} m"
-    );
+        let options = TwinOptions {
+            pin_compliance: Some(sim::PinCompliance {
+                stiffness_n_per_m: stiffness,
+                rotational_stiffness_nm_per_rad: 1e5,
+                anchor_from_fracture_m: 0.05,
+            }),
+            substeps: base.arms.substeps(true),
+            ..base
+        };
+        let mut twin = twin(anatomy, faults, None, options);
+        let q = home_setpoints();
+        let slip = |s: &TwinState| {
+            let ring_from_distal = s.base_from_ring.inverse() * s.base_from_distal;
+            let start = {
+                let robot = robot();
+                let a = relaxed_weightless();
+                robot.base_from_ring_home.inverse()
+                    * a.base_from_proximal
+                    * a.proximal_from_distal_start
+            };
+            (start.inverse() * ring_from_distal)
+                .translation
+                .vector
+                .norm()
+        };
+        let firm = hold(&mut twin, &q, 700);
+        let loose = hold(&mut twin, &q, 1500);
+        let (d_firm, d_loose) = (slip(&firm), slip(&loose));
+        let (want_firm, want_loose) = (
+            force.norm() / stiffness,
+            force.norm() / (fraction * stiffness),
+        );
+        assert!(
+            (d_firm - want_firm).abs() <= 0.02 * want_firm,
+            "firm pins: slip {d_firm} m, F/k {want_firm} m"
+        );
+        assert!(
+            (d_loose - want_loose).abs() <= 0.02 * want_loose,
+            "loosened pins: slip {d_loose} m, F/(fraction k) {want_loose} m"
+        );
+    }
 }
 
 #[test]
 fn a_push_on_the_ring_adds_its_statics_to_the_efforts() {
-    let force = Vector3::new(-80.0, 60.0, 150.0);
-    let mut twin = twin(
-        relaxed_weightless(),
-        fault(
-            FaultEffect::ExternalPush {
-                force_n: force,
-                on: PushTarget::Ring,
-            },
-            0.1,
-            f64::INFINITY,
-        ),
-        None,
-        TwinOptions::default(),
-    );
-    let q = home_setpoints();
-    let state = hold(&mut twin, &q, 1500);
-    let want = statics_at_measured(
-        &state,
-        &Vector6::new(force.x, force.y, force.z, 0.0, 0.0, 0.0),
-    );
-    assert_efforts_match(&state.actuator_efforts, &want, "push on the ring");
+    for base in common::each_formulation() {
+        let force = Vector3::new(-80.0, 60.0, 150.0);
+        let mut twin = twin(
+            relaxed_weightless(),
+            fault(
+                FaultEffect::ExternalPush {
+                    force_n: force,
+                    on: PushTarget::Ring,
+                },
+                0.1,
+                f64::INFINITY,
+            ),
+            None,
+            base,
+        );
+        let q = home_setpoints();
+        let state = hold(&mut twin, &q, 1500);
+        let want = statics_at_measured(
+            &state,
+            &Vector6::new(force.x, force.y, force.z, 0.0, 0.0, 0.0),
+        );
+        assert_efforts_match(&state.actuator_efforts, &want, "push on the ring");
+    }
 }
 
 #[test]
 fn power_loss_with_brakes_holds_the_load_and_without_them_the_drives_carry_nothing() {
-    let force = Vector3::new(0.0, 0.0, -300.0);
-    let q = home_setpoints();
-    let run = |brakes: bool| {
-        let mut twin = twin(
-            relaxed_weightless(),
-            fault(FaultEffect::PowerLoss { brakes }, 0.2, f64::INFINITY),
-            None,
-            TwinOptions::default(),
-        );
-        twin.set_extra_load(Some((force, Vector3::zeros())));
-        let before = hold(&mut twin, &q, 100);
-        let mut after = Vec::new();
-        for _ in 0..400 {
-            match twin.step(&q, &[0.0; 6]) {
-                Ok(s) => after.push(s.clone()),
-                Err(_) => break,
+    for base in common::each_formulation() {
+        let force = Vector3::new(0.0, 0.0, -300.0);
+        let q = home_setpoints();
+        let run = |brakes: bool| {
+            let mut twin = twin(
+                relaxed_weightless(),
+                fault(FaultEffect::PowerLoss { brakes }, 0.2, f64::INFINITY),
+                None,
+                base,
+            );
+            twin.set_extra_load(Some((force, Vector3::zeros())));
+            let before = hold(&mut twin, &q, 100);
+            let mut after = Vec::new();
+            for _ in 0..400 {
+                match twin.step(&q, &[0.0; 6]) {
+                    Ok(s) => after.push(s.clone()),
+                    Err(_) => break,
+                }
             }
-        }
-        (before, after)
-    };
-    let (before, after) = run(true);
-    let last = after.last().unwrap();
-    let want = statics_at_measured(last, &Vector6::new(0.0, 0.0, force.z, 0.0, 0.0, 0.0));
-    assert_efforts_match(&last.actuator_efforts, &want, "braked");
-    let moved =
-        (last.base_from_ring.translation.vector - before.base_from_ring.translation.vector).norm();
-    // The brakes' friction builds from nothing over their engagement time, so the ring gives
-    // way at first: by less than the ring alone would fall under the load in that time (the
-    // arms' inertia and the growing friction only slow it), 1/2 (F / m) t^2.
-    let engage_s = SafetySection::default().brake_engage_ms * 1e-3;
-    let ring_kg = robot().moving_ring_inertial.mass_kg;
-    let free_fall = 0.5 * force.norm() / ring_kg * engage_s * engage_s;
-    assert!(
-        moved < free_fall,
-        "the braked ring moved {moved} m, free fall {free_fall} m"
-    );
-    // Once engaged, it holds: still over the last 0.4 s.
-    let settled = (last.base_from_ring.translation.vector
-        - after[after.len() - 200].base_from_ring.translation.vector)
-        .norm();
-    assert!(settled < 1e-7, "the braked ring crept {settled} m");
-    let (_, limp) = run(false);
-    let first = &limp[0];
-    assert!(
-        first.actuator_efforts.iter().all(|e| e.abs() < 1e-9),
-        "limp drives carry {:?}",
-        first.actuator_efforts
-    );
+            (before, after)
+        };
+        let (before, after) = run(true);
+        let last = after.last().unwrap();
+        let want = statics_at_measured(last, &Vector6::new(0.0, 0.0, force.z, 0.0, 0.0, 0.0));
+        assert_efforts_match(&last.actuator_efforts, &want, "braked");
+        let moved = (last.base_from_ring.translation.vector
+            - before.base_from_ring.translation.vector)
+            .norm();
+        // The brakes' friction builds from nothing over their engagement time, so the ring gives
+        // way at first: by less than the ring alone would fall under the load in that time (the
+        // arms' inertia and the growing friction only slow it), 1/2 (F / m) t^2.
+        let engage_s = SafetySection::default().brake_engage_ms * 1e-3;
+        let ring_kg = robot().moving_ring_inertial.mass_kg;
+        let free_fall = 0.5 * force.norm() / ring_kg * engage_s * engage_s;
+        assert!(
+            moved < free_fall,
+            "the braked ring moved {moved} m, free fall {free_fall} m"
+        );
+        // Once engaged, it holds: still over the last 0.4 s.
+        let settled = (last.base_from_ring.translation.vector
+            - after[after.len() - 200].base_from_ring.translation.vector)
+            .norm();
+        assert!(settled < 1e-7, "the braked ring crept {settled} m");
+        let (_, limp) = run(false);
+        let first = &limp[0];
+        assert!(
+            first.actuator_efforts.iter().all(|e| e.abs() < 1e-9),
+            "limp drives carry {:?}",
+            first.actuator_efforts
+        );
+    }
 }
 
 #[test]
 fn a_brake_loaded_past_its_holding_effort_slips_at_it_and_never_loads_its_drive_past_the_rating() {
-    // Power lost with brakes under a load on the ring that the extends' brakes cannot hold
-    // (they hold their rating): the ring keeps moving, and no drive carries more than its
-    // rating at any step.
-    let robot = robot();
-    let rating = robot.actuators().map(|a| a.effort_rating);
-    // A load whose statics at home ask each extend for more than its rating (the three share
-    // it), put on once the brakes have engaged (the power goes at 0.2 s, and they take 10 ms).
-    let force = Vector3::new(0.0, 0.0, -3.3 * rating[1]);
-    let mut twin = twin(
-        relaxed_weightless(),
-        fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
-        None,
-        TwinOptions::default(),
-    );
-    let q = home_setpoints();
-    hold(&mut twin, &q, 110);
-    twin.set_extra_load(Some((force, Vector3::zeros())));
-    let mut rings = Vec::new();
-    for _ in 0..40 {
-        // The slipping ring runs out of an extend's range in a few tens of ms.
-        let Ok(s) = twin.step(&q, &[0.0; 6]) else {
-            break;
-        };
-        for (e, r) in s.actuator_efforts.iter().zip(rating) {
-            assert!(
-                e.abs() <= r * (1.0 + 1e-6),
-                "an effort of {e} against a rating of {r}"
-            );
+    for base in common::each_formulation() {
+        // Power lost with brakes under a load on the ring that the extends' brakes cannot hold
+        // (they hold their rating): the ring keeps moving, and no drive carries more than its
+        // rating at any step.
+        let robot = robot();
+        let rating = robot.actuators().map(|a| a.effort_rating);
+        // A load whose statics at home ask each extend for more than its rating (the three share
+        // it), put on once the brakes have engaged (the power goes at 0.2 s, and they take 10 ms).
+        let force = Vector3::new(0.0, 0.0, -3.3 * rating[1]);
+        let mut twin = twin(
+            relaxed_weightless(),
+            fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
+            None,
+            base,
+        );
+        let q = home_setpoints();
+        hold(&mut twin, &q, 110);
+        twin.set_extra_load(Some((force, Vector3::zeros())));
+        let mut rings = Vec::new();
+        for _ in 0..40 {
+            // The slipping ring runs out of an extend's range in a few tens of ms.
+            let Ok(s) = twin.step(&q, &[0.0; 6]) else {
+                break;
+            };
+            for (e, r) in s.actuator_efforts.iter().zip(rating) {
+                assert!(
+                    e.abs() <= r * (1.0 + 1e-6),
+                    "an effort of {e} against a rating of {r}"
+                );
+            }
+            rings.push(s.base_from_ring.translation.vector);
         }
-        rings.push(s.base_from_ring.translation.vector);
+        // Under the load it keeps moving: the brakes slip.
+        assert!(rings.len() > 3, "{} steps", rings.len());
+        let late = (rings[rings.len() - 1] - rings[rings.len() - 2]).norm();
+        assert!(
+            late > 1e-6,
+            "the ring held ({late} m in the last step): the brakes did not slip"
+        );
     }
-    // Under the load it keeps moving: the brakes slip.
-    assert!(rings.len() > 3, "{} steps", rings.len());
-    let late = (rings[rings.len() - 1] - rings[rings.len() - 2]).norm();
-    assert!(
-        late > 1e-6,
-        "the ring held ({late} m in the last step): the brakes did not slip"
-    );
 }
 
 #[test]
@@ -577,78 +601,82 @@ fn the_monitor_trips_at_the_first_step_over_a_limit_and_never_before() {
 
 #[test]
 fn each_stop_category_ends_in_its_own_time_after_the_trip() {
-    // A stall that trips the tracking limit; the stop ends after the brake engagement (0), the
-    // ramp and the engagement (1), or the ramp (2), to within one step.
-    let q = home_setpoints();
-    let stalled = ActuatorId {
-        arm: 1,
-        kind: ActuatorKind::Extend,
-    };
-    for category in [
-        StopCategory::Category0,
-        StopCategory::Category1,
-        StopCategory::Category2,
-    ] {
-        let safety = limits(category);
-        let mut twin = twin(
-            relaxed_weightless(),
-            fault(
-                FaultEffect::ActuatorStall { actuator: stalled },
-                0.05,
-                f64::INFINITY,
-            ),
-            Some(safety),
-            TwinOptions::default(),
-        );
-        // Move the stalled joint's setpoint away at 5 mm/s until the tracking limit trips.
-        let mut target = q;
-        for _ in 0..400 {
-            target[stalled.index()] += 5e-3 * 0.002;
-            twin.step(&target, &[0.0; 6]).unwrap();
+    for base in common::each_formulation() {
+        // A stall that trips the tracking limit; the stop ends after the brake engagement (0), the
+        // ramp and the engagement (1), or the ramp (2), to within one step.
+        let q = home_setpoints();
+        let stalled = ActuatorId {
+            arm: 1,
+            kind: ActuatorKind::Extend,
+        };
+        for category in [
+            StopCategory::Category0,
+            StopCategory::Category1,
+            StopCategory::Category2,
+        ] {
+            let safety = limits(category);
+            let mut twin = twin(
+                relaxed_weightless(),
+                fault(
+                    FaultEffect::ActuatorStall { actuator: stalled },
+                    0.05,
+                    f64::INFINITY,
+                ),
+                Some(safety),
+                base,
+            );
+            // Move the stalled joint's setpoint away at 5 mm/s until the tracking limit trips.
+            let mut target = q;
+            for _ in 0..400 {
+                target[stalled.index()] += 5e-3 * 0.002;
+                twin.step(&target, &[0.0; 6]).unwrap();
+            }
+            let record = twin.summary().safety.unwrap();
+            let trip = record.events[0].time_s;
+            let done = record.stop_completed_s.unwrap();
+            let expected = safety.stop_duration_s();
+            assert!(
+                (done - trip - expected).abs() <= 0.002 + 1e-9,
+                "{category:?}: stopped {} ms after the trip, expected {} ms",
+                (done - trip) * 1e3,
+                expected * 1e3
+            );
+            assert!(done - trip <= 0.050, "{category:?}: over 50 ms");
         }
-        let record = twin.summary().safety.unwrap();
-        let trip = record.events[0].time_s;
-        let done = record.stop_completed_s.unwrap();
-        let expected = safety.stop_duration_s();
-        assert!(
-            (done - trip - expected).abs() <= 0.002 + 1e-9,
-            "{category:?}: stopped {} ms after the trip, expected {} ms",
-            (done - trip) * 1e3,
-            expected * 1e3
-        );
-        assert!(done - trip <= 0.050, "{category:?}: over 50 ms");
     }
 }
 
 #[test]
 fn the_same_fault_run_is_bitwise_identical() {
-    let run = || {
-        let spec = AnatomySpec::default();
-        let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
-        let mut twin = twin(
-            anatomy,
-            fault(
-                FaultEffect::MuscleSpasm {
-                    factor: 2.5,
-                    ramp_s: 0.1,
-                },
-                0.1,
-                f64::INFINITY,
-            ),
-            Some(limits(StopCategory::Category1)),
-            TwinOptions::default(),
-        );
-        let q = home_setpoints();
-        let mut states: Vec<TwinState> = Vec::new();
-        for _ in 0..600 {
-            states.push(twin.step(&q, &[0.0; 6]).unwrap().clone());
-        }
-        (states, twin.summary().safety)
-    };
-    let (a, sa) = run();
-    let (b, sb) = run();
-    assert_eq!(a, b);
-    assert_eq!(sa, sb);
+    for base in common::each_formulation() {
+        let run = || {
+            let spec = AnatomySpec::default();
+            let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
+            let mut twin = twin(
+                anatomy,
+                fault(
+                    FaultEffect::MuscleSpasm {
+                        factor: 2.5,
+                        ramp_s: 0.1,
+                    },
+                    0.1,
+                    f64::INFINITY,
+                ),
+                Some(limits(StopCategory::Category1)),
+                base,
+            );
+            let q = home_setpoints();
+            let mut states: Vec<TwinState> = Vec::new();
+            for _ in 0..600 {
+                states.push(twin.step(&q, &[0.0; 6]).unwrap().clone());
+            }
+            (states, twin.summary().safety)
+        };
+        let (a, sa) = run();
+        let (b, sb) = run();
+        assert_eq!(a, b);
+        assert_eq!(sa, sb);
+    }
 }
 
 #[test]

@@ -38,65 +38,67 @@ fn twin_at(
 /// step and substeps.
 #[test]
 fn static_equilibrium_matches_the_statics() {
-    let robot = robot();
-    let options = TwinOptions::default();
-    let cases = [
-        (
-            [0.01, -0.02, 0.03],
-            [0.0, 0.0, 0.0],
-            ([30.0, -40.0, -450.0], [2.0, -3.0, 5.0]),
-        ),
-        (
-            [-0.02, 0.01, 0.05],
-            [0.05, -0.08, 0.1],
-            ([-60.0, 20.0, -300.0], [-4.0, 1.0, 2.0]),
-        ),
-        (
-            [0.0, 0.03, -0.02],
-            [-0.1, 0.05, -0.15],
-            ([10.0, 80.0, -500.0], [1.0, 6.0, -3.0]),
-        ),
-    ];
-    for (t, r, (f, m)) in cases {
-        let at = pose(&robot, t, r);
-        let mut twin = twin_at(&robot, relaxed_weightless(), &at, options);
-        let load = (Vector3::from(f), Vector3::from(m));
-        twin.set_extra_load(Some(load));
-        let ik = robot.inverse_kinematics(&at).unwrap();
-        let q = ik.joints.actuated();
-        for _ in 0..1000 {
-            twin.step(&q, &[0.0; 6]).unwrap();
-        }
-        let wrench = Vector6::new(f[0], f[1], f[2], m[0], m[1], m[2]);
-        let statics = robot.statics(&ik, &wrench).unwrap();
-        let got = twin.state().actuator_efforts;
-        for (k, got_k) in got.iter().enumerate() {
-            let kind_max = (k % 2..6)
-                .step_by(2)
-                .map(|j| statics.actuator_efforts[j].abs())
-                .fold(0.0, f64::max);
-            let scale = statics.actuator_efforts[k].abs().max(0.1 * kind_max);
-            let err = (got_k - statics.actuator_efforts[k]).abs();
+    for base in common::each_formulation() {
+        let robot = robot();
+        let options = base;
+        let cases = [
+            (
+                [0.01, -0.02, 0.03],
+                [0.0, 0.0, 0.0],
+                ([30.0, -40.0, -450.0], [2.0, -3.0, 5.0]),
+            ),
+            (
+                [-0.02, 0.01, 0.05],
+                [0.05, -0.08, 0.1],
+                ([-60.0, 20.0, -300.0], [-4.0, 1.0, 2.0]),
+            ),
+            (
+                [0.0, 0.03, -0.02],
+                [-0.1, 0.05, -0.15],
+                ([10.0, 80.0, -500.0], [1.0, 6.0, -3.0]),
+            ),
+        ];
+        for (t, r, (f, m)) in cases {
+            let at = pose(&robot, t, r);
+            let mut twin = twin_at(&robot, relaxed_weightless(), &at, options);
+            let load = (Vector3::from(f), Vector3::from(m));
+            twin.set_extra_load(Some(load));
+            let ik = robot.inverse_kinematics(&at).unwrap();
+            let q = ik.joints.actuated();
+            for _ in 0..1000 {
+                twin.step(&q, &[0.0; 6]).unwrap();
+            }
+            let wrench = Vector6::new(f[0], f[1], f[2], m[0], m[1], m[2]);
+            let statics = robot.statics(&ik, &wrench).unwrap();
+            let got = twin.state().actuator_efforts;
+            for (k, got_k) in got.iter().enumerate() {
+                let kind_max = (k % 2..6)
+                    .step_by(2)
+                    .map(|j| statics.actuator_efforts[j].abs())
+                    .fold(0.0, f64::max);
+                let scale = statics.actuator_efforts[k].abs().max(0.1 * kind_max);
+                let err = (got_k - statics.actuator_efforts[k]).abs();
+                assert!(
+                    err <= 0.01 * scale,
+                    "pose {t:?}: actuator {k}: twin {} statics {}",
+                    got_k,
+                    statics.actuator_efforts[k]
+                );
+            }
+            // The ball forces on the ring from the constraint impulses agree too (1 % of the load).
+            for (arm, s) in twin.state().ball_forces_n.iter().zip(&statics.arms) {
+                assert!(
+                    (arm - s.ball_force_n).norm() <= 0.01 * load.0.norm(),
+                    "{arm} vs {}",
+                    s.ball_force_n
+                );
+            }
             assert!(
-                err <= 0.01 * scale,
-                "pose {t:?}: actuator {k}: twin {} statics {}",
-                got_k,
-                statics.actuator_efforts[k]
+                twin.state().loop_residual_m < 1e-5,
+                "closure gap {} m",
+                twin.state().loop_residual_m
             );
         }
-        // The ball forces on the ring from the constraint impulses agree too (1 % of the load).
-        for (arm, s) in twin.state().ball_forces_n.iter().zip(&statics.arms) {
-            assert!(
-                (arm - s.ball_force_n).norm() <= 0.01 * load.0.norm(),
-                "{arm} vs {}",
-                s.ball_force_n
-            );
-        }
-        assert!(
-            twin.state().loop_residual_m < 1e-5,
-            "closure gap {} m",
-            twin.state().loop_residual_m
-        );
     }
 }
 
@@ -104,19 +106,21 @@ fn static_equilibrium_matches_the_statics() {
 /// applied each step used to accumulate and the robot ran away within 0.1 s.
 #[test]
 fn regression_applied_moments_do_not_accumulate() {
-    let robot = robot();
-    let at = robot.base_from_ring_home;
-    let mut twin = twin_at(&robot, relaxed_weightless(), &at, TwinOptions::default());
-    twin.set_extra_load(Some((Vector3::zeros(), Vector3::new(5.0, 0.0, 0.0))));
-    let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
-    for _ in 0..1000 {
-        twin.step(&q, &[0.0; 6]).unwrap();
+    for base in common::each_formulation() {
+        let robot = robot();
+        let at = robot.base_from_ring_home;
+        let mut twin = twin_at(&robot, relaxed_weightless(), &at, base);
+        twin.set_extra_load(Some((Vector3::zeros(), Vector3::new(5.0, 0.0, 0.0))));
+        let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
+        for _ in 0..1000 {
+            twin.step(&q, &[0.0; 6]).unwrap();
+        }
+        let drift = (twin.state().base_from_ring.translation.vector - at.translation.vector).norm();
+        assert!(
+            drift < 1e-5,
+            "ring drifted {drift} m under a constant 5 N m"
+        );
     }
-    let drift = (twin.state().base_from_ring.translation.vector - at.translation.vector).norm();
-    assert!(
-        drift < 1e-5,
-        "ring drifted {drift} m under a constant 5 N m"
-    );
 }
 
 fn default_plan(robot: &RobotModel, anatomy: &Anatomy) -> Plan {
@@ -143,37 +147,34 @@ fn default_plan(robot: &RobotModel, anatomy: &Anatomy) -> Plan {
 
 #[test]
 fn loops_stay_closed_and_the_reduction_lands_under_full_muscle_pull() {
-    let robot = robot();
-    let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
-    let plan = default_plan(&robot, &anatomy);
-    let trajectory = ActuatorTrajectory::from_plan(&plan).unwrap();
-    let mut twin = twin_at(
-        &robot,
-        anatomy,
-        &robot.base_from_ring_home,
-        TwinOptions::default(),
-    );
-    let summary = twin
-        .run(&trajectory, plan.duration_s() + 1.0, &mut ())
-        .unwrap();
-    assert!(
-        summary.peak_muscle_total_n > 480.0,
-        "muscles peaked at {} N",
-        summary.peak_muscle_total_n
-    );
-    assert!(
-        summary.worst_loop_residual_m < 1e-5,
-        "closure opened {} m",
-        summary.worst_loop_residual_m
-    );
-    let end = summary.final_state.unwrap().alignment;
-    assert!(
-        end.translation_m < 1e-4
-            && end.angulation_rad < 1e-3
-            && end.rotation_rad.abs() < 1e-3
-            && end.length_m.abs() < 1e-4,
-        "{end:?}"
-    );
+    for base in common::each_formulation() {
+        let robot = robot();
+        let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
+        let plan = default_plan(&robot, &anatomy);
+        let trajectory = ActuatorTrajectory::from_plan(&plan).unwrap();
+        let mut twin = twin_at(&robot, anatomy, &robot.base_from_ring_home, base);
+        let summary = twin
+            .run(&trajectory, plan.duration_s() + 1.0, &mut ())
+            .unwrap();
+        assert!(
+            summary.peak_muscle_total_n > 480.0,
+            "muscles peaked at {} N",
+            summary.peak_muscle_total_n
+        );
+        assert!(
+            summary.worst_loop_residual_m < 1e-5,
+            "closure opened {} m",
+            summary.worst_loop_residual_m
+        );
+        let end = summary.final_state.unwrap().alignment;
+        assert!(
+            end.translation_m < 1e-4
+                && end.angulation_rad < 1e-3
+                && end.rotation_rad.abs() < 1e-3
+                && end.length_m.abs() < 1e-4,
+            "{end:?}"
+        );
+    }
 }
 
 #[test]
@@ -202,13 +203,13 @@ fn alignment_error_is_zero_when_aligned_and_matches_hand_values() {
     assert!((twist.rotation_rad + 0.3).abs() < 1e-15 && twist.angulation_rad < 1e-15);
 }
 
-fn short_run(robot: &Arc<RobotModel>) -> Vec<TwinState> {
+fn short_run(robot: &Arc<RobotModel>, base: TwinOptions) -> Vec<TwinState> {
     let anatomy = Arc::new(Anatomy::new(&AnatomySpec::default()).unwrap());
     let plan = default_plan(robot, &anatomy);
     let trajectory = ActuatorTrajectory::from_plan(&plan).unwrap();
     let options = TwinOptions {
         record_every: 1,
-        ..TwinOptions::default()
+        ..base
     };
     let mut twin = twin_at(robot, anatomy, &robot.base_from_ring_home, options);
     let mut states = Vec::new();
@@ -218,11 +219,13 @@ fn short_run(robot: &Arc<RobotModel>) -> Vec<TwinState> {
 
 #[test]
 fn identical_runs_are_bitwise_identical() {
-    let robot = robot();
-    let a = serde_json::to_string(&short_run(&robot)).unwrap();
-    let b = serde_json::to_string(&short_run(&robot)).unwrap();
-    assert!(a.len() > 10_000);
-    assert!(a == b, "two runs differ");
+    for base in common::each_formulation() {
+        let robot = robot();
+        let a = serde_json::to_string(&short_run(&robot, base)).unwrap();
+        let b = serde_json::to_string(&short_run(&robot, base)).unwrap();
+        assert!(a.len() > 10_000);
+        assert!(a == b, "two runs differ");
+    }
 }
 
 #[test]
@@ -231,7 +234,9 @@ fn runs_in_parallel_share_the_model() {
     let handles: Vec<_> = (0..2)
         .map(|_| {
             let robot = robot.clone();
-            std::thread::spawn(move || serde_json::to_string(&short_run(&robot)).unwrap())
+            std::thread::spawn(move || {
+                serde_json::to_string(&short_run(&robot, TwinOptions::default())).unwrap()
+            })
         })
         .collect();
     let results: Vec<String> = handles.into_iter().map(|h| h.join().unwrap()).collect();
@@ -275,60 +280,64 @@ fn an_opening_loop_is_a_divergence() {
 
 #[test]
 fn a_saturated_actuator_is_a_divergence() {
-    let robot = robot();
-    let at = robot.base_from_ring_home;
-    let options = TwinOptions {
-        saturation_limit_s: 0.05,
-        ..TwinOptions::default()
-    };
-    let mut twin = twin_at(&robot, relaxed_weightless(), &at, options);
-    // 3.1 kN towards the fixed ring, at the ring's origin between arms 1 and 3: each would need
-    // 1550 N, past its 1500 N rating, so both saturate while the ring creeps.
-    twin.set_extra_load(Some((Vector3::new(0.0, 0.0, -3100.0), Vector3::zeros())));
-    let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
-    let err = (0..2000)
-        .find_map(|_| twin.step(&q, &[0.0; 6]).err())
-        .expect("must saturate");
-    match err {
-        TwinError::Saturated {
-            actuator,
-            duration_s,
-            ..
-        } => {
-            assert!(
-                actuator.ends_with("_extend") && duration_s > 0.05,
-                "{actuator} {duration_s}"
-            );
+    for base in common::each_formulation() {
+        let robot = robot();
+        let at = robot.base_from_ring_home;
+        let options = TwinOptions {
+            saturation_limit_s: 0.05,
+            ..base
+        };
+        let mut twin = twin_at(&robot, relaxed_weightless(), &at, options);
+        // 3.1 kN towards the fixed ring, at the ring's origin between arms 1 and 3: each would need
+        // 1550 N, past its 1500 N rating, so both saturate while the ring creeps.
+        twin.set_extra_load(Some((Vector3::new(0.0, 0.0, -3100.0), Vector3::zeros())));
+        let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
+        let err = (0..2000)
+            .find_map(|_| twin.step(&q, &[0.0; 6]).err())
+            .expect("must saturate");
+        match err {
+            TwinError::Saturated {
+                actuator,
+                duration_s,
+                ..
+            } => {
+                assert!(
+                    actuator.ends_with("_extend") && duration_s > 0.05,
+                    "{actuator} {duration_s}"
+                );
+            }
+            other => panic!("{other}"),
         }
-        other => panic!("{other}"),
     }
 }
 
 #[test]
 fn a_joint_past_its_range_is_a_divergence() {
-    let robot = robot();
-    let at = robot.base_from_ring_home;
-    let mut twin = twin_at(&robot, relaxed_weightless(), &at, TwinOptions::default());
-    // Ramp every extension towards 160 mm, past the 140 mm stroke, at 100 mm/s.
-    let trajectory = ActuatorTrajectory::new(
-        vec![0.0, 1.6],
-        vec![[0.0; 6], [0.0, 0.16, 0.0, 0.16, 0.0, 0.16]],
-    )
-    .unwrap();
-    let err = twin.run(&trajectory, 2.0, &mut ()).unwrap_err();
-    match err {
-        TwinError::JointOutOfRange {
-            joint,
-            value,
-            upper,
-            ..
-        } => {
-            assert!(
-                joint.ends_with("_extend") && value > upper && upper == 0.14,
-                "{joint} {value}"
-            );
+    for base in common::each_formulation() {
+        let robot = robot();
+        let at = robot.base_from_ring_home;
+        let mut twin = twin_at(&robot, relaxed_weightless(), &at, base);
+        // Ramp every extension towards 160 mm, past the 140 mm stroke, at 100 mm/s.
+        let trajectory = ActuatorTrajectory::new(
+            vec![0.0, 1.6],
+            vec![[0.0; 6], [0.0, 0.16, 0.0, 0.16, 0.0, 0.16]],
+        )
+        .unwrap();
+        let err = twin.run(&trajectory, 2.0, &mut ()).unwrap_err();
+        match err {
+            TwinError::JointOutOfRange {
+                joint,
+                value,
+                upper,
+                ..
+            } => {
+                assert!(
+                    joint.ends_with("_extend") && value > upper && upper == 0.14,
+                    "{joint} {value}"
+                );
+            }
+            other => panic!("{other}"),
         }
-        other => panic!("{other}"),
     }
 }
 
@@ -337,43 +346,45 @@ fn a_joint_past_its_range_is_a_divergence() {
 /// displacement is the translational compliance alone.
 #[test]
 fn compliant_pins_deflect_by_load_over_stiffness() {
-    let robot = robot();
-    let spec = AnatomySpec {
-        gravity_in_base: Vector3::zeros(),
-        ..AnatomySpec::default()
-    };
-    let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
-    let at = robot.base_from_ring_home;
-    let stiffness = 2.0e5;
-    let run = |pins: Option<f64>| {
-        let options = TwinOptions {
-            pin_compliance: pins.map(|k| sim::PinCompliance {
-                stiffness_n_per_m: k,
-                rotational_stiffness_nm_per_rad: 1e5,
-                anchor_from_fracture_m: 0.14,
-            }),
-            ..TwinOptions::default()
+    for base in common::each_formulation() {
+        let robot = robot();
+        let spec = AnatomySpec {
+            gravity_in_base: Vector3::zeros(),
+            ..AnatomySpec::default()
         };
-        let mut twin = twin_at(&robot, anatomy.clone(), &at, options);
-        let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
-        for _ in 0..1500 {
-            twin.step(&q, &[0.0; 6]).unwrap();
-        }
-        twin.state().clone()
-    };
-    let rigid = run(None);
-    let soft = run(Some(stiffness));
-    let anchor = nalgebra::Point3::new(0.0, 0.0, 0.14);
-    let deflection = (soft.base_from_distal * anchor - rigid.base_from_distal * anchor).norm();
-    let mut muscles = sim::MuscleState::default();
-    anatomy
-        .muscles
-        .evaluate(&anatomy.proximal_from_distal_start, None, &mut muscles);
-    let expected = muscles.force_on_distal_n.norm() / stiffness;
-    assert!(
-        (deflection - expected).abs() < 0.1 * expected,
-        "deflection {deflection} m, F/k {expected} m"
-    );
+        let anatomy = Arc::new(Anatomy::new(&spec).unwrap());
+        let at = robot.base_from_ring_home;
+        let stiffness = 2.0e5;
+        let run = |pins: Option<f64>| {
+            let options = TwinOptions {
+                pin_compliance: pins.map(|k| sim::PinCompliance {
+                    stiffness_n_per_m: k,
+                    rotational_stiffness_nm_per_rad: 1e5,
+                    anchor_from_fracture_m: 0.14,
+                }),
+                ..base
+            };
+            let mut twin = twin_at(&robot, anatomy.clone(), &at, options);
+            let q = robot.inverse_kinematics(&at).unwrap().joints.actuated();
+            for _ in 0..1500 {
+                twin.step(&q, &[0.0; 6]).unwrap();
+            }
+            twin.state().clone()
+        };
+        let rigid = run(None);
+        let soft = run(Some(stiffness));
+        let anchor = nalgebra::Point3::new(0.0, 0.0, 0.14);
+        let deflection = (soft.base_from_distal * anchor - rigid.base_from_distal * anchor).norm();
+        let mut muscles = sim::MuscleState::default();
+        anatomy
+            .muscles
+            .evaluate(&anatomy.proximal_from_distal_start, None, &mut muscles);
+        let expected = muscles.force_on_distal_n.norm() / stiffness;
+        assert!(
+            (deflection - expected).abs() < 0.1 * expected,
+            "deflection {deflection} m, F/k {expected} m"
+        );
+    }
 }
 
 #[test]

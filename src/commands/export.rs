@@ -17,8 +17,9 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     imaging::io::write_atomic(path, bytes).environment(format!("cannot write {}", path.display()))
 }
 
-/// `robossis export mjcf [SCENARIO] --out OUT.xml`: OUT.xml and OUT.json.
-pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String> {
+/// `robossis export mjcf [SCENARIO] --out OUT.xml [--substeps N]`: OUT.xml and OUT.json, MuJoCo
+/// stepping `substeps` times per control step.
+pub fn mjcf(scenario: Option<&Path>, out: &Path, substeps: usize) -> Result<String> {
     let (prep, name) = crate::commands::run::load(scenario)?;
     let model = TwinModel::new(
         prep.robot.clone(),
@@ -27,7 +28,7 @@ pub fn mjcf(scenario: Option<&Path>, out: &Path) -> Result<String> {
         prep.twin_options,
     )
     .bad_input("the twin's model")?;
-    let (xml, sidecar) = sim::export::to_mjcf(&model).bad_input("export mjcf")?;
+    let (xml, sidecar) = sim::export::to_mjcf(&model, substeps).bad_input("export mjcf")?;
     let json = serde_json::to_vec_pretty(&sidecar).environment("cannot serialize the sidecar")?;
     let sidecar_path = out.with_extension("json");
     write(out, xml.as_bytes())?;

@@ -138,8 +138,9 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
     let s = &scenario.simulation;
     let twin_options = TwinOptions {
         dt_s: s.step_ms * 1e-3,
-        substeps: s.substeps,
-        pgs_iterations: s.pgs_iterations,
+        arms: s.arms,
+        substeps: s.substeps(scenario.pins.compliant),
+        pgs_iterations: s.pgs_iterations(),
         pin_compliance: if scenario.pins.compliant {
             PinCompliance::of_pins(&anatomy.distal_pins)
         } else {

@@ -38,7 +38,13 @@ fn suggestion(message: &str) -> Option<String> {
 /// Parse scenario text and check every number's range; `origin` names it in errors, which give
 /// the line of the field (when the file sets it) and the allowed range.
 pub fn parse(text: &str, origin: &str) -> Result<Scenario> {
-    let scenario: Scenario = parse_toml(text, origin)?;
+    let mut scenario: Scenario = parse_toml(text, origin)?;
+    // The solver's defaults follow the arms' formulation; filled in here, so that a report's
+    // scenario shows what ran.
+    let compliant = scenario.pins.compliant;
+    let s = &mut scenario.simulation;
+    s.substeps = Some(s.substeps(compliant));
+    s.pgs_iterations = Some(s.pgs_iterations());
     if let Some(e) = scenario.out_of_range() {
         let at = line_of(text, &e.field).map_or_else(String::new, |line| format!(":{line}"));
         return Err(Error::bad_input(format!("{origin}{at}: {e}")));

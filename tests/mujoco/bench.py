@@ -107,10 +107,10 @@ def write_series(path, header, result):
 
 
 def agreement(directory):
-    """The twin's series against MuJoCo at the twin's own substep (the cross-check's comparison)."""
+    """The twin's series against MuJoCo at the export's step (the cross-check's comparison)."""
     reference = run(directory)
     rows, failures = compare(directory / "twin.csv", reference)
-    print(f"MuJoCo {mujoco.__version__} agreement at {reference['step_s'] * 1e3:g} ms (the twin's substep):")
+    print(f"MuJoCo {mujoco.__version__} agreement, MuJoCo at {reference['step_s'] * 1e3:g} ms (the export's step):")
     print("\n".join("  " + r for r in rows))
     print("  within the cross-check's limits" if not failures else "  beyond the limits:\n  " + "\n  ".join(failures))
     return reference

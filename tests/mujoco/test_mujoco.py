@@ -86,10 +86,15 @@ def mujoco_run(robossis_bin, path, out):
     return _MUJOCO[path]
 
 
+@pytest.mark.parametrize("arms", ["impulse", "multibody"])
 @pytest.mark.parametrize("scenario", ["default", "high_tone"])
-def test_the_twin_agrees_with_mujoco(scenario, robossis_bin, root, tmp_path):
+def test_the_twin_agrees_with_mujoco(scenario, arms, robossis_bin, root, tmp_path):
+    """Both formulations of the twin's arms against the same MuJoCo run (MuJoCo at the export's
+    0.1 ms step; the twin at its own defaults: impulse 20 substeps, multibody 2)."""
     path = root / "scenarios" / f"{scenario}.toml"
-    twin_run(robossis_bin, path, tmp_path)
+    twin_scenario = tmp_path / f"{scenario}_{arms}.toml"
+    twin_scenario.write_text(path.read_text() + f'\n[simulation]\narms = "{arms}"\n')
+    twin_run(robossis_bin, twin_scenario, tmp_path)
     mujoco, sidecar = mujoco_run(robossis_bin, path, tmp_path)
     rows, failures = compare(tmp_path / "twin.csv", mujoco)
     # Speed on the same trajectory, in control steps per second of wall time: the twin's
@@ -102,7 +107,7 @@ def test_the_twin_agrees_with_mujoco(scenario, robossis_bin, root, tmp_path):
     settle = round(side["settle_s"] / side["control_dt_s"])
     twin_rate = (steps + settle) / report["timings_s"]["simulation"]
     mujoco_rate = steps / mujoco["wall_s"]
-    print(f"\n{scenario}: twin against MuJoCo {__import__('mujoco').__version__}, {steps} steps of {side['control_dt_s'] * 1e3:g} ms")
+    print(f"\n{scenario}, {arms} arms: twin against MuJoCo {__import__('mujoco').__version__}, {steps} steps of {side['control_dt_s'] * 1e3:g} ms")
     print("\n".join(rows))
     print(f"speed: twin {twin_rate:.0f} steps/s, MuJoCo (Python-driven) {mujoco_rate:.0f} steps/s, ratio twin/MuJoCo {twin_rate / mujoco_rate:.2f}")
     assert not failures, "the engines disagree:\n" + "\n".join(failures)

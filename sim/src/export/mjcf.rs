@@ -67,7 +67,7 @@ pub struct MuscleRecord {
 /// The sidecar of an exported model: the controller, the start, and the muscle law.
 #[derive(Debug, Clone, Serialize)]
 pub struct MjcfSidecar {
-    /// The MuJoCo time step: the twin's physics substep, s.
+    /// The MuJoCo time step, s.
     pub timestep_s: f64,
     /// The twin's control step, s.
     pub control_dt_s: f64,
@@ -142,8 +142,15 @@ fn site(out: &mut String, indent: &str, name: &str, p: &Point3<f64>) {
     );
 }
 
-/// The MJCF text and its sidecar for `model` starting at the robot's home pose.
-pub fn to_mjcf(model: &TwinModel) -> Result<(String, MjcfSidecar), ExportError> {
+/// MuJoCo steps per 2 ms control step that an export takes by default: 20, a 0.1 ms step, the
+/// one the cross-check's limits were measured at (tests/mujoco/test_mujoco.py), and well below
+/// MuJoCo's largest step of that accuracy (0.5 ms, tests/mujoco/bench.py). MuJoCo is the
+/// reference there, so its step does not follow the twin's.
+pub const MUJOCO_SUBSTEPS: usize = 20;
+
+/// The MJCF text and its sidecar for `model` starting at the robot's home pose, MuJoCo stepping
+/// `substeps` times per control step.
+pub fn to_mjcf(model: &TwinModel, substeps: usize) -> Result<(String, MjcfSidecar), ExportError> {
     let options = &model.options;
     if options.pin_compliance.is_some() {
         return Err(ExportError::Unsupported {
@@ -152,7 +159,7 @@ pub fn to_mjcf(model: &TwinModel) -> Result<(String, MjcfSidecar), ExportError> 
     }
     let robot = &model.robot;
     let anatomy = &model.anatomy;
-    let substeps = options.substeps.max(1);
+    let substeps = substeps.max(1);
     let timestep = options.dt_s / substeps as f64;
     let mut x = String::new();
     let _ = writeln!(

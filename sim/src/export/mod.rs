@@ -3,4 +3,4 @@
 
 pub mod mjcf;
 
-pub use mjcf::{MjcfSidecar, to_mjcf};
+pub use mjcf::{MUJOCO_SUBSTEPS, MjcfSidecar, to_mjcf};

@@ -604,8 +604,11 @@ impl Scenario {
         one("plan.max_corrections", f64::from(l.max_corrections));
         let s = &self.simulation;
         one("simulation.step_ms", s.step_ms);
-        one("simulation.substeps", s.substeps as f64);
-        one("simulation.pgs_iterations", s.pgs_iterations as f64);
+        one(
+            "simulation.substeps",
+            s.substeps(self.pins.compliant) as f64,
+        );
+        one("simulation.pgs_iterations", s.pgs_iterations() as f64);
         one("simulation.hold_s", s.hold_s);
         let t = &self.tolerance;
         one("tolerance.translation_mm", t.translation_mm);

@@ -394,25 +394,49 @@ impl Default for PlanSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulationSection {
+    /// How the arms are modelled: "impulse" (default: every joint a constraint, rapier's motors
+    /// as the drives) or "multibody" (reduced coordinates, the drives' efforts applied by the
+    /// plant; about 6x faster at the same accuracy).
+    pub arms: crate::twin::model::ArmFormulation,
     /// Fixed step, ms (default 2).
     pub step_ms: f64,
-    /// Solver substeps per step (default 20).
-    pub substeps: usize,
-    /// Projected Gauss-Seidel passes per substep (default 2, 1 to 50): one leaves the ball
-    /// closures unconverged under a high muscle load (the MuJoCo cross-check shows it).
-    pub pgs_iterations: usize,
+    /// Solver substeps per step (default by `arms`: 20 impulse; 2 multibody, 4 with compliant
+    /// pins).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub substeps: Option<usize>,
+    /// Projected Gauss-Seidel passes per substep (default by `arms`: 2 impulse, 4 multibody; 1
+    /// to 50): one leaves the ball closures unconverged under a high muscle load (the MuJoCo
+    /// cross-check shows it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pgs_iterations: Option<usize>,
     /// Hold after the plan ends, s (default 1).
     pub hold_s: f64,
     /// Gravity in the base frame, m/s^2 (default -9.81 along x: supine).
     pub gravity_m_per_s2: [f64; 3],
 }
 
+impl SimulationSection {
+    /// Solver substeps per step: as given, else the arms' default (with the pins compliant or
+    /// not).
+    pub fn substeps(&self, compliant_pins: bool) -> usize {
+        self.substeps
+            .unwrap_or_else(|| self.arms.substeps(compliant_pins))
+    }
+
+    /// Gauss-Seidel passes per substep: as given, else the arms' default.
+    pub fn pgs_iterations(&self) -> usize {
+        self.pgs_iterations
+            .unwrap_or_else(|| self.arms.pgs_iterations())
+    }
+}
+
 impl Default for SimulationSection {
     fn default() -> Self {
         Self {
+            arms: crate::twin::model::ArmFormulation::default(),
             step_ms: 2.0,
-            substeps: 20,
-            pgs_iterations: crate::twin::model::TwinOptions::default().pgs_iterations,
+            substeps: None,
+            pgs_iterations: None,
             hold_s: 1.0,
             gravity_m_per_s2: [-9.81, 0.0, 0.0],
         }

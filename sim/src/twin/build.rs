@@ -10,7 +10,22 @@ use rapier3d_f64::prelude::{
 use robot_model::{ARM_COUNT, IkSolution, Inertial, JointKind, JointSpec};
 
 use crate::twin::convert::{mat_to_glam, point_to_glam, pose_to_glam};
-use crate::twin::model::TwinModel;
+use crate::twin::model::{ArmFormulation, TwinModel};
+use crate::twin::reduced::ArmDofs;
+
+/// The arm joints of one arm, by how the arms are modelled.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum ArmJoints {
+    /// Impulse joints, solved as constraints; the drives are rapier's force-limited motors.
+    Impulse {
+        /// The actuated swing joint (fixed ring to cross).
+        swing: ImpulseJointHandle,
+        /// The actuated extend joint (cylinder to rod).
+        extend: ImpulseJointHandle,
+    },
+    /// A multibody in reduced coordinates; the plant applies the drives' efforts.
+    Multibody(ArmDofs),
+}
 
 /// Rapier handles of one arm.
 #[derive(Debug, Clone, Copy)]
@@ -21,11 +36,9 @@ pub(crate) struct ArmHandles {
     pub cylinder: RigidBodyHandle,
     /// The rod (the extend joint's child, carrying the ball).
     pub rod: RigidBodyHandle,
-    /// The actuated swing joint (fixed ring to cross).
-    pub swing: ImpulseJointHandle,
-    /// The actuated extend joint (cylinder to rod).
-    pub extend: ImpulseJointHandle,
-    /// The ball closure (rod to moving ring).
+    /// The swing, tilt and extend joints.
+    pub joints: ArmJoints,
+    /// The ball closure (rod to moving ring), an impulse joint either way.
     pub ball: ImpulseJointHandle,
 }
 
@@ -35,19 +48,19 @@ impl ArmHandles {
         [self.cross, self.cylinder, self.rod]
     }
 
-    /// The joint an actuator of this arm drives, with the motor axis it drives.
+    /// The impulse joint an actuator of this arm drives, with the motor axis it drives (`None`
+    /// for multibody arms).
     pub fn actuated(
         &self,
         kind: robot_model::ActuatorKind,
-    ) -> (ImpulseJointHandle, rapier3d_f64::prelude::JointAxis) {
-        match kind {
-            robot_model::ActuatorKind::Swing => {
-                (self.swing, rapier3d_f64::prelude::JointAxis::AngX)
-            }
-            robot_model::ActuatorKind::Extend => {
-                (self.extend, rapier3d_f64::prelude::JointAxis::LinX)
-            }
-        }
+    ) -> Option<(ImpulseJointHandle, JointAxis)> {
+        let ArmJoints::Impulse { swing, extend } = self.joints else {
+            return None;
+        };
+        Some(match kind {
+            robot_model::ActuatorKind::Swing => (swing, JointAxis::AngX),
+            robot_model::ActuatorKind::Extend => (extend, JointAxis::LinX),
+        })
     }
 }
 
@@ -60,6 +73,25 @@ pub(crate) struct Built {
     /// The pins' joint when they are compliant.
     pub pins: Option<ImpulseJointHandle>,
     pub arms: [ArmHandles; ARM_COUNT],
+}
+
+impl Built {
+    /// Each multibody arm's joints and bodies (`None` for impulse-joint arms).
+    pub fn reduced_arms(&self) -> Option<[(ArmDofs, [RigidBodyHandle; 3]); ARM_COUNT]> {
+        let dofs: [Option<ArmDofs>; ARM_COUNT] =
+            std::array::from_fn(|i| match self.arms[i].joints {
+                ArmJoints::Multibody(d) => Some(d),
+                ArmJoints::Impulse { .. } => None,
+            });
+        let [Some(a), Some(b), Some(c)] = dofs else {
+            return None;
+        };
+        Some([
+            (a, self.arms[0].bodies()),
+            (b, self.arms[1].bodies()),
+            (c, self.arms[2].bodies()),
+        ])
+    }
 }
 
 /// Mass properties of an inertial expressed in a body frame `body_from_link`.
@@ -92,7 +124,11 @@ pub(crate) fn axis_frame(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
 
 /// The rapier joint for one URDF joint: `frame1` in the parent body, `frame2` in the child, both
 /// with x along the joint axis, so rapier's joint coordinate is the URDF joint value.
-fn arm_joint(spec: &JointSpec, model: &TwinModel) -> rapier3d_f64::prelude::GenericJoint {
+fn arm_joint(
+    spec: &JointSpec,
+    model: &TwinModel,
+    motor: bool,
+) -> rapier3d_f64::prelude::GenericJoint {
     let frame = axis_frame(&spec.axis);
     let frame1 =
         spec.parent_from_joint * Isometry3::from_parts(nalgebra::Translation3::identity(), frame);
@@ -105,7 +141,7 @@ fn arm_joint(spec: &JointSpec, model: &TwinModel) -> rapier3d_f64::prelude::Gene
         .local_frame1(pose_to_glam(&frame1))
         .local_frame2(pose_to_glam(&frame2))
         .contacts_enabled(false);
-    if spec.actuated {
+    if motor && spec.actuated {
         let (stiffness, damping) = model.servo_gains(spec.kind);
         builder = builder
             .motor_model(axis, MotorModel::ForceBased)
@@ -197,14 +233,16 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
         }
     };
     let link_poses = robot.arm_link_poses(&start.joints);
+    let multibody = options.arms == ArmFormulation::Multibody;
     let arms = std::array::from_fn(|i| {
         let arm = &robot.arms[i];
         let bodies: [RigidBodyHandle; 3] = std::array::from_fn(|k| {
             let mut props = mass_properties(&arm.links.inertials[k], &identity);
-            if k == 0 {
+            if k == 0 && !multibody {
                 // The swing motor's reflected inertia. The cardan cross turns only about the
                 // swing axis (its other axes are locked to the fixed ring), so adding it on all
-                // three axes is the same as adding it about the swing axis.
+                // three axes is the same as adding it about the swing axis. A multibody takes
+                // it as the swing's armature.
                 props += MassProperties::new(
                     rapier3d_f64::math::Vector::ZERO,
                     0.0,
@@ -214,18 +252,57 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             world.bodies.insert(dynamic(&link_poses[i][k], props))
         });
         let [cross, cylinder, rod] = bodies;
-        let swing =
+        let joints = if multibody {
+            // Each arm its own multibody, rooted on its own fixed body (the fixed ring's mount):
+            // three 3-dof multibodies factor faster than one of nine.
+            let mount = world.bodies.insert(RigidBodyBuilder::fixed());
+            let mut insert = |parent, child, spec: &JointSpec| {
+                world
+                    .multibody_joints
+                    .insert(parent, child, arm_joint(spec, model, false), true)
+            };
+            let (Some(swing), Some(tilt), Some(extend)) = (
+                insert(mount, cross, &arm.swing),
+                insert(cross, cylinder, &arm.tilt),
+                insert(cylinder, rod, &arm.extend),
+            ) else {
+                unreachable!("a fresh chain of three new bodies is a valid multibody");
+            };
+            let dofs = ArmDofs {
+                swing,
+                tilt,
+                extend,
+            };
+            crate::twin::reduced::set_coordinates(
+                &mut world.multibody_joints,
+                &mut world.bodies,
+                &dofs,
+                &{
+                    let a = &start.joints.arms[i];
+                    [a.swing_rad, a.tilt_rad, a.extend_m]
+                },
+                options.swing_armature_kg_m2,
+            );
+            ArmJoints::Multibody(dofs)
+        } else {
+            let swing = world.impulse_joints.insert(
+                fixed_ring,
+                cross,
+                arm_joint(&arm.swing, model, true),
+                true,
+            );
+            // The passive tilt joint (cross to cylinder) is never addressed after it is made.
             world
                 .impulse_joints
-                .insert(fixed_ring, cross, arm_joint(&arm.swing, model), true);
-        // The passive tilt joint (cross to cylinder) is never addressed after it is made.
-        world
-            .impulse_joints
-            .insert(cross, cylinder, arm_joint(&arm.tilt, model), true);
-        let extend =
-            world
-                .impulse_joints
-                .insert(cylinder, rod, arm_joint(&arm.extend, model), true);
+                .insert(cross, cylinder, arm_joint(&arm.tilt, model, true), true);
+            let extend = world.impulse_joints.insert(
+                cylinder,
+                rod,
+                arm_joint(&arm.extend, model, true),
+                true,
+            );
+            ArmJoints::Impulse { swing, extend }
+        };
         let ball = GenericJointBuilder::new(JointAxesMask::LOCKED_SPHERICAL_AXES)
             .local_frame1(pose_to_glam(&arm.ball.rod_from_ball))
             .local_frame2(pose_to_glam(&arm.ball.ring_from_ball))
@@ -236,8 +313,7 @@ pub(crate) fn build(model: &TwinModel, start: &IkSolution) -> Built {
             cross,
             cylinder,
             rod,
-            swing,
-            extend,
+            joints,
             ball,
         }
     });

@@ -79,6 +79,26 @@ pub struct PlantInput {
 }
 
 impl PlantInput {
+    /// Whether `other` has the same loads, tone, pins and drive kinds and limits as this (the
+    /// servo targets aside).
+    pub fn same_loads_and_limits(&self, other: &Self) -> bool {
+        let limits = |d: &Drive| match *d {
+            Drive::Servo { max_effort, .. } => (0, max_effort),
+            Drive::Limp => (1, 0.0),
+            Drive::Brake { holding_effort } => (2, holding_effort),
+            Drive::Jammed => (3, 0.0),
+        };
+        self.ring_wrench == other.ring_wrench
+            && self.fragment_wrench == other.fragment_wrench
+            && self.muscle_tone == other.muscle_tone
+            && self.pin_stiffness_scale == other.pin_stiffness_scale
+            && self
+                .drives
+                .iter()
+                .map(limits)
+                .eq(other.drives.iter().map(limits))
+    }
+
     /// Every drive limp, no extra load, the anatomy's own tone and pins.
     pub fn idle() -> Self {
         Self {

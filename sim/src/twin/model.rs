@@ -17,9 +17,54 @@ pub use crate::twin::pins::PinCompliance;
 use crate::twin::safety::{SafetyLimits, Watched};
 use crate::twin::sensors::{LoadPrediction, SensorModel};
 
+/// How the twin models the arms.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmFormulation {
+    /// Every arm joint an impulse joint, solved as a constraint with the ball closures; the
+    /// drives are rapier's force-limited motors, their efforts read from the motor impulses.
+    #[default]
+    Impulse,
+    /// Each arm a multibody in reduced coordinates (swing, tilt, extend), only the ball
+    /// closures solved as constraints; the plant applies each drive's effort itself.
+    Multibody,
+}
+
+impl ArmFormulation {
+    /// Solver substeps per 2 ms step that meet the twin's accuracy (hold efforts within 0.1 %
+    /// of the statics, closures within 0.01 mm) and the MuJoCo cross-check's limits, from the
+    /// settings tables of `cargo bench -p sim --bench twin_speed` (README, "Speed"): 20 for
+    /// impulse arms; 2 for multibody arms (one substep misses the cross-check's 0.25 % on one
+    /// swing effort), 4 on `compliant_pins` (the pins are impulse-joint springs: at 2 substeps
+    /// the fragment slips 2.2 % more than load over stiffness, at 4 by 0.0 %;
+    /// `sim/tests/faults.rs`).
+    pub fn substeps(self, compliant_pins: bool) -> usize {
+        match (self, compliant_pins) {
+            (ArmFormulation::Impulse, _) => 20,
+            (ArmFormulation::Multibody, false) => 2,
+            (ArmFormulation::Multibody, true) => 4,
+        }
+    }
+
+    /// Projected Gauss-Seidel passes per substep, chosen with [`Self::substeps`]: two for
+    /// impulse arms (one leaves the closures unconverged under a high muscle load); four for
+    /// multibody arms, whose two substeps with two passes leave a closure 0.02 mm open under a
+    /// 500 N hold (`sim/tests/twin.rs`), for no measurable time.
+    pub fn pgs_iterations(self) -> usize {
+        match self {
+            ArmFormulation::Impulse => 2,
+            ArmFormulation::Multibody => 4,
+        }
+    }
+}
+
 /// Step, solver, servo and divergence settings of the twin.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TwinOptions {
+    /// How the arms are modelled.
+    pub arms: ArmFormulation,
     /// Fixed time step, s.
     pub dt_s: f64,
     /// Solver substeps per step.
@@ -61,16 +106,17 @@ pub struct TwinOptions {
 impl Default for TwinOptions {
     fn default() -> Self {
         Self {
+            arms: ArmFormulation::Impulse,
             dt_s: 0.002,
             // Chosen from the settings table (benches/twin_settings.rs): force error and
             // closure gap scale with the substep squared; at 100 us per substep the closure
             // stays under 0.01 mm at full muscle pull and the hold forces within 0.1 % of the
             // largest effort of each kind, at about 12x real time on one core.
-            substeps: 20,
+            substeps: ArmFormulation::Impulse.substeps(false),
             // Two Gauss-Seidel passes per substep: the MuJoCo cross-check (tests/mujoco) showed
             // the ring sitting 0.08 mm off under the high-tone load with one (the solver not
             // converging the closures); two halve that for 14 % more time, four quarter it.
-            pgs_iterations: 2,
+            pgs_iterations: ArmFormulation::Impulse.pgs_iterations(),
             swing_stiffness_nm_per_rad: 2.0e4,
             swing_damping_nm_s_per_rad: 100.0,
             extend_stiffness_n_per_m: 2.0e6,

@@ -12,7 +12,9 @@ use crate::anatomy::muscles::MuscleState;
 use crate::twin::build::{self, Built};
 use crate::twin::convert::{pose_from_glam, vec_from_glam, vec_to_glam};
 use crate::twin::input::{Drive, PlantInput, Wrench};
+use crate::twin::reduced::{ArmDofs, ReducedDrives, Setting};
 use crate::twin::{TwinError, TwinModel, TwinState};
+use rapier3d_f64::prelude::RigidBodyHandle;
 
 /// Actuator efforts (N·m, N) and the ball and universal-joint reactions (N, base frame) of one
 /// substep, or their mean over a step.
@@ -70,13 +72,23 @@ pub(crate) struct Plant {
     tone: f64,
     /// The pin stiffness scale last set.
     pin_scale: f64,
+    /// The multibody arms, when the arms are multibodies.
+    reduced_arms: Option<[(ArmDofs, [RigidBodyHandle; 3]); ARM_COUNT]>,
+    /// The multibody drives' workspace.
+    reduced: ReducedDrives,
+    /// The last step's input.
+    last_input: Option<PlantInput>,
 }
 
 impl Plant {
     /// The world of `model` with the moving ring at `start`, at rest.
     pub fn new(model: Arc<TwinModel>, start: &robot_model::IkSolution) -> Self {
         let built = build::build(&model, start);
+        let reduced_arms = built.reduced_arms();
         let mut plant = Self {
+            reduced_arms,
+            reduced: ReducedDrives::default(),
+            last_input: None,
             state: TwinState::empty(&model),
             built,
             model,
@@ -131,7 +143,9 @@ impl Plant {
             let handles = self.built.arms[i];
             let rod = self.body_pose(handles.rod);
             for kind in [ActuatorKind::Swing, ActuatorKind::Extend] {
-                let (handle, axis) = handles.actuated(kind);
+                let Some((handle, axis)) = handles.actuated(kind) else {
+                    continue;
+                };
                 if let Some(j) = joints.get(handle) {
                     // The motor impulse acts on body 1 (the parent); the actuator effort on the
                     // child is its opposite.
@@ -146,7 +160,9 @@ impl Plant {
                 let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
                 out.balls[i] = -(frame * impulse) / dt_sub;
             }
-            if let Some(j) = joints.get(handles.swing) {
+            if let build::ArmJoints::Impulse { swing, .. } = handles.joints
+                && let Some(j) = joints.get(swing)
+            {
                 let frame =
                     arm.swing.parent_from_joint.rotation * build::axis_frame(&arm.swing.axis);
                 let impulse = Vector3::new(j.impulses[0], j.impulses[1], j.impulses[2]);
@@ -282,20 +298,19 @@ impl Plant {
         }
     }
 
-    /// The rapier motor settings of a drive at substep fraction `s` of the step:
-    /// (target, rate, stiffness, damping, max force).
-    fn motor_of(&self, k: usize, drive: &Drive, s: f64) -> (f64, f64, f64, f64, f64) {
+    /// A drive's servo setting at substep fraction `s` of the step.
+    fn motor_of(&self, k: usize, drive: &Drive, s: f64) -> Setting {
         let lock = |at: f64, max: f64| {
             let kind = self.model.robot.actuator(ActuatorId::ALL[k]).kind;
             let (stiffness, damping) = self.model.servo_gains(kind);
             let o = &self.model.options;
-            (
-                at,
-                0.0,
-                stiffness * o.lock_stiffness_scale,
-                damping * o.lock_damping_scale,
-                max,
-            )
+            Setting {
+                target: at,
+                rate: 0.0,
+                stiffness: stiffness * o.lock_stiffness_scale,
+                damping: damping * o.lock_damping_scale,
+                max_effort: max,
+            }
         };
         let here = self.held_at[k].unwrap_or(0.0);
         match *drive {
@@ -306,14 +321,20 @@ impl Plant {
                 stiffness,
                 damping,
                 max_effort,
-            } => (
-                target_start + (target_end - target_start) * s,
+            } => Setting {
+                target: target_start + (target_end - target_start) * s,
                 rate,
                 stiffness,
                 damping,
                 max_effort,
-            ),
-            Drive::Limp => (0.0, 0.0, 0.0, 0.0, 0.0),
+            },
+            Drive::Limp => Setting {
+                target: 0.0,
+                rate: 0.0,
+                stiffness: 0.0,
+                damping: 0.0,
+                max_effort: 0.0,
+            },
             Drive::Brake { holding_effort } => lock(here, holding_effort),
             Drive::Jammed => lock(here, f64::MAX),
         }
@@ -346,17 +367,51 @@ impl Plant {
         // the step, a sawtooth of stiffness x travel per step); efforts are the step's means.
         let substeps = options.substeps.max(1);
         let mut mean = JointForces::default();
+        // A load or a limit that changed since the last step can take a drive past its limit
+        // within a substep, unforeseen: the multibody drives keep the world to take it again.
+        let changed = self
+            .last_input
+            .is_none_or(|last| !last.same_loads_and_limits(input));
+        self.last_input = Some(*input);
         for j in 1..=substeps {
             let s = j as f64 / substeps as f64;
-            for (k, drive) in input.drives.iter().enumerate() {
+            let settings: [Setting; ACTUATOR_COUNT] =
+                std::array::from_fn(|k| self.motor_of(k, &input.drives[k], s));
+            if let Some(arms) = &self.reduced_arms {
+                let world = &mut self.built.world;
+                let dt = world.integration_parameters.dt;
+                let efforts = self
+                    .reduced
+                    .substep(world, arms, &settings, dt, changed && j == 1);
+                let mut forces = self.joint_forces();
+                let world = &self.built.world;
+                forces.efforts = efforts;
+                forces.universals = self.reduced.universals(
+                    &world.bodies,
+                    arms,
+                    &forces.balls,
+                    &vec_from_glam(world.gravity),
+                    dt,
+                );
+                mean.accumulate(&forces, 1.0 / substeps as f64);
+                continue;
+            }
+            for (k, setting) in settings.iter().enumerate() {
                 let id = ActuatorId::ALL[k];
-                let (handle, axis) = self.built.arms[id.arm].actuated(id.kind);
-                let (target, rate, stiffness, damping, max) = self.motor_of(k, drive, s);
+                let Some((handle, axis)) = self.built.arms[id.arm].actuated(id.kind) else {
+                    continue;
+                };
                 if let Some(joint) = self.built.world.impulse_joints.get_mut(handle, false) {
                     joint
                         .data
-                        .set_motor(axis, target, rate, stiffness, damping)
-                        .set_motor_max_force(axis, max);
+                        .set_motor(
+                            axis,
+                            setting.target,
+                            setting.rate,
+                            setting.stiffness,
+                            setting.damping,
+                        )
+                        .set_motor_max_force(axis, setting.max_effort);
                 }
             }
             self.built.world.step();

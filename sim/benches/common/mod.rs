@@ -54,17 +54,6 @@ pub fn hold_error(robot: &Arc<RobotModel>, spec: &AnatomySpec, options: TwinOpti
             .map(|j| statics[j].abs())
             .fold(0.0, f64::max)
     };
-    if std::env::var("HOLD_PRINT").is_ok() {
-        for k in 0..6 {
-            println!(
-                "act {k}: statics {:12.6} twin {:12.6} diff {:10.6}",
-                statics[k],
-                got[k],
-                got[k] - statics[k]
-            );
-        }
-        println!("closure {:e}", twin.state().loop_residual_m);
-    }
     let mut own: f64 = 0.0;
     let mut of_kind: f64 = 0.0;
     for k in 0..6 {

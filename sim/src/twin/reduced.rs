@@ -180,8 +180,8 @@ impl ReducedDrives {
     /// A drive whose servo law would pass its limit gives the limit, exactly: when a drive may
     /// come near its limit this substep (its effort last substep or now past half of it, or the
     /// plant's loads or limits changed, `inputs_changed`) the world is kept, and a substep in
-    /// which a spring passed its limit is taken again with that drive at its limit. A drive stays at its limit while its servo law, at the state reached,
-    /// still asks for more.
+    /// which a spring passed its limit is taken again with that drive at its limit. A drive
+    /// stays at its limit while its servo law, at the state reached, still asks for more.
     pub fn substep(
         &mut self,
         world: &mut PhysicsWorld,
@@ -228,7 +228,8 @@ impl ReducedDrives {
         for (n, setting) in settings.iter().enumerate() {
             let id = ActuatorId::ALL[n];
             self.saturated[n] = match self.actions[n] {
-                Some(Action::Force(f)) if f != 0.0 || setting.max_effort == 0.0 => {
+                // A limp drive's law is zero, so it never stays.
+                Some(Action::Force(f)) => {
                     let (q, v) = coordinate(
                         &world.multibody_joints,
                         arms[id.arm].0.actuated(id.kind),

@@ -100,8 +100,9 @@ enum Action {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ReducedDrives {
     actions: [Option<Action>; ACTUATOR_COUNT],
-    /// Each drive held at its limit over the last substep (the force it gave, N·m or N), while
-    /// its servo law would still ask for more.
+    /// Each drive held at its limit over the last substep while its servo law would still ask
+    /// for more: the sign of the limit it gave (it gives this substep's limit, which a brake's
+    /// engagement raises from step to step).
     saturated: [Option<f64>; ACTUATOR_COUNT],
     /// Each arm's links' centre-of-mass velocities at the substep's start, base frame, m/s.
     com_velocities: [[Vector3<f64>; 3]; ARM_COUNT],
@@ -190,7 +191,9 @@ impl ReducedDrives {
         dt: f64,
         inputs_changed: bool,
     ) -> [f64; ACTUATOR_COUNT] {
-        let mut forced = self.saturated;
+        let mut forced: [Option<f64>; ACTUATOR_COUNT] = std::array::from_fn(|n| {
+            self.saturated[n].map(|sign| settings[n].max_effort.copysign(sign))
+        });
         let near_limit = settings.iter().enumerate().any(|(n, setting)| {
             let id = ActuatorId::ALL[n];
             let (q, v) = coordinate(
@@ -236,7 +239,8 @@ impl ReducedDrives {
                         id.kind,
                     );
                     let law = -setting.stiffness * (q - rest_of(setting, q)) - setting.damping * v;
-                    (law.abs() > setting.max_effort && law.signum() == f.signum()).then_some(f)
+                    (law.abs() > setting.max_effort && law.signum() == f.signum())
+                        .then_some(law.signum())
                 }
                 _ => None,
             };

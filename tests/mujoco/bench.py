@@ -14,7 +14,7 @@
    0.015 deg, each effort 0.25 % of its peak, muscles 0.05 %) and its ball closures within
    0.01 mm (the twin's closure target). The equality constraints' time constant follows the step
    (solref = 2 steps, as the export sets it).
-3. The ratio: the twin's real-time factor over MuJoCo's at its largest step that meets the
+3. The ratios: each twin formulation's real-time factor over MuJoCo's at its largest step that meets the
    accuracy, MuJoCo timed inside mj_step only (the engine alone; Python's per-step muscle work
    left out, which favours MuJoCo) and as driven (all of it).
 """
@@ -106,19 +106,29 @@ def write_series(path, header, result):
             f.write(",".join(repr(float(x)) for x in r) + "\n")
 
 
+def twins(directory):
+    """The twin bench's figures, one entry per formulation of the arms (twin_speed.json)."""
+    with open(directory / "twin_speed.json") as f:
+        return json.load(f)["twins"]
+
+
 def agreement(directory):
-    """The twin's series against MuJoCo at the export's step (the cross-check's comparison)."""
+    """Each formulation's series against MuJoCo at the export's step (the cross-check's comparison)."""
     reference = run(directory)
-    rows, failures = compare(directory / "twin.csv", reference)
-    print(f"MuJoCo {mujoco.__version__} agreement, MuJoCo at {reference['step_s'] * 1e3:g} ms (the export's step):")
-    print("\n".join("  " + r for r in rows))
-    print("  within the cross-check's limits" if not failures else "  beyond the limits:\n  " + "\n  ".join(failures))
+    for twin in twins(directory):
+        rows, failures = compare(directory / twin["series"], reference)
+        print(
+            f"MuJoCo {mujoco.__version__} agreement, {twin['arms']} arms, MuJoCo at {reference['step_s'] * 1e3:g} ms "
+            "(the export's step):"
+        )
+        print("\n".join("  " + r for r in rows))
+        print("  within the cross-check's limits" if not failures else "  beyond the limits:\n  " + "\n  ".join(failures))
     return reference
 
 
-def search(directory, twin):
-    """The step search and the ratio."""
-    header, _ = driver.read_csv(directory / "twin.csv")
+def search(directory):
+    """The step search and the ratios."""
+    header, _ = driver.read_csv(directory / twins(directory)[0]["series"])
     reference = agreement(directory)
     write_series(directory / "mujoco_reference.csv", header, reference)
     print(
@@ -146,18 +156,20 @@ def search(directory, twin):
         )
         if ok:
             best = (ms, engine, driven)
-    factor = twin["real_time_factor"]
-    print(
-        f"\nthe twin: {factor:.2f}x real time on one core ({twin['dt_s'] * 1e3:g} ms x {twin['substeps']} substeps, "
-        f"{twin['pgs_iterations']} passes); hold error {twin['hold_error_of_kind'] * 100:.4f} % of the largest effort "
-        f"of each kind, closure {twin['closure_gap_m'] * 1e3:.5f} mm"
-    )
     if best is None:
         print("MuJoCo met the accuracy at no step tried")
-        return
-    ms, engine, driven = best
-    print(f"MuJoCo: largest step that meets the accuracy {ms:g} ms: {engine:.1f}x real time (engine), {driven:.1f}x (Python-driven)")
-    print(f"ratio twin / MuJoCo: {factor / engine:.3f} against the engine alone, {factor / driven:.3f} against the driven run")
+    else:
+        ms, engine, driven = best
+        print(f"\nMuJoCo: largest step that meets the accuracy {ms:g} ms: {engine:.1f}x real time (engine), {driven:.1f}x (Python-driven)")
+    for twin in twins(directory):
+        factor = twin["real_time_factor"]
+        print(
+            f"the twin, {twin['arms']} arms: {factor:.2f}x real time on one core ({twin['dt_s'] * 1e3:g} ms x {twin['substeps']} substeps, "
+            f"{twin['pgs_iterations']} passes); hold error {twin['hold_error_of_kind'] * 100:.4f} % of the largest effort "
+            f"of each kind, closure {twin['closure_gap_m'] * 1e3:.5f} mm"
+        )
+        if best is not None:
+            print(f"  ratio twin / MuJoCo: {factor / engine:.3f} against the engine alone, {factor / driven:.3f} against the driven run")
 
 
 def main():
@@ -172,13 +184,9 @@ def main():
     if args.twin_json is None:
         env = dict(os.environ, TWIN_SPEED_MUJOCO="0")
         subprocess.run(["cargo", "bench", "-p", "sim", "--bench", "twin_speed"], cwd=ROOT, env=env, check=True)
-        twin_json = directory / "twin_speed.json"
     else:
-        twin_json = args.twin_json
-        directory = twin_json.parent
-    with open(twin_json) as f:
-        twin = json.load(f)
-    search(directory, twin)
+        directory = args.twin_json.parent
+    search(directory)
 
 
 if __name__ == "__main__":

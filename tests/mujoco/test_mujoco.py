@@ -139,8 +139,9 @@ def test_the_export_carries_the_twin_model(robossis_bin, root, tmp_path):
     side = json.load(open(tmp_path / "m.json"))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    assert m.neq == 3 and m.nu == 6
-    assert np.max(np.abs(d.efc_pos[: 9])) < 1e-9, "the three ball closures are closed at home"
+    assert m.neq == 3 + 6 and m.nu == 6, "three ball closures and a lock per actuated joint"
+    assert not any(d.eq_active[3:]), "the locks are off until a driver seizes a joint"
+    assert d.nefc == 9 and np.max(np.abs(d.efc_pos[:9])) < 1e-9, "the three ball closures are closed at home"
     urdf = subprocess.run([str(robossis_bin), "robot", "info", "--json"], check=True, capture_output=True, text=True)
     info = json.loads(urdf.stdout)
     moving = sum(m.body_mass[m.body(n).id] for n in [m.body(i).name for i in range(m.nbody)] if n.startswith("arm"))

@@ -8,7 +8,8 @@
 //! child body without a joint (welded: rigid pins); the three ball closures are
 //! `<equality><connect>`; the actuated joints have position actuators with the twin's servo
 //! stiffness (`kp`), damping (`kv`) and force limits (the ratings), the swings the twin's
-//! armature. Muscle origins and insertions are sites.
+//! armature, and each an inactive `<equality><joint>` lock (`<joint>_lock`) that a driver
+//! turns on to seize it (the stall fault). Muscle origins and insertions are sites.
 
 use nalgebra::{Isometry3, Point3};
 use robot_model::{ACTUATOR_COUNT, Inertial, JointKind, JointSpec};
@@ -87,6 +88,14 @@ pub struct MjcfSidecar {
     pub moving_ring_body: String,
     /// The body the muscles pull on.
     pub distal_body: String,
+    /// A brake or a jammed joint holds with this times its servo's stiffness...
+    pub lock_stiffness_scale: f64,
+    /// ... and this times its servo's damping.
+    pub lock_damping_scale: f64,
+    /// A brake holds this times its drive's rating.
+    pub brake_holding_ratio: f64,
+    /// A brake's holding effort rises linearly from the power cut over this, s.
+    pub brake_engage_s: f64,
 }
 
 fn v3(p: &nalgebra::Vector3<f64>) -> String {
@@ -265,6 +274,13 @@ pub fn to_mjcf(model: &TwinModel, substeps: usize) -> Result<(String, MjcfSideca
             v3(&arm.ball.rod_from_ball.translation.vector)
         );
     }
+    for spec in robot.actuators() {
+        let _ = writeln!(
+            x,
+            "    <joint name=\"{0}_lock\" joint1=\"{0}\" active=\"false\"/>",
+            spec.name
+        );
+    }
     x.push_str("  </equality>\n  <actuator>\n");
     let mut actuators = Vec::new();
     for spec in robot.actuators() {
@@ -283,7 +299,12 @@ pub fn to_mjcf(model: &TwinModel, substeps: usize) -> Result<(String, MjcfSideca
         });
     }
     x.push_str("  </actuator>\n</mujoco>\n");
+    let brakes = model.brakes();
     let sidecar = MjcfSidecar {
+        lock_stiffness_scale: options.lock_stiffness_scale,
+        lock_damping_scale: options.lock_damping_scale,
+        brake_holding_ratio: brakes.holding_ratio,
+        brake_engage_s: brakes.engage_s,
         timestep_s: timestep,
         control_dt_s: options.dt_s,
         substeps,

@@ -391,6 +391,60 @@ fn a_push_on_the_ring_adds_its_statics_to_the_efforts() {
 }
 
 #[test]
+fn regression_a_slipping_brake_pulled_back_to_where_it_engaged_at_its_full_rating() {
+    // The multibody drives once kept a slipping brake's lock anchored where it engaged for the
+    // rest of the control step: its pull back, 100 times a servo's stiffness, passed the
+    // holding effort either way, and the brake swung its joint at its full rating from side to
+    // side (the default reduction's power loss at 25.17 s: an extend at 1500 N, then -1500 N,
+    // 2 mm of slip). Power is cut while the ring moves; the brakes must take it and hold.
+    for base in common::each_formulation() {
+        let robot = robot();
+        let rating = robot.actuators().map(|a| a.effort_rating);
+        let mut twin = twin(
+            relaxed_weightless(),
+            fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
+            None,
+            base,
+        );
+        twin.set_extra_load(Some((Vector3::new(0.0, 0.0, -300.0), Vector3::zeros())));
+        let q0 = home_setpoints();
+        // The extends moving out at 5 mm/s, as during a distraction.
+        let rate: [f64; 6] = std::array::from_fn(|k| if k % 2 == 1 { 5e-3 } else { 0.0 });
+        let mut states = Vec::new();
+        for step in 1..=300 {
+            let t = step as f64 * base.dt_s;
+            let q: [f64; 6] = std::array::from_fn(|k| q0[k] + rate[k] * t);
+            states.push(twin.step(&q, &rate).unwrap().clone());
+        }
+        // Once the brakes have engaged (10 ms after the cut) no drive is at its rating, and the
+        // ring is held.
+        let engaged = states
+            .iter()
+            .filter(|s| s.time_s > 0.2 + 0.010 + 2.0 * base.dt_s)
+            .collect::<Vec<_>>();
+        for s in &engaged {
+            for (e, r) in s.actuator_efforts.iter().zip(rating) {
+                assert!(
+                    e.abs() < 0.5 * r,
+                    "{:?} arms: an effort of {e} at {} s against a rating of {r}",
+                    base.arms,
+                    s.time_s
+                );
+            }
+        }
+        let (first, last) = (engaged[0], engaged[engaged.len() - 1]);
+        let crept = (last.base_from_ring.translation.vector
+            - first.base_from_ring.translation.vector)
+            .norm();
+        assert!(
+            crept < 1e-6,
+            "{:?} arms: the braked ring crept {crept} m",
+            base.arms
+        );
+    }
+}
+
+#[test]
 fn power_loss_with_brakes_holds_the_load_and_without_them_the_drives_carry_nothing() {
     for base in common::each_formulation() {
         let force = Vector3::new(0.0, 0.0, -300.0);

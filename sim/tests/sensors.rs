@@ -47,6 +47,7 @@ fn twin_on_pins(
     let pins = PinCompliance::of_pins(&anatomy.distal_pins);
     let options = TwinOptions {
         pin_compliance: if compliant { pins } else { None },
+        substeps: TwinOptions::default().arms.substeps(compliant),
         ..TwinOptions::default()
     };
     let at = robot.base_from_ring_home;

@@ -362,6 +362,7 @@ fn compliant_pins_deflect_by_load_over_stiffness() {
                     rotational_stiffness_nm_per_rad: 1e5,
                     anchor_from_fracture_m: 0.14,
                 }),
+                substeps: base.arms.substeps(pins.is_some()),
                 ..base
             };
             let mut twin = twin_at(&robot, anatomy.clone(), &at, options);

@@ -115,11 +115,11 @@ def test_the_twin_agrees_with_mujoco(scenario, arms, robossis_bin, root, tmp_pat
 
 def test_the_one_pass_solver_fault_fails_the_check(robossis_bin, root, tmp_path):
     """The fault the cross-check once found, put back: one Gauss-Seidel pass per substep
-    (`simulation.pgs_iterations = 1`) under high tone. The same MuJoCo run must then disagree,
+    (`simulation.pgs_iterations = 1`) of the impulse-joint twin under high tone. The same MuJoCo run must then disagree,
     so the limits above would have caught it."""
     path = root / "scenarios" / "high_tone.toml"
     faulty = tmp_path / "one_pass.toml"
-    faulty.write_text(path.read_text() + "\n[simulation]\npgs_iterations = 1\n")
+    faulty.write_text(path.read_text() + '\n[simulation]\narms = "impulse"\npgs_iterations = 1\n')
     twin_run(robossis_bin, faulty, tmp_path)
     mujoco, _ = mujoco_run(robossis_bin, path, tmp_path)
     rows, failures = compare(tmp_path / "twin.csv", mujoco)

@@ -300,7 +300,7 @@ impl Plant {
 
     /// A drive's servo setting at substep fraction `s` of the step.
     fn motor_of(&self, k: usize, drive: &Drive, s: f64) -> Setting {
-        let lock = |at: f64, max: f64| {
+        let lock = |at: f64, max: f64, slips: bool| {
             let kind = self.model.robot.actuator(ActuatorId::ALL[k]).kind;
             let (stiffness, damping) = self.model.servo_gains(kind);
             let o = &self.model.options;
@@ -310,6 +310,7 @@ impl Plant {
                 stiffness: stiffness * o.lock_stiffness_scale,
                 damping: damping * o.lock_damping_scale,
                 max_effort: max,
+                slips,
             }
         };
         let here = self.held_at[k].unwrap_or(0.0);
@@ -327,6 +328,7 @@ impl Plant {
                 stiffness,
                 damping,
                 max_effort,
+                slips: false,
             },
             Drive::Limp => Setting {
                 target: 0.0,
@@ -334,9 +336,10 @@ impl Plant {
                 stiffness: 0.0,
                 damping: 0.0,
                 max_effort: 0.0,
+                slips: false,
             },
-            Drive::Brake { holding_effort } => lock(here, holding_effort),
-            Drive::Jammed => lock(here, f64::MAX),
+            Drive::Brake { holding_effort } => lock(here, holding_effort, true),
+            Drive::Jammed => lock(here, f64::MAX, false),
         }
     }
 
@@ -380,9 +383,9 @@ impl Plant {
             if let Some(arms) = &self.reduced_arms {
                 let world = &mut self.built.world;
                 let dt = world.integration_parameters.dt;
-                let efforts = self
-                    .reduced
-                    .substep(world, arms, &settings, dt, changed && j == 1);
+                let efforts =
+                    self.reduced
+                        .substep(world, arms, &settings, dt, changed && j == 1, j == 1);
                 let mut forces = self.joint_forces();
                 let world = &self.built.world;
                 forces.efforts = efforts;

@@ -104,12 +104,16 @@ pub(crate) struct ReducedDrives {
     /// for more: the sign of the limit it gave (it gives this substep's limit, which a brake's
     /// engagement raises from step to step).
     saturated: [Option<f64>; ACTUATOR_COUNT],
+    /// Where each slipping drive holds from after a substep at its limit within the step, rad
+    /// or m (a brake's friction moves with the joint; the plant re-anchors it between steps).
+    anchors: [Option<f64>; ACTUATOR_COUNT],
     /// Each arm's links' centre-of-mass velocities at the substep's start, base frame, m/s.
     com_velocities: [[Vector3<f64>; 3]; ARM_COUNT],
 }
 
 /// One drive's setting for a substep: target (rad or m), target rate (per s), stiffness,
-/// damping, largest effort.
+/// damping, largest effort, and whether the drive slips at its limit (a brake, whose friction
+/// holds from wherever the joint has got to) or keeps its target (a servo).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Setting {
     pub target: f64,
@@ -117,6 +121,7 @@ pub(crate) struct Setting {
     pub stiffness: f64,
     pub damping: f64,
     pub max_effort: f64,
+    pub slips: bool,
 }
 
 /// Everything a rapier step changes, to take a substep again.
@@ -164,13 +169,14 @@ fn coordinate(
         .unwrap_or((0.0, 0.0))
 }
 
-/// The rest of a drive's implicit spring: its target with the rate's feed-forward folded in
-/// (rad or m; the coordinate itself when the drive has no stiffness).
-fn rest_of(setting: &Setting, q: f64) -> f64 {
-    if setting.stiffness > 0.0 {
-        setting.target + setting.damping * setting.rate / setting.stiffness
-    } else {
-        q
+/// The rest of a drive's implicit spring: its target with the rate's feed-forward folded in,
+/// or where a slipping drive last slipped to, `anchor` (rad or m; the coordinate itself when
+/// the drive has no stiffness).
+fn rest_of(setting: &Setting, anchor: Option<f64>, q: f64) -> f64 {
+    match anchor {
+        _ if setting.stiffness <= 0.0 => q,
+        Some(at) if setting.slips => at,
+        _ => setting.target + setting.damping * setting.rate / setting.stiffness,
     }
 }
 
@@ -182,7 +188,11 @@ impl ReducedDrives {
     /// come near its limit this substep (its effort last substep or now past half of it, or the
     /// plant's loads or limits changed, `inputs_changed`) the world is kept, and a substep in
     /// which a spring passed its limit is taken again with that drive at its limit. A drive
-    /// stays at its limit while its servo law, at the state reached, still asks for more.
+    /// stays at its limit while its servo law, at the state reached, still asks for more. A
+    /// brake at its limit slips: from the next substep it holds from where the joint got to
+    /// (its friction moves with the joint; without it, the lock's pull back to where it
+    /// engaged, 100 times a servo's stiffness, made a bang-bang of full rating either way).
+    /// `step_start` marks a control step's first substep.
     pub fn substep(
         &mut self,
         world: &mut PhysicsWorld,
@@ -190,7 +200,11 @@ impl ReducedDrives {
         settings: &[Setting; ACTUATOR_COUNT],
         dt: f64,
         inputs_changed: bool,
+        step_start: bool,
     ) -> [f64; ACTUATOR_COUNT] {
+        if step_start {
+            self.anchors = [None; ACTUATOR_COUNT];
+        }
         let mut forced: [Option<f64>; ACTUATOR_COUNT] = std::array::from_fn(|n| {
             self.saturated[n].map(|sign| settings[n].max_effort.copysign(sign))
         });
@@ -202,7 +216,9 @@ impl ReducedDrives {
                 id.kind,
             );
             let k = setting.stiffness;
-            let now = (-k * (q - rest_of(setting, q)) - (k * dt + setting.damping) * v).abs();
+            let now = (-k * (q - rest_of(setting, self.anchors[n], q))
+                - (k * dt + setting.damping) * v)
+                .abs();
             let last = match self.actions[n] {
                 Some(Action::Force(f)) => f.abs(),
                 _ => 0.0,
@@ -238,7 +254,12 @@ impl ReducedDrives {
                         arms[id.arm].0.actuated(id.kind),
                         id.kind,
                     );
-                    let law = -setting.stiffness * (q - rest_of(setting, q)) - setting.damping * v;
+                    let law = -setting.stiffness * (q - rest_of(setting, self.anchors[n], q))
+                        - setting.damping * v;
+                    // A brake at its limit slipped: it holds from here on.
+                    if setting.slips {
+                        self.anchors[n] = Some(q);
+                    }
                     (law.abs() > setting.max_effort && law.signum() == f.signum())
                         .then_some(law.signum())
                 }
@@ -286,7 +307,7 @@ impl ReducedDrives {
                 None if k == 0.0 && c == 0.0 => Action::Force(0.0),
                 None => Action::Spring {
                     k,
-                    rest: rest_of(setting, q),
+                    rest: rest_of(setting, self.anchors[n], q),
                     c,
                     q,
                 },

@@ -138,7 +138,7 @@ fn mesh_penetration_in(
     report
         .violations
         .iter()
-        .filter(|v| v.check == CheckKind::Interpenetration && in_step(&v.step))
+        .filter(|v| v.check == CheckKind::Interpenetration && in_step(v.step))
         .map(|v| v.value)
         .fold(0.0, f64::max)
 }

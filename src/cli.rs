@@ -17,7 +17,7 @@ use robossis::error::{Error, Result, ResultExt};
 #[derive(Debug, Parser)]
 #[command(
     name = "robossis",
-    version,
+    version = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("ROBOSSIS_COMMIT"), ")"),
     about,
     long_about = None,
     after_help = "Exit codes: 0 success; 1 a check failed (plan refused, views refused by the \

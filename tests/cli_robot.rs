@@ -85,3 +85,26 @@ fn unknown_argument_exits_2() {
     let out = robossis().args(["robot", "infos"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn the_version_names_the_commit_it_was_built_from() {
+    let out = robossis().arg("--version").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with(&format!("robossis {} (commit ", env!("CARGO_PKG_VERSION"))),
+        "{text}"
+    );
+    // Built from this checkout: the commit is git's HEAD, or the build says it had none.
+    let head = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    match head {
+        Some(head) => assert!(text.contains(&head), "{text} against HEAD {head}"),
+        None => assert!(text.contains("not built from a git checkout"), "{text}"),
+    }
+}

@@ -54,10 +54,12 @@ fn mjcf_export_writes_the_model_and_its_sidecar() {
         .collect();
     assert_eq!(names, expected);
     assert!(names.contains(&"rect_fem_r") && names.contains(&"add_mag3_r"));
+    // MuJoCo steps at its own substep (`export mjcf --substeps`, 0.1 ms by default), not the
+    // twin's: the test held them equal while the impulse arms' 20 substeps were the default.
     let options = sim::TwinOptions::default();
     assert_eq!(
         side["timestep_s"].as_f64(),
-        Some(options.dt_s / options.substeps as f64)
+        Some(options.dt_s / sim::export::MUJOCO_SUBSTEPS as f64)
     );
 }
 

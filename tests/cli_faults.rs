@@ -312,6 +312,27 @@ fn regression_pin_loosening_ended_with_nothing_tripped() {
 }
 
 #[test]
+fn regression_a_braked_swing_crept_half_a_degree_under_a_load_it_could_hold() {
+    // The multibody brakes re-anchored a slipping lock where its joint had got to, unloading
+    // it: the load took it up again, overshot the holding effort and slipped again. In the
+    // shipped external push, arm 3's swing (its static load 94 % of its holding effort) crept
+    // 0.52 deg after the stop and the ring 1.4 mm. A slipping lock now stays wound to its
+    // limit. The impulse arms, the independent model, slip 0.015 deg here.
+    let dir = tempfile::tempdir().unwrap();
+    let (code, r, stderr) = run_with_report(
+        &root().join("scenarios/faults/external_push.toml"),
+        dir.path(),
+    );
+    assert_eq!(code, Some(1), "{stderr}");
+    let slip = r["safety"]["slip_after_stop"].as_object().unwrap();
+    // 0.05 deg on a swing, 0.05 mm on an extend: over three times the impulse arms' slip.
+    for (drive, value) in slip {
+        let value = value.as_f64().unwrap();
+        assert!(value < 0.05, "{drive} slipped {value} after the stop");
+    }
+}
+
+#[test]
 fn a_drifting_encoder_is_stopped_by_its_joint_side_encoder() {
     // The drift that nothing else sees (tests/check_shots.rs) with the default sensors: the
     // two encoders part at 0.05 mm/s and pass their 7 um bound after 0.14 s.

@@ -431,6 +431,7 @@ fn every_number_out_of_range_or_nan_is_refused_with_its_line_and_range() {
     let integers = [
         "carm.size_px",
         "simulation.substeps",
+        "simulation.transient_substeps",
         "simulation.pgs_iterations",
         "carm.seed",
         "sensors.seed",

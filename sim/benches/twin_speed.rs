@@ -56,6 +56,8 @@ struct Measured {
     factors: Vec<f64>,
     settle_walls: Vec<f64>,
     gap_m: f64,
+    /// Steps the last run took at its transient substeps.
+    transient_steps: usize,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -92,6 +94,8 @@ fn main() {
         .iter()
         .map(|&arms| Measured {
             options: TwinOptions {
+                transient_substeps: env_number("TWIN_SPEED_TRANSIENT_SUBSTEPS")
+                    .unwrap_or_else(|| arms.transient_substeps(scenario.pins.compliant)),
                 arms,
                 dt_s: env_number::<f64>("TWIN_SPEED_STEP_MS").unwrap_or(s.step_ms) * 1e-3,
                 substeps: env_number("TWIN_SPEED_SUBSTEPS")
@@ -104,6 +108,7 @@ fn main() {
             factors: Vec::new(),
             settle_walls: Vec::new(),
             gap_m: 0.0,
+            transient_steps: 0,
         })
         .collect();
     let models: Vec<Arc<TwinModel>> = measured
@@ -130,6 +135,7 @@ fn main() {
             let summary = twin.run(&trajectory, duration, &mut ()).unwrap();
             m.factors.push(duration / start.elapsed().as_secs_f64());
             m.gap_m = m.gap_m.max(summary.worst_loop_residual_m);
+            m.transient_steps = summary.transient_steps;
         }
     }
     let steps = (duration / measured[0].options.dt_s).round() as usize;
@@ -179,6 +185,10 @@ fn main() {
             own * 100.0
         );
         println!("  worst closure gap: {:.5} mm (target 0.01)", m.gap_m * 1e3);
+        println!(
+            "  steps in a transient, at {} substeps: {} of {steps}",
+            o.transient_substeps, m.transient_steps
+        );
         let mut twin = Twin::new(model.clone(), &robot.base_from_ring_home).unwrap();
         let mut series = Series(sim::twin::twin_header(&robot));
         twin.run(&trajectory, duration, &mut series).unwrap();
@@ -194,6 +204,8 @@ fn main() {
             "hold_error_of_kind": of_kind,
             "hold_error_own": own,
             "closure_gap_m": m.gap_m,
+            "transient_steps": m.transient_steps,
+            "transient_substeps": o.transient_substeps,
             "dt_s": o.dt_s,
             "substeps": o.substeps,
             "pgs_iterations": o.pgs_iterations,

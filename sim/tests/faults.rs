@@ -398,6 +398,27 @@ fn regression_a_slipping_brake_pulled_back_to_where_it_engaged_at_its_full_ratin
     // side (the default reduction's power loss at 25.17 s: an extend at 1500 N, then -1500 N,
     // 2 mm of slip). Power is cut while the ring moves; the brakes must take it and hold.
     for base in common::each_formulation() {
+        brakes_take_a_moving_ring_and_hold_it(base);
+    }
+}
+
+#[test]
+fn regression_a_brake_that_slipped_in_part_of_a_step_was_pulled_back_at_its_full_rating() {
+    // Then the slip was kept for the step only: the plant moves a brake's anchor when a whole
+    // step's mean effort is at its limit, and at fine substeps (a transient's 80) a step that
+    // slipped in some substeps and held in others left the anchor where the brake engaged;
+    // the next step pulled back to it at 1500 N, and the ring crept 0.17 mm.
+    let multibody = TwinOptions::of_arms(sim::ArmFormulation::Multibody, false);
+    brakes_take_a_moving_ring_and_hold_it(TwinOptions {
+        substeps: multibody.transient_substeps,
+        ..multibody
+    });
+}
+
+/// Power cut while the ring moves under a load: once the brakes have engaged, no drive is near
+/// its rating and the ring is still.
+fn brakes_take_a_moving_ring_and_hold_it(base: TwinOptions) {
+    {
         let robot = robot();
         let rating = robot.actuators().map(|a| a.effort_rating);
         let mut twin = twin(

@@ -32,6 +32,26 @@ fn twin_on_pins(
     compliant: bool,
     predicted_compliant: bool,
 ) -> (Twin, Arc<Anatomy>) {
+    let options = TwinOptions::of_arms(TwinOptions::default().arms, compliant);
+    twin_with(
+        options,
+        effect,
+        start_s,
+        sensors,
+        compliant,
+        predicted_compliant,
+    )
+}
+
+/// [`twin_on_pins`] at the solver settings of `options`.
+fn twin_with(
+    options: TwinOptions,
+    effect: Option<FaultEffect>,
+    start_s: f64,
+    sensors: &SensorsSection,
+    compliant: bool,
+    predicted_compliant: bool,
+) -> (Twin, Arc<Anatomy>) {
     let robot = robot();
     // The scenario's default pins, 35 and 70 mm from the fracture.
     let spec = AnatomySpec {
@@ -47,8 +67,7 @@ fn twin_on_pins(
     let pins = PinCompliance::of_pins(&anatomy.distal_pins);
     let options = TwinOptions {
         pin_compliance: if compliant { pins } else { None },
-        substeps: TwinOptions::default().arms.substeps(compliant),
-        ..TwinOptions::default()
+        ..options
     };
     let at = robot.base_from_ring_home;
     let faults = FaultSchedule {
@@ -165,6 +184,83 @@ fn a_dual_loop_drive_closes_on_its_joint_side_encoder_when_its_motor_encoder_jum
             .any(|e| e.time_s == first.time_s && e.trigger == Trigger::EncoderDisagreement),
         "{events:?}"
     );
+}
+
+/// The mean effort of arm 1's extend drive over each of the first 16 steps after its motor
+/// encoder jumps by 3 mm (no joint-side encoder), at the solver settings of `options`.
+fn response_to_an_encoder_jump(options: TwinOptions) -> (Vec<f64>, usize) {
+    let (mut twin, _) = twin_with(
+        options,
+        Some(FaultEffect::EncoderOffset {
+            actuator: ActuatorId::ALL[1],
+            offset: 3e-3,
+            drift_per_s: 0.0,
+        }),
+        0.02,
+        &SensorsSection {
+            joint_encoders: false,
+            ..SensorsSection::default()
+        },
+        false,
+        false,
+    );
+    let q = home_setpoints();
+    let efforts = (0..26)
+        .map(|_| twin.step(&q, &[0.0; 6]).unwrap().actuator_efforts[1])
+        .skip(9)
+        .collect();
+    (efforts, twin.summary().transient_steps)
+}
+
+#[test]
+fn regression_multibody_servos_response_to_an_encoder_jump_was_damped_by_18_percent() {
+    // A servo's fast response to a jump of its target (an overdamped pole near 4.6 krad/s
+    // behind an extend drive) is under-resolved at the multibody arms' 2 substeps: backward
+    // Euler damped the step-mean effort over the jump's step 18 % under its limit. The twin
+    // now takes a transient's steps at its transient substeps. The limit is extrapolated from
+    // uniform runs at 80 and 160 substeps (the error is first order in the substep), and the
+    // whole response over 16 steps, the jump's and the servo's settling after it, is held to
+    // it.
+    let multibody = TwinOptions::of_arms(sim::ArmFormulation::Multibody, false);
+    let uniform = |n: usize| {
+        response_to_an_encoder_jump(TwinOptions {
+            substeps: n,
+            transient_substeps: n,
+            ..multibody
+        })
+        .0
+    };
+    let (coarse, fine) = (uniform(80), uniform(160));
+    let limit: Vec<f64> = coarse.iter().zip(&fine).map(|(c, f)| 2.0 * f - c).collect();
+    let peak = limit.iter().fold(0.0_f64, |m, e| m.max(e.abs()));
+    let off = |efforts: &[f64]| {
+        efforts
+            .iter()
+            .zip(&limit)
+            .fold(0.0_f64, |m, (e, l)| m.max((e - l).abs()))
+            / peak
+    };
+    let (default, transient_steps) = response_to_an_encoder_jump(multibody);
+    assert!(
+        off(&default) < 0.01,
+        "the default multibody twin is {:.2} % of the peak off the limit",
+        100.0 * off(&default)
+    );
+    assert!(
+        (1..=25).contains(&transient_steps),
+        "{transient_steps} steps in a transient"
+    );
+    // Without the transient substeps, the damping the regression pinned.
+    let (usual, _) = response_to_an_encoder_jump(TwinOptions {
+        transient_substeps: multibody.substeps,
+        ..multibody
+    });
+    assert!(off(&usual) > 0.1, "{:.2} %", 100.0 * off(&usual));
+    // The impulse twin, at its own 20 substeps throughout, is 2.4 % of the peak over the
+    // limit in the step after the jump's.
+    let (impulse, _) =
+        response_to_an_encoder_jump(TwinOptions::of_arms(sim::ArmFormulation::Impulse, false));
+    assert!(off(&impulse) < 0.03, "{:.2} %", 100.0 * off(&impulse));
 }
 
 #[test]

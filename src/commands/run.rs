@@ -330,6 +330,11 @@ pub fn run(args: &RunArgs) -> Result<String> {
         report["simulation_error"] = json!(e.chain());
     }
     report["faults"] = json!(simulated.summary.faults);
+    // How the twin stepped: the steps a transient took at its finer substeps.
+    report["twin_steps"] = json!({
+        "steps": simulated.summary.steps,
+        "transient_steps": simulated.summary.transient_steps,
+    });
     report["safety"] = crate::sinks::safety_report::safety_json(&prep, &simulated);
     let stop = crate::sinks::safety_report::stop_failure(&simulated);
     // The check views, and corrections while they show the reduction beyond the tolerance; not

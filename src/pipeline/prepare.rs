@@ -140,6 +140,7 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
         dt_s: s.step_ms * 1e-3,
         arms: s.arms,
         substeps: s.substeps(scenario.pins.compliant),
+        transient_substeps: s.transient_substeps(scenario.pins.compliant),
         pgs_iterations: s.pgs_iterations(),
         pin_compliance: if scenario.pins.compliant {
             PinCompliance::of_pins(&anatomy.distal_pins)

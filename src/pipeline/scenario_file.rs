@@ -44,6 +44,7 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario> {
     let compliant = scenario.pins.compliant;
     let s = &mut scenario.simulation;
     s.substeps = Some(s.substeps(compliant));
+    s.transient_substeps = Some(s.transient_substeps(compliant));
     s.pgs_iterations = Some(s.pgs_iterations());
     if let Some(e) = scenario.out_of_range() {
         let at = line_of(text, &e.field).map_or_else(String::new, |line| format!(":{line}"));

@@ -166,9 +166,17 @@ def disagreements(arms, exported, robossis_bin, tmp_path):
     # two integrators' aliases of one event, so what is compared is each drive's impulse over the
     # window (the physical quantity both resolve), within the same share of its peak effort times
     # the window; everything else, step by step, to the fault-free limits.
+    # The jam's onset is the same kind of event: the stalled joint's lock engages at once, and
+    # the twin takes that step at its transient substeps (80) while MuJoCo runs at 20 us; their
+    # step means of arm 1's swing there part by 0.64 % of its peak (the twin converged to it,
+    # 0.62 % at 20 transient substeps, 0.64 % at 160), their impulses over the window agree.
+    # Its window is as long as the brakes'.
     engage_s = json.loads((out / "model.json").read_text())["brake_engage_s"]
     time = twin[:, 0]
-    window = (time > trip_s + 1e-9) & (time <= trip_s + 2.0 * engage_s + 1e-9)
+    stall_s = fault["time_s"]
+    window = ((time > trip_s + 1e-9) & (time <= trip_s + 2.0 * engage_s + 1e-9)) | (
+        (time > stall_s + 1e-9) & (time <= stall_s + 2.0 * engage_s + 1e-9)
+    )
     assert window.sum() >= 2, "the window covers the engagement"
     outside = {k: (v[~window] if isinstance(v, np.ndarray) and len(v) == len(time) else v) for k, v in mujoco_result.items()}
     outside["time_s"] = mujoco_result["time_s"][~window]

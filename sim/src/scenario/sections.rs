@@ -394,16 +394,22 @@ impl Default for PlanSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulationSection {
-    /// How the arms are modelled: "impulse" (default: every joint a constraint, rapier's motors
-    /// as the drives) or "multibody" (reduced coordinates, the drives' efforts applied by the
-    /// plant; about 6x faster at the same accuracy).
+    /// How the arms are modelled: "multibody" (default: reduced coordinates, the drives'
+    /// efforts applied by the plant) or "impulse" (every joint a constraint, rapier's motors as
+    /// the drives; about 7x slower, kept as the second model it was checked against).
     pub arms: crate::twin::model::ArmFormulation,
     /// Fixed step, ms (default 2).
     pub step_ms: f64,
-    /// Solver substeps per step (default by `arms`: 20 impulse; 2 multibody, 4 with compliant
-    /// pins).
+    /// Solver substeps per step (default by `arms`: 2 multibody, 4 with compliant pins; 20
+    /// impulse).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub substeps: Option<usize>,
+    /// Solver substeps of a step in a transient: a drive's effort jumping, or the load
+    /// changing, by over 1 % of a rating (default by `arms`: 80 multibody, where a servo's
+    /// response to a jump is within 0.6 % of its limit; impulse arms take every step at
+    /// `substeps`; 1 to 1000, and fewer than `substeps` means `substeps`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transient_substeps: Option<usize>,
     /// Projected Gauss-Seidel passes per substep (default by `arms`: 2 impulse, 4 multibody; 1
     /// to 50): one leaves the ball closures unconverged under a high muscle load (the MuJoCo
     /// cross-check shows it).
@@ -423,6 +429,13 @@ impl SimulationSection {
             .unwrap_or_else(|| self.arms.substeps(compliant_pins))
     }
 
+    /// Substeps of a step in a transient: as given, else the arms' default (the twin takes
+    /// `substeps` when it is fewer).
+    pub fn transient_substeps(&self, compliant_pins: bool) -> usize {
+        self.transient_substeps
+            .unwrap_or_else(|| self.arms.transient_substeps(compliant_pins))
+    }
+
     /// Gauss-Seidel passes per substep: as given, else the arms' default.
     pub fn pgs_iterations(&self) -> usize {
         self.pgs_iterations
@@ -436,6 +449,7 @@ impl Default for SimulationSection {
             arms: crate::twin::model::ArmFormulation::default(),
             step_ms: 2.0,
             substeps: None,
+            transient_substeps: None,
             pgs_iterations: None,
             hold_s: 1.0,
             gravity_m_per_s2: [-9.81, 0.0, 0.0],

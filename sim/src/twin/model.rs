@@ -25,10 +25,12 @@ use crate::twin::sensors::{LoadPrediction, SensorModel};
 pub enum ArmFormulation {
     /// Every arm joint an impulse joint, solved as a constraint with the ball closures; the
     /// drives are rapier's force-limited motors, their efforts read from the motor impulses.
-    #[default]
     Impulse,
     /// Each arm a multibody in reduced coordinates (swing, tilt, extend), only the ball
-    /// closures solved as constraints; the plant applies each drive's effort itself.
+    /// closures solved as constraints; the plant applies each drive's effort itself (the
+    /// default: it matches the impulse arms and MuJoCo, closer to MuJoCo, at 7 times their
+    /// speed).
+    #[default]
     Multibody,
 }
 
@@ -45,6 +47,19 @@ impl ArmFormulation {
             (ArmFormulation::Impulse, _) => 20,
             (ArmFormulation::Multibody, false) => 2,
             (ArmFormulation::Multibody, true) => 4,
+        }
+    }
+
+    /// Substeps per 2 ms step around a transient (multibody arms only; see
+    /// [`TwinOptions::transient_substeps`]): 80. A servo whose encoder jumps by 3 mm peaks,
+    /// over the step of the jump, 18, 2.3, 1.2, 0.6 and 0.3 % under the extrapolated limit
+    /// at 2, 20, 40, 80 and 160 substeps (first order: the error halves with the substep); the
+    /// impulse arms at their 20 are 0.8 % over it (`sim/tests/sensors.rs`). Impulse arms take
+    /// every step at their one count.
+    pub fn transient_substeps(self, compliant_pins: bool) -> usize {
+        match self {
+            ArmFormulation::Impulse => self.substeps(compliant_pins),
+            ArmFormulation::Multibody => 80,
         }
     }
 
@@ -69,6 +84,16 @@ pub struct TwinOptions {
     pub dt_s: f64,
     /// Solver substeps per step.
     pub substeps: usize,
+    /// Solver substeps of a step in a transient (multibody arms; at least `substeps`). The
+    /// servos' fast response (an overdamped pole near 4.6 krad/s behind an extend drive) is
+    /// under-resolved at a few substeps per step: backward Euler damps it, so the step-mean
+    /// effort after an encoder's jump comes out 17 % low at 2. A step is in a transient when
+    /// a drive's effort would jump at its start, or the load on the ring or the fragment
+    /// changes, by more than `transient_tolerance` of a drive's rating, and it stays in one
+    /// while a drive's step-mean effort still moves by that much per step.
+    pub transient_substeps: usize,
+    /// See `transient_substeps`: a share of each drive's rating (0.01: 1 %).
+    pub transient_tolerance: f64,
     /// Projected Gauss-Seidel iterations inside each substep.
     pub pgs_iterations: usize,
     /// Swing servo stiffness, N·m/rad.
@@ -106,17 +131,14 @@ pub struct TwinOptions {
 impl Default for TwinOptions {
     fn default() -> Self {
         Self {
-            arms: ArmFormulation::Impulse,
+            arms: ArmFormulation::Multibody,
             dt_s: 0.002,
-            // Chosen from the settings table (benches/twin_settings.rs): force error and
-            // closure gap scale with the substep squared; at 100 us per substep the closure
-            // stays under 0.01 mm at full muscle pull and the hold forces within 0.1 % of the
-            // largest effort of each kind, at about 12x real time on one core.
-            substeps: ArmFormulation::Impulse.substeps(false),
-            // Two Gauss-Seidel passes per substep: the MuJoCo cross-check (tests/mujoco) showed
-            // the ring sitting 0.08 mm off under the high-tone load with one (the solver not
-            // converging the closures); two halve that for 14 % more time, four quarter it.
-            pgs_iterations: ArmFormulation::Impulse.pgs_iterations(),
+            // The arms' own solver settings, each chosen from its convergence table (see
+            // `ArmFormulation::substeps`, `transient_substeps` and `pgs_iterations`).
+            substeps: ArmFormulation::Multibody.substeps(false),
+            transient_substeps: ArmFormulation::Multibody.transient_substeps(false),
+            transient_tolerance: 0.01,
+            pgs_iterations: ArmFormulation::Multibody.pgs_iterations(),
             swing_stiffness_nm_per_rad: 2.0e4,
             swing_damping_nm_s_per_rad: 100.0,
             extend_stiffness_n_per_m: 2.0e6,
@@ -134,6 +156,20 @@ impl Default for TwinOptions {
             // spring's stable range at 100 us substeps.
             lock_stiffness_scale: 100.0,
             lock_damping_scale: 10.0,
+        }
+    }
+}
+
+impl TwinOptions {
+    /// The defaults with `arms` at their own solver settings (substeps, transient substeps and
+    /// Gauss-Seidel passes), on compliant pins or not.
+    pub fn of_arms(arms: ArmFormulation, compliant_pins: bool) -> Self {
+        Self {
+            arms,
+            substeps: arms.substeps(compliant_pins),
+            transient_substeps: arms.transient_substeps(compliant_pins),
+            pgs_iterations: arms.pgs_iterations(),
+            ..Self::default()
         }
     }
 }
@@ -179,6 +215,8 @@ impl TwinModel {
         positive("dt_s", options.dt_s)?;
         positive("substeps", options.substeps as f64)?;
         positive("pgs_iterations", options.pgs_iterations as f64)?;
+        positive("transient_substeps", options.transient_substeps as f64)?;
+        positive("transient_tolerance", options.transient_tolerance)?;
         positive("record_every", options.record_every as f64)?;
         positive("loop_tolerance_m", options.loop_tolerance_m)?;
         positive("saturation_limit_s", options.saturation_limit_s)?;

@@ -78,6 +78,11 @@ pub(crate) struct Plant {
     reduced: ReducedDrives,
     /// The last step's input.
     last_input: Option<PlantInput>,
+    /// The forces applied on the fragment and on the ring over the last step, base frame, N.
+    last_loads_n: Option<[Vector3<f64>; 2]>,
+    /// The mean efforts of the step before the last, when the last was taken in a transient
+    /// (multibody arms).
+    transient_efforts: Option<[f64; ACTUATOR_COUNT]>,
 }
 
 impl Plant {
@@ -89,6 +94,8 @@ impl Plant {
             reduced_arms,
             reduced: ReducedDrives::default(),
             last_input: None,
+            last_loads_n: None,
+            transient_efforts: None,
             state: TwinState::empty(&model),
             built,
             model,
@@ -239,7 +246,8 @@ impl Plant {
     }
 
     /// Apply the muscles' pull and the input's extra wrenches to the bodies for this step.
-    fn apply_loads(&mut self, input: &PlantInput) {
+    /// Returns the forces applied on the fragment and on the ring, base frame, N.
+    fn apply_loads(&mut self, input: &PlantInput) -> [Vector3<f64>; 2] {
         let anatomy = &self.model.anatomy;
         let to_base = anatomy.base_from_proximal.rotation;
         let force = to_base * self.muscles.force_on_distal_n + input.fragment_wrench.force_n;
@@ -279,6 +287,7 @@ impl Plant {
         {
             apply_wrench(b, &ring_pose, &f, &m);
         }
+        [force, f]
     }
 
     /// Set the compliant pins' stiffness to `scale` times as built (and the damping to match).
@@ -343,6 +352,54 @@ impl Plant {
         }
     }
 
+    /// The substeps of this step (multibody arms): the transient count
+    /// ([`TwinOptions::transient_substeps`]) when a drive's effort would jump at the step's
+    /// start or within it, by more than the transient tolerance of its rating, or the load
+    /// changed (`load_change_n`, N) by more than that share of the least extend rating, or when the last step was in a transient and a drive's mean effort
+    /// still moved by that much; the usual count otherwise.
+    ///
+    /// [`TwinOptions::transient_substeps`]: crate::twin::model::TwinOptions::transient_substeps
+    fn substeps_for(&self, input: &PlantInput, load_change_n: f64) -> usize {
+        let options = &self.model.options;
+        let usual = options.substeps.max(1);
+        let Some(arms) = &self.reduced_arms else {
+            return usual;
+        };
+        let fine = options.transient_substeps.max(usual);
+        if fine == usual {
+            return usual;
+        }
+        let settings: [Setting; ACTUATOR_COUNT] =
+            std::array::from_fn(|k| self.motor_of(k, &input.drives[k], 0.0));
+        let at_start = self.reduced.jumps(&self.built.world, arms, &settings);
+        // Within the step: a target that moves otherwise than its rate says (an encoder's
+        // jump comes in over one step) moves the servo's effort by stiffness times the
+        // difference, up to its limit.
+        let jumps: [f64; ACTUATOR_COUNT] = std::array::from_fn(|k| {
+            let (start, end) = (&settings[k], self.motor_of(k, &input.drives[k], 1.0));
+            let unforeseen = end.target - start.target - start.rate * options.dt_s;
+            at_start[k].max(
+                (start.stiffness * unforeseen)
+                    .abs()
+                    .min(start.max_effort.max(0.0)),
+            )
+        });
+        let ratings = self.model.robot.actuators().map(|a| a.effort_rating);
+        let tolerance = |k: usize| options.transient_tolerance * ratings[k];
+        let least_force_rating = ActuatorId::ALL
+            .iter()
+            .filter(|id| id.kind == ActuatorKind::Extend)
+            .map(|id| ratings[id.index()])
+            .fold(f64::INFINITY, f64::min);
+        let jumped = (0..ACTUATOR_COUNT).any(|k| jumps[k] > tolerance(k))
+            || load_change_n > options.transient_tolerance * least_force_rating;
+        let settling = self.transient_efforts.is_some_and(|last| {
+            (0..ACTUATOR_COUNT)
+                .any(|k| (self.state.actuator_efforts[k] - last[k]).abs() > tolerance(k))
+        });
+        if jumped || settling { fine } else { usual }
+    }
+
     /// Advance one step under `input`: loads, the drives every substep, one rapier step per
     /// substep, then measurement and the divergence checks.
     pub fn step(&mut self, input: &PlantInput) -> Result<&TwinState, TwinError> {
@@ -360,15 +417,23 @@ impl Plant {
             self.tone = input.muscle_tone;
             self.measure();
         }
+        let pin_scale_change = (input.pin_stiffness_scale - self.pin_scale).abs();
         if self.pin_scale != input.pin_stiffness_scale {
             self.pin_scale = input.pin_stiffness_scale;
             self.set_pin_stiffness(input.pin_stiffness_scale);
         }
-        self.apply_loads(input);
+        let loads = self.apply_loads(input);
+        // The load's change this step: the forces applied, and the pins' share of the pull
+        // that a change of their stiffness moves at once.
+        let load_change_n = self.last_loads_n.map_or(0.0, |last| {
+            (loads[0] - last[0]).norm() + (loads[1] - last[1]).norm()
+        }) + pin_scale_change * loads[0].norm();
+        self.last_loads_n = Some(loads);
         // The servos update every substep, their targets interpolated from the step's start to
         // its end (a target held over the whole step would ramp each servo's force down within
         // the step, a sawtooth of stiffness x travel per step); efforts are the step's means.
-        let substeps = options.substeps.max(1);
+        let substeps = self.substeps_for(input, load_change_n);
+        let before = self.state.actuator_efforts;
         let mut mean = JointForces::default();
         // A load or a limit that changed since the last step can take a drive past its limit
         // within a substep, unforeseen: the multibody drives keep the world to take it again.
@@ -382,10 +447,11 @@ impl Plant {
                 std::array::from_fn(|k| self.motor_of(k, &input.drives[k], s));
             if let Some(arms) = &self.reduced_arms {
                 let world = &mut self.built.world;
-                let dt = world.integration_parameters.dt;
-                let efforts =
-                    self.reduced
-                        .substep(world, arms, &settings, dt, changed && j == 1, j == 1);
+                let dt = options.dt_s / substeps as f64;
+                world.integration_parameters.dt = dt;
+                let efforts = self
+                    .reduced
+                    .substep(world, arms, &settings, dt, changed && j == 1);
                 let mut forces = self.joint_forces();
                 let world = &self.built.world;
                 forces.efforts = efforts;
@@ -423,7 +489,9 @@ impl Plant {
         self.state.step += 1;
         self.state.time_s = self.state.step as f64 * options.dt_s;
         self.measure();
+        self.state.substeps = substeps;
         self.state.actuator_efforts = mean.efforts;
+        self.transient_efforts = (substeps != options.substeps.max(1)).then_some(before);
         // A brake at its holding effort slips: it holds from where the joint has got to, as
         // friction does, rather than pulling it back.
         let positions = self.actuated_positions();

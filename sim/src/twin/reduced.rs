@@ -105,10 +105,12 @@ pub(crate) struct ReducedDrives {
     /// engagement raises from step to step).
     saturated: [Option<f64>; ACTUATOR_COUNT],
     /// Where each slipping drive holds from after a substep at its limit within the step, rad
-    /// or m (a brake's friction moves with the joint; the plant re-anchors it between steps).
+    /// or m (a brake's friction moves with the joint), kept while the drive is a brake.
     anchors: [Option<f64>; ACTUATOR_COUNT],
     /// Each arm's links' centre-of-mass velocities at the substep's start, base frame, m/s.
     com_velocities: [[Vector3<f64>; 3]; ARM_COUNT],
+    /// Each drive's effort over the last substep taken (N·m or N; `None` before the first).
+    last_efforts: Option<[f64; ACTUATOR_COUNT]>,
 }
 
 /// One drive's setting for a substep: target (rad or m), target rate (per s), stiffness,
@@ -181,6 +183,36 @@ fn rest_of(setting: &Setting, anchor: Option<f64>, q: f64) -> f64 {
 }
 
 impl ReducedDrives {
+    /// How far each drive's effort would jump at a step's start under its new `settings`, N·m
+    /// or N: its servo law at the state now, held to its limit, less the effort it gave over
+    /// the last substep. The implicit spring's effort over a substep is its law at the
+    /// substep's end state, so a setting that carries on smoothly from the last jumps by
+    /// nothing; a jumped target (an encoder's step), a brake's engagement or a drive going
+    /// limp jumps by the effort it changes at once. Zeros before the first substep.
+    pub fn jumps(
+        &self,
+        world: &PhysicsWorld,
+        arms: &[(ArmDofs, [RigidBodyHandle; 3]); ARM_COUNT],
+        settings: &[Setting; ACTUATOR_COUNT],
+    ) -> [f64; ACTUATOR_COUNT] {
+        let Some(last) = self.last_efforts else {
+            return [0.0; ACTUATOR_COUNT];
+        };
+        std::array::from_fn(|n| {
+            let id = ActuatorId::ALL[n];
+            let setting = &settings[n];
+            let (q, v) = coordinate(
+                &world.multibody_joints,
+                arms[id.arm].0.actuated(id.kind),
+                id.kind,
+            );
+            let law = -setting.stiffness * (q - rest_of(setting, self.anchors[n], q))
+                - setting.damping * v;
+            let max = setting.max_effort.max(0.0);
+            (law.clamp(-max, max) - last[n]).abs()
+        })
+    }
+
     /// One substep of `dt` s of `world` with the drives at `settings`; returns each drive's
     /// effort over it (N·m or N, positive along its joint axis).
     ///
@@ -192,7 +224,10 @@ impl ReducedDrives {
     /// brake at its limit slips: from the next substep it holds from where the joint got to
     /// (its friction moves with the joint; without it, the lock's pull back to where it
     /// engaged, 100 times a servo's stiffness, made a bang-bang of full rating either way).
-    /// `step_start` marks a control step's first substep.
+    /// A slipping brake holds from where it last slipped to, from one step to the next (the
+    /// plant's own anchor, `Setting::target`, moves only when a whole step's mean effort is at
+    /// the limit: at fine substeps a step that slipped in some substeps and held in others fell
+    /// back to it, and the brake pulled the joint back at its full rating).
     pub fn substep(
         &mut self,
         world: &mut PhysicsWorld,
@@ -200,10 +235,11 @@ impl ReducedDrives {
         settings: &[Setting; ACTUATOR_COUNT],
         dt: f64,
         inputs_changed: bool,
-        step_start: bool,
     ) -> [f64; ACTUATOR_COUNT] {
-        if step_start {
-            self.anchors = [None; ACTUATOR_COUNT];
+        for (anchor, setting) in self.anchors.iter_mut().zip(settings) {
+            if !setting.slips {
+                *anchor = None;
+            }
         }
         let mut forced: [Option<f64>; ACTUATOR_COUNT] = std::array::from_fn(|n| {
             self.saturated[n].map(|sign| settings[n].max_effort.copysign(sign))
@@ -243,6 +279,7 @@ impl ReducedDrives {
                 _ => break efforts,
             }
         };
+        self.last_efforts = Some(efforts);
         // Still at the limit where the servo law, at the state reached, asks for more.
         for (n, setting) in settings.iter().enumerate() {
             let id = ActuatorId::ALL[n];
@@ -254,12 +291,17 @@ impl ReducedDrives {
                         arms[id.arm].0.actuated(id.kind),
                         id.kind,
                     );
+                    // A brake at its limit slipped: it holds from here on, its lock still
+                    // wound to the limit it slipped at (k (anchor - q) = f), as a stuck
+                    // friction contact's elastic deflection stays. An anchor put at `q`
+                    // itself unloaded the lock at each slip: the load took it up again,
+                    // overshot the limit and slipped again, a ratchet that crept under a
+                    // load below the holding effort.
+                    if setting.slips && setting.stiffness > 0.0 {
+                        self.anchors[n] = Some(q + f / setting.stiffness);
+                    }
                     let law = -setting.stiffness * (q - rest_of(setting, self.anchors[n], q))
                         - setting.damping * v;
-                    // A brake at its limit slipped: it holds from here on.
-                    if setting.slips {
-                        self.anchors[n] = Some(q);
-                    }
                     (law.abs() > setting.max_effort && law.signum() == f.signum())
                         .then_some(law.signum())
                 }

@@ -57,6 +57,8 @@ pub struct TwinState {
     pub muscle_pull_n: f64,
     /// A push's part of it (a fault's force on the fragment), N.
     pub push_n: f64,
+    /// The solver substeps the last step took (more than usual in a transient).
+    pub substeps: usize,
 }
 
 impl TwinState {
@@ -80,6 +82,7 @@ impl TwinState {
             bone_force_n: 0.0,
             muscle_pull_n: 0.0,
             push_n: 0.0,
+            substeps: model.options.substeps.max(1),
         }
     }
 
@@ -167,10 +170,15 @@ pub struct RunSummary {
     pub state_at_stop: Option<TwinState>,
     /// The last state.
     pub final_state: Option<TwinState>,
+    /// Steps taken at the transient substeps (multibody arms; `TwinOptions::transient_substeps`).
+    pub transient_steps: usize,
+    /// The substeps of a step outside a transient.
+    #[serde(skip)]
+    usual_substeps: usize,
 }
 
 impl RunSummary {
-    pub(crate) fn new(_: &TwinModel) -> Self {
+    pub(crate) fn new(model: &TwinModel) -> Self {
         Self {
             steps: 0,
             peak_efforts: [0.0; ACTUATOR_COUNT],
@@ -185,11 +193,14 @@ impl RunSummary {
             peak_bone_force_after_stop_n: 0.0,
             state_at_stop: None,
             final_state: None,
+            transient_steps: 0,
+            usual_substeps: model.options.substeps.max(1),
         }
     }
 
     pub(crate) fn absorb(&mut self, s: &TwinState) {
         self.steps += 1;
+        self.transient_steps += usize::from(s.substeps > self.usual_substeps);
         for (peak, e) in self.peak_efforts.iter_mut().zip(&s.actuator_efforts) {
             *peak = peak.max(e.abs());
         }

@@ -35,10 +35,6 @@ pub fn home_setpoints() -> [f64; 6] {
 /// The twin's options for each formulation of the arms, each at its own default solver
 /// settings: impulse joints, then multibodies.
 pub fn each_formulation() -> [sim::TwinOptions; 2] {
-    [sim::ArmFormulation::Impulse, sim::ArmFormulation::Multibody].map(|arms| sim::TwinOptions {
-        arms,
-        substeps: arms.substeps(false),
-        pgs_iterations: arms.pgs_iterations(),
-        ..sim::TwinOptions::default()
-    })
+    [sim::ArmFormulation::Impulse, sim::ArmFormulation::Multibody]
+        .map(|arms| sim::TwinOptions::of_arms(arms, false))
 }

@@ -205,7 +205,8 @@ enum XrayCommand {
         /// Write an overlay PNG of what was detected.
         #[arg(long, value_name = "OUT.png")]
         overlay: Option<PathBuf>,
-        /// Write the detection as JSON (else it is printed).
+        /// Write the whole detection as JSON to OUT.json, or to standard output with `-`
+        /// (else, and besides a file, a short summary is printed).
         #[arg(long, value_name = "OUT.json")]
         json: Option<PathBuf>,
         /// Length of diaphysis from each fracture end over which the shaft axis is fitted, mm
@@ -231,7 +232,8 @@ enum XrayCommand {
         /// Triangulation method.
         #[arg(long, value_enum, default_value = "perspective")]
         method: MethodArg,
-        /// Write the result as JSON (else it is printed).
+        /// Write the whole result as JSON to OUT.json, or to standard output with `-` (else,
+        /// and besides a file, a short summary is printed).
         #[arg(long, value_name = "OUT.json")]
         json: Option<PathBuf>,
         /// Length of diaphysis from each fracture end over which the shaft axes are fitted, mm
@@ -553,6 +555,27 @@ fn print_json(value: &serde_json::Value) -> Result<()> {
     print(&(text + "\n"))
 }
 
+/// Where `--json` sends the record: `(file, to standard output)`, `-` being standard output.
+fn json_target(json: Option<PathBuf>) -> (Option<PathBuf>, bool) {
+    match json {
+        Some(path) if path.as_os_str() == "-" => (None, true),
+        other => (other, false),
+    }
+}
+
+/// The record as JSON on standard output (`--json -`), else the short summary.
+fn print_record(
+    value: &serde_json::Value,
+    to_stdout: bool,
+    summary: fn(&serde_json::Value) -> String,
+) -> Result<()> {
+    if to_stdout {
+        print_json(value)
+    } else {
+        print(&summary(value))
+    }
+}
+
 fn xray(command: XrayCommand) -> Result<()> {
     match command {
         XrayCommand::Render { scenario, out } => {
@@ -589,17 +612,16 @@ fn xray(command: XrayCommand) -> Result<()> {
                     robossis::commands::xray::Need::Fragment(imaging::Holder::Distal)
                 }
             };
+            let (file, to_stdout) = json_target(json);
             let (value, unmet) = robossis::commands::xray::detect_command(
                 &image,
                 overlay.as_deref(),
-                json.as_deref(),
+                file.as_deref(),
                 &options,
                 need,
                 calibration.as_ref(),
             )?;
-            if json.is_none() {
-                print_json(&value)?;
-            }
+            print_record(&value, to_stdout, robossis::sinks::xray_summary::detect)?;
             unmet.map_or(Ok(()), Err)
         }
         XrayCommand::Locate {
@@ -662,19 +684,16 @@ fn xray(command: XrayCommand) -> Result<()> {
                 MethodArg::Paper => imaging::Method::Paper,
                 MethodArg::Perspective => imaging::Method::Perspective,
             };
+            let (file, to_stdout) = json_target(json);
             let value = robossis::commands::xray::locate_command(
                 [&view1, &view2],
                 method,
-                json.as_deref(),
+                file.as_deref(),
                 &options,
                 calibration.as_ref(),
                 meshes.as_ref(),
             )?;
-            if json.is_none() {
-                print_json(&value)
-            } else {
-                Ok(())
-            }
+            print_record(&value, to_stdout, robossis::sinks::xray_summary::locate)
         }
         XrayCommand::Calibrate {
             image,

@@ -78,7 +78,7 @@ fn read_json(path: &Path) -> serde_json::Value {
 /// (direction error deg, end point error mm) against the sidecar's truth when it succeeded.
 fn locate(dir: &Path, calibration: Option<&Path>) -> (Output, Vec<(f64, f64)>) {
     let mut c = robossis();
-    c.args(["xray", "locate"])
+    c.args(["xray", "locate", "--json", "-"])
         .arg(dir.join("view1.png"))
         .arg(dir.join("view2.png"));
     if let Some(path) = calibration {

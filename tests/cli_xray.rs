@@ -60,7 +60,7 @@ fn render(dir: &Path) {
 fn axis_errors(dir: &Path) -> Vec<(f64, f64)> {
     let loc = json_of(
         &robossis()
-            .args(["xray", "locate"])
+            .args(["xray", "locate", "--json", "-"])
             .arg(dir.join("view1.png"))
             .arg(dir.join("view2.png"))
             .output()
@@ -110,7 +110,7 @@ fn render_detect_locate_on_the_idealized_cylinder() {
     let overlay = dir.path().join("overlay.png");
     let det = json_of(
         &robossis()
-            .args(["xray", "detect"])
+            .args(["xray", "detect", "--json", "-"])
             .arg(dir.path().join("view2.png"))
             .arg("--overlay")
             .arg(&overlay)
@@ -181,7 +181,7 @@ fn bad_inputs_exit_2_and_an_image_without_a_coin_exits_1() {
     // A readable image in which the coin is not found is a failed check (exit 1), as in
     // `robossis run`, not bad input.
     let out = robossis()
-        .args(["xray", "detect"])
+        .args(["xray", "detect", "--json", "-"])
         .arg(&blank)
         .output()
         .unwrap();
@@ -303,7 +303,7 @@ fn locate_measures_the_axial_rotation_when_the_pins_are_in_view() {
     let dir = tempfile::tempdir().unwrap();
     render_scenario(Some("default.toml"), dir.path());
     let out = robossis()
-        .args(["xray", "locate"])
+        .args(["xray", "locate", "--json", "-"])
         .arg(dir.path().join("view1.png"))
         .arg(dir.path().join("view2.png"))
         .output()
@@ -483,7 +483,7 @@ fn detect_reports_a_lone_fragment_and_exits_by_the_side_needed() {
     let (lone, end_px) = synthetic_view2(dir.path(), "lone.png", true);
     let detect = |need: &str| {
         robossis()
-            .args(["xray", "detect", "--need", need])
+            .args(["xray", "detect", "--json", "-", "--need", need])
             .arg(&lone)
             .output()
             .unwrap()
@@ -524,7 +524,7 @@ fn regression_overlapping_fragments_were_refused_as_found_1_bone_fragment() {
     std::fs::write(&scenario, text).unwrap();
     render_file(Some(&scenario), dir.path());
     let out = robossis()
-        .args(["xray", "detect"])
+        .args(["xray", "detect", "--json", "-"])
         .arg(dir.path().join("view2.png"))
         .output()
         .unwrap();
@@ -550,7 +550,7 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
     let coin = coin_only_view(dir.path());
     // A calibration shot: the angle and the scale, the fragments listed as not found.
     let out = robossis()
-        .args(["xray", "detect", "--need", "coin"])
+        .args(["xray", "detect", "--json", "-", "--need", "coin"])
         .arg(&coin)
         .output()
         .unwrap();
@@ -572,7 +572,7 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
     // Asked for everything (the default), the same report and exit 1 naming the view and the
     // missing item.
     let out = robossis()
-        .args(["xray", "detect"])
+        .args(["xray", "detect", "--json", "-"])
         .arg(&coin)
         .output()
         .unwrap();
@@ -585,13 +585,13 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["theta_deg"].as_f64(), Some(theta));
     let out = robossis()
-        .args(["xray", "detect", "--need", "fragments"])
+        .args(["xray", "detect", "--json", "-", "--need", "fragments"])
         .arg(&coin)
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let out = robossis()
-        .args(["xray", "detect", "--need", "proximal"])
+        .args(["xray", "detect", "--json", "-", "--need", "proximal"])
         .arg(&coin)
         .output()
         .unwrap();
@@ -600,7 +600,7 @@ fn detect_reports_what_it_finds_and_exits_by_what_is_needed() {
     let full = dir.path().join("view2.png");
     for need in ["coin", "fragments", "all", "proximal", "distal"] {
         let out = robossis()
-            .args(["xray", "detect", "--need", need])
+            .args(["xray", "detect", "--json", "-", "--need", need])
             .arg(&full)
             .output()
             .unwrap();
@@ -643,7 +643,7 @@ fn regression_scatter_gave_a_fracture_end_28_mm_off_with_exit_0() {
         String::from_utf8_lossy(&out.stderr)
     );
     let out = robossis()
-        .args(["xray", "locate"])
+        .args(["xray", "locate", "--json", "-"])
         .arg(dir.path().join("view1.png"))
         .arg(dir.path().join("view2.png"))
         .output()
@@ -680,5 +680,86 @@ fn regression_scatter_gave_a_fracture_end_28_mm_off_with_exit_0() {
             angle < 5.0 && off < 10.0,
             "{fragment}: {angle:.2} deg, {off:.2} mm from the truth"
         );
+    }
+}
+
+#[test]
+fn detect_and_locate_print_a_short_summary_and_the_json_on_request() {
+    // `xray detect` printed the whole detection, its 180 outline points included: over 400
+    // lines for one view. A person now reads a few lines with the figures; the record goes to
+    // `--json FILE`, or to standard output with `--json -`.
+    let dir = tempfile::tempdir().unwrap();
+    render_scenario(Some("default.toml"), dir.path());
+    let (v1, v2) = (dir.path().join("view1.png"), dir.path().join("view2.png"));
+    let stdout = |args: &[&std::ffi::OsStr]| {
+        let out = robossis().args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let os = std::ffi::OsStr::new;
+    let file = dir.path().join("detect.json");
+    let summary = stdout(&[
+        os("xray"),
+        os("detect"),
+        v1.as_os_str(),
+        os("--json"),
+        file.as_os_str(),
+    ]);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let piped: serde_json::Value = serde_json::from_str(&stdout(&[
+        os("xray"),
+        os("detect"),
+        v1.as_os_str(),
+        os("--json"),
+        os("-"),
+    ]))
+    .unwrap();
+    assert_eq!(record, piped);
+    assert_eq!(summary, stdout(&[os("xray"), os("detect"), v1.as_os_str()]));
+    assert!(summary.lines().count() <= 8, "{summary}");
+    // The figures are the record's, to the summary's decimals.
+    let theta = format!(
+        "view angle {:.2} deg",
+        record["theta_deg"].as_f64().unwrap()
+    );
+    let scale = format!("{:.4} mm/px", record["scale_mm_per_px"].as_f64().unwrap());
+    for part in [
+        theta.as_str(),
+        scale.as_str(),
+        "proximal shaft",
+        "distal shaft",
+        "pins: 2 on the proximal fragment, 2 on the distal",
+    ] {
+        assert!(summary.contains(part), "{part:?} not in {summary}");
+    }
+    let located = stdout(&[os("xray"), os("locate"), v1.as_os_str(), v2.as_os_str()]);
+    let record: serde_json::Value = serde_json::from_str(&stdout(&[
+        os("xray"),
+        os("locate"),
+        v1.as_os_str(),
+        v2.as_os_str(),
+        os("--json"),
+        os("-"),
+    ]))
+    .unwrap();
+    assert!(located.lines().count() <= 6, "{located}");
+    let across = format!(
+        "uncertain by {:.2} mm across",
+        record["uncertainty"]["distal"]["across_mm"]
+            .as_f64()
+            .unwrap()
+    );
+    for part in [
+        "perspective triangulation",
+        "proximal axis: through",
+        across.as_str(),
+        "distal from proximal",
+    ] {
+        assert!(located.contains(part), "{part:?} not in {located}");
     }
 }

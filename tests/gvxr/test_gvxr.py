@@ -300,7 +300,7 @@ def test_the_chain_on_gvxr_views_is_as_accurate_as_on_the_projects_own(
     results = {}
     for label, d in [("own", own_dir), ("gvxr", gvxr_dir)]:
         out = subprocess.run(
-            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png"],
+            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png", "--json", "-"],
             capture_output=True,
             text=True,
         )
@@ -423,7 +423,7 @@ def test_a_grid_shot_corrects_an_intensifier_the_project_did_not_model(
         ("corrected", seen_dir, ["--distortion", seen_dir / "cal.json"]),
     ]:
         out = subprocess.run(
-            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png", *extra],
+            [str(robossis_bin), "xray", "locate", d / "view1.png", d / "view2.png", "--json", "-", *extra],
             capture_output=True,
             text=True,
         )

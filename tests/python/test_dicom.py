@@ -28,7 +28,7 @@ def view(robossis_bin, tmp_path_factory):
 
 
 def detect(robossis_bin, path):
-    done = subprocess.run([str(robossis_bin), "xray", "detect", str(path)], capture_output=True, text=True)
+    done = subprocess.run([str(robossis_bin), "xray", "detect", str(path), "--json", "-"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 

@@ -29,7 +29,7 @@ def plain_views(tmp_path_factory, robossis_bin):
 
 
 def detect(robossis_bin, image):
-    done = subprocess.run([str(robossis_bin), "xray", "detect", str(image)], check=True, capture_output=True, text=True)
+    done = subprocess.run([str(robossis_bin), "xray", "detect", str(image), "--json", "-"], check=True, capture_output=True, text=True)
     return json.loads(done.stdout)
 
 

@@ -87,10 +87,11 @@ pub struct TwinOptions {
     /// Solver substeps of a step in a transient (multibody arms; at least `substeps`). The
     /// servos' fast response (an overdamped pole near 4.6 krad/s behind an extend drive) is
     /// under-resolved at a few substeps per step: backward Euler damps it, so the step-mean
-    /// effort after an encoder's jump comes out 17 % low at 2. A step is in a transient when
-    /// a drive's effort would jump at its start, or the load on the ring or the fragment
-    /// changes, by more than `transient_tolerance` of a drive's rating, and it stays in one
-    /// while a drive's step-mean effort still moves by that much per step.
+    /// effort after an encoder's jump comes out 18 % low at 2. A step is in a transient when
+    /// a drive's effort would jump at its start or within it by more than
+    /// `transient_tolerance` of its rating, or the load on the ring or the fragment changes by
+    /// that share of the least extend rating, and it stays in one while a drive's step-mean
+    /// effort still moves by that much per step.
     pub transient_substeps: usize,
     /// See `transient_substeps`: a share of each drive's rating (0.01: 1 %).
     pub transient_tolerance: f64,

@@ -49,6 +49,9 @@ pub struct Error {
     /// What caused it, if another error did.
     #[source]
     pub cause: Option<Cause>,
+    /// What the command had to show before it failed (a run's summary table): it goes to
+    /// standard output, the failure to standard error.
+    pub output: Option<String>,
 }
 
 /// The pipeline's result type.
@@ -61,6 +64,7 @@ impl Error {
             kind,
             message: message.to_string(),
             cause: None,
+            output: None,
         }
     }
 
@@ -90,6 +94,7 @@ impl Error {
             kind,
             message: message.to_string(),
             cause: Some(cause.into()),
+            output: None,
         }
     }
 
@@ -97,8 +102,18 @@ impl Error {
     pub fn context(self, message: impl fmt::Display) -> Self {
         Error {
             kind: self.kind,
+            output: None,
             message: message.to_string(),
             cause: Some(Box::new(self)),
+        }
+    }
+
+    /// The same failure, with what the command shows before it (`output`, for standard
+    /// output).
+    pub fn with_output(self, output: impl Into<String>) -> Self {
+        Error {
+            output: Some(output.into()),
+            ..self
         }
     }
 

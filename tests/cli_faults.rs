@@ -82,6 +82,18 @@ fn every_shipped_fault_scenario_runs_to_its_exit_code_and_stops_in_time() {
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(*code), "{name}: {stderr}");
+        // The summary table goes to standard output whatever the exit code; the reason for
+        // the exit is one line at the end of standard error.
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            stdout.contains("final error:") && stdout.contains("peak force"),
+            "{name}: no summary on standard output: {stdout}"
+        );
+        let last = stderr.lines().last().unwrap_or_default();
+        assert!(
+            last.starts_with("error: ") && !stderr.contains("peak force"),
+            "{name}: {stderr}"
+        );
         // Nothing is lost: the report and the recording are written, also for a stopped run.
         let r: serde_json::Value =
             serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();

@@ -43,10 +43,13 @@ fn connect_to_nothing_fails_fast_and_keeps_the_files() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("nothing listens") && stderr.contains("rerun --serve-grpc"));
+    // The summary is kept, on standard output; the failure is the last line, on standard error.
+    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stderr.contains("final error"),
-        "the summary is kept: {stderr}"
+        stdout.contains("final error"),
+        "the summary is kept: {stdout}"
     );
+    assert!(!stderr.contains("final error"), "{stderr}");
     assert!(dir.path().join("r.json").exists() && dir.path().join("r.rrd").exists());
     // The run itself takes some 8 s; waiting on the absent viewer would add far more.
     assert!(start.elapsed().as_secs() < 60);

@@ -573,16 +573,16 @@ pub fn run(args: &RunArgs) -> Result<String> {
             let _ = writeln!(s, "  {line}");
         }
         Ok(None) => {}
-        Err(e) => return Err(e.context(s)),
+        Err(e) => return Err(e.with_output(s)),
     }
     if let Some(e) = failure {
-        return Err(e.context(s));
+        return Err(e.with_output(s));
     }
     if let Some(e) = stop {
-        return Err(e.context(s));
+        return Err(e.with_output(s));
     }
     if let Some(e) = truth_failure {
-        return Err(e.context(s));
+        return Err(e.with_output(s));
     }
     if let Some(refusal) = est.alignment_uncertainty.refusal() {
         // The twin rehearsed the plan to show what it would do; the robot would not run it.
@@ -591,14 +591,14 @@ pub fn run(args: &RunArgs) -> Result<String> {
         } else {
             "the rehearsal ended beyond the tolerance"
         };
-        return Err(Error::check_failed(format!(
-            "{s}
-refused by consequence: {refusal} ({outcome})"
-        )));
+        return Err(
+            Error::check_failed(format!("refused by consequence: {refusal} ({outcome})"))
+                .with_output(s),
+        );
     }
     if let Some(c) = checked.as_ref().filter(|c| !c.confirmed) {
         return Err(Error::check_failed(format!(
-            "{s}\nthe check shots do not confirm the reduction within the scenario's tolerance ({})",
+            "the check shots do not confirm the reduction within the scenario's tolerance ({})",
             c.shots
                 .last()
                 .and_then(|shot| shot.problem.clone())
@@ -607,17 +607,19 @@ refused by consequence: {refusal} ({outcome})"
                     c.shots.len() - 1,
                     prep.scenario.plan.max_corrections
                 ))
-        )));
+        ))
+        .with_output(s));
     }
     if ok {
         Ok(s)
     } else {
         Err(Error::check_failed(format!(
-            "{s}\nthe final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
+            "the final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
             prep.scenario.tolerance.translation_mm,
             prep.scenario.tolerance.angulation_deg,
             prep.scenario.tolerance.rotation_deg,
             prep.scenario.tolerance.length_mm
-        )))
+        ))
+        .with_output(s))
     }
 }

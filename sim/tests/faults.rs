@@ -418,51 +418,48 @@ fn regression_a_brake_that_slipped_in_part_of_a_step_was_pulled_back_at_its_full
 /// Power cut while the ring moves under a load: once the brakes have engaged, no drive is near
 /// its rating and the ring is still.
 fn brakes_take_a_moving_ring_and_hold_it(base: TwinOptions) {
-    {
-        let robot = robot();
-        let rating = robot.actuators().map(|a| a.effort_rating);
-        let mut twin = twin(
-            relaxed_weightless(),
-            fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
-            None,
-            base,
-        );
-        twin.set_extra_load(Some((Vector3::new(0.0, 0.0, -300.0), Vector3::zeros())));
-        let q0 = home_setpoints();
-        // The extends moving out at 5 mm/s, as during a distraction.
-        let rate: [f64; 6] = std::array::from_fn(|k| if k % 2 == 1 { 5e-3 } else { 0.0 });
-        let mut states = Vec::new();
-        for step in 1..=300 {
-            let t = step as f64 * base.dt_s;
-            let q: [f64; 6] = std::array::from_fn(|k| q0[k] + rate[k] * t);
-            states.push(twin.step(&q, &rate).unwrap().clone());
-        }
-        // Once the brakes have engaged (10 ms after the cut) no drive is at its rating, and the
-        // ring is held.
-        let engaged = states
-            .iter()
-            .filter(|s| s.time_s > 0.2 + 0.010 + 2.0 * base.dt_s)
-            .collect::<Vec<_>>();
-        for s in &engaged {
-            for (e, r) in s.actuator_efforts.iter().zip(rating) {
-                assert!(
-                    e.abs() < 0.5 * r,
-                    "{:?} arms: an effort of {e} at {} s against a rating of {r}",
-                    base.arms,
-                    s.time_s
-                );
-            }
-        }
-        let (first, last) = (engaged[0], engaged[engaged.len() - 1]);
-        let crept = (last.base_from_ring.translation.vector
-            - first.base_from_ring.translation.vector)
-            .norm();
-        assert!(
-            crept < 1e-6,
-            "{:?} arms: the braked ring crept {crept} m",
-            base.arms
-        );
+    let robot = robot();
+    let rating = robot.actuators().map(|a| a.effort_rating);
+    let mut twin = twin(
+        relaxed_weightless(),
+        fault(FaultEffect::PowerLoss { brakes: true }, 0.2, f64::INFINITY),
+        None,
+        base,
+    );
+    twin.set_extra_load(Some((Vector3::new(0.0, 0.0, -300.0), Vector3::zeros())));
+    let q0 = home_setpoints();
+    // The extends moving out at 5 mm/s, as during a distraction.
+    let rate: [f64; 6] = std::array::from_fn(|k| if k % 2 == 1 { 5e-3 } else { 0.0 });
+    let mut states = Vec::new();
+    for step in 1..=300 {
+        let t = step as f64 * base.dt_s;
+        let q: [f64; 6] = std::array::from_fn(|k| q0[k] + rate[k] * t);
+        states.push(twin.step(&q, &rate).unwrap().clone());
     }
+    // Once the brakes have engaged (10 ms after the cut) no drive is at its rating, and the
+    // ring is held.
+    let engaged = states
+        .iter()
+        .filter(|s| s.time_s > 0.2 + 0.010 + 2.0 * base.dt_s)
+        .collect::<Vec<_>>();
+    for s in &engaged {
+        for (e, r) in s.actuator_efforts.iter().zip(rating) {
+            assert!(
+                e.abs() < 0.5 * r,
+                "{:?} arms: an effort of {e} at {} s against a rating of {r}",
+                base.arms,
+                s.time_s
+            );
+        }
+    }
+    let (first, last) = (engaged[0], engaged[engaged.len() - 1]);
+    let crept =
+        (last.base_from_ring.translation.vector - first.base_from_ring.translation.vector).norm();
+    assert!(
+        crept < 1e-6,
+        "{:?} arms: the braked ring crept {crept} m",
+        base.arms
+    );
 }
 
 #[test]

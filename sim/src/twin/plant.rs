@@ -355,8 +355,9 @@ impl Plant {
     /// The substeps of this step (multibody arms): the transient count
     /// ([`TwinOptions::transient_substeps`]) when a drive's effort would jump at the step's
     /// start or within it, by more than the transient tolerance of its rating, or the load
-    /// changed (`load_change_n`, N) by more than that share of the least extend rating, or when the last step was in a transient and a drive's mean effort
-    /// still moved by that much; the usual count otherwise.
+    /// changed (`load_change_n`, N) by more than that share of the least extend rating, or when
+    /// the last step was in a transient and a drive's mean effort still moved by that much; the
+    /// usual count otherwise.
     ///
     /// [`TwinOptions::transient_substeps`]: crate::twin::model::TwinOptions::transient_substeps
     fn substeps_for(&self, input: &PlantInput, load_change_n: f64) -> usize {
@@ -489,9 +490,9 @@ impl Plant {
         self.state.step += 1;
         self.state.time_s = self.state.step as f64 * options.dt_s;
         self.measure();
-        self.state.substeps = substeps;
+        self.state.transient = substeps != options.substeps.max(1);
         self.state.actuator_efforts = mean.efforts;
-        self.transient_efforts = (substeps != options.substeps.max(1)).then_some(before);
+        self.transient_efforts = self.state.transient.then_some(before);
         // A brake at its holding effort slips: it holds from where the joint has got to, as
         // friction does, rather than pulling it back.
         let positions = self.actuated_positions();

@@ -57,8 +57,9 @@ pub struct TwinState {
     pub muscle_pull_n: f64,
     /// A push's part of it (a fault's force on the fragment), N.
     pub push_n: f64,
-    /// The solver substeps the last step took (more than usual in a transient).
-    pub substeps: usize,
+    /// Whether the last step was taken at the transient substeps
+    /// (`TwinOptions::transient_substeps`).
+    pub transient: bool,
 }
 
 impl TwinState {
@@ -82,7 +83,7 @@ impl TwinState {
             bone_force_n: 0.0,
             muscle_pull_n: 0.0,
             push_n: 0.0,
-            substeps: model.options.substeps.max(1),
+            transient: false,
         }
     }
 
@@ -172,13 +173,10 @@ pub struct RunSummary {
     pub final_state: Option<TwinState>,
     /// Steps taken at the transient substeps (multibody arms; `TwinOptions::transient_substeps`).
     pub transient_steps: usize,
-    /// The substeps of a step outside a transient.
-    #[serde(skip)]
-    usual_substeps: usize,
 }
 
 impl RunSummary {
-    pub(crate) fn new(model: &TwinModel) -> Self {
+    pub(crate) fn new(_: &TwinModel) -> Self {
         Self {
             steps: 0,
             peak_efforts: [0.0; ACTUATOR_COUNT],
@@ -194,13 +192,12 @@ impl RunSummary {
             state_at_stop: None,
             final_state: None,
             transient_steps: 0,
-            usual_substeps: model.options.substeps.max(1),
         }
     }
 
     pub(crate) fn absorb(&mut self, s: &TwinState) {
         self.steps += 1;
-        self.transient_steps += usize::from(s.substeps > self.usual_substeps);
+        self.transient_steps += usize::from(s.transient);
         for (peak, e) in self.peak_efforts.iter_mut().zip(&s.actuator_efforts) {
             *peak = peak.max(e.abs());
         }

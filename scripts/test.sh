@@ -16,10 +16,10 @@ echo "== release binary"
 # cargo test has built it (the integration tests run it): the same build, no second one.
 test -x target/release/robossis || cargo build --release --bins
 
-echo "== Debian packages: gVirtualXray's libraries (headless EGL on Mesa), Slurm and munge"
+echo "== Debian packages: gVirtualXray's libraries (headless EGL on Mesa), Slurm and munge, Chromium"
 # gVXR renders through EGL on Mesa; the Slurm test starts a single-node cluster (slurmctld,
-# slurmd, munged) on 127.0.0.1.
-PACKAGES="libegl1 libgl1-mesa-dri libxcb-res0 libxcb-ewmh2 libxcb-composite0 libxcb-xinerama0 libxcb-keysyms1 libxcb-icccm4 slurm-wlm munge"
+# slurmd, munged) on 127.0.0.1; the HTML reports are opened in headless Chromium.
+PACKAGES="libegl1 libgl1-mesa-dri libxcb-res0 libxcb-ewmh2 libxcb-composite0 libxcb-xinerama0 libxcb-keysyms1 libxcb-icccm4 slurm-wlm munge chromium chromium-driver"
 missing=""
 for pkg in $PACKAGES; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing="$missing $pkg"
@@ -37,6 +37,6 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 
-echo "== Python cross-checks (URDF parsers, imaging, recordings; the twin against MuJoCo; the renderer against gVirtualXray; sweeps on Slurm)"
+echo "== Python cross-checks (URDF parsers, imaging, recordings; the twin against MuJoCo; the renderer against gVirtualXray; sweeps on Slurm; the HTML reports in Chromium)"
 # -s: the MuJoCo and gVXR cross-checks print their agreement figures.
-ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python tests/mujoco tests/gvxr tests/slurm -q -s
+ROBOSSIS_BIN="$PWD/target/release/robossis" .venv/bin/python -m pytest tests/python tests/mujoco tests/gvxr tests/slurm tests/html -q -s

@@ -46,6 +46,9 @@ enum Command {
         /// Also write the twin's time series, every step, as CSV (for the MuJoCo cross-check).
         #[arg(long, value_name = "OUT.csv")]
         csv: Option<PathBuf>,
+        /// The self-contained HTML report, to send on (default: beside the JSON report, OUT.html).
+        #[arg(long, value_name = "OUT.html")]
+        html: Option<PathBuf>,
         /// Open the recording in a new rerun viewer when the run ends (`rerun` on the PATH, or
         /// the program in ROBOSSIS_RERUN).
         #[arg(long, conflicts_with = "connect")]
@@ -396,6 +399,7 @@ pub fn run(cli: Cli) -> Result<()> {
             report,
             rrd,
             csv,
+            html,
             spawn,
             connect,
             quiet,
@@ -412,6 +416,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     report,
                     rrd,
                     csv,
+                    html,
                 },
                 quiet,
                 force,
@@ -516,6 +521,7 @@ struct RunPaths {
     report: Option<PathBuf>,
     rrd: Option<PathBuf>,
     csv: Option<PathBuf>,
+    html: Option<PathBuf>,
 }
 
 fn run_command(
@@ -529,6 +535,7 @@ fn run_command(
         report: paths.report,
         rrd: paths.rrd,
         csv: paths.csv,
+        html: paths.html,
         viewer,
         force,
         progress: !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),

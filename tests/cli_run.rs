@@ -654,6 +654,7 @@ fn regression_the_default_recording_path_failed_where_its_directory_did_not_exis
     );
     assert!(dir.path().join("out/cylinder_shaft.rrd").is_file());
     assert!(dir.path().join("out/cylinder_shaft.json").is_file());
+    assert!(dir.path().join("out/cylinder_shaft.html").is_file());
 }
 
 #[test]
@@ -676,6 +677,14 @@ fn regression_oblique_malrotation_passed_every_preflight_check_and_the_monitor_s
     );
     assert!(r.get("safety").is_none(), "the refused plan was run");
     assert!(stderr.contains("trip level"), "{stderr}");
+    // The HTML report beside the JSON one says why, under its cause, with no twin plots.
+    let html = std::fs::read_to_string(dir.path().join("r.html")).unwrap();
+    assert!(html.contains("Failed: plan refused"), "no verdict");
+    assert!(
+        html.contains("The plan&#x27;s pre-flight checks:"),
+        "no cause"
+    );
+    assert!(html.contains("The twin did not run") && !html.contains("<svg"));
     // It comes in from the slope's high side: even the least clearance pulls past the trip.
     assert!(
         v["message"]

@@ -148,6 +148,20 @@ fn a_sweep_writes_its_table_summary_and_plots() {
         let svg = std::fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
         assert!(svg.contains("<svg") && svg.contains("rating"), "{stem}.svg");
     }
+    // The HTML report holds every plot inline, the failures by cause and the sweep file.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let svgs = std::fs::read_dir(&out)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
+        .count();
+    assert_eq!(html.matches("<svg").count(), svgs);
+    assert!(html.contains("trip level") && html.contains("muscles.tone_scale"));
 }
 
 #[test]
@@ -168,6 +182,9 @@ fn a_sweep_is_the_same_on_one_thread_and_two_and_when_sharded_and_merged() {
     let merged = dir.path().join("merged");
     merge_ok(&[&s1, &s2], &merged);
     assert_eq!(full, std::fs::read(merged.join("cases.csv")).unwrap());
+    // The merged sweep has its own report, of all its cases.
+    let html = std::fs::read_to_string(merged.join("report.html")).unwrap();
+    assert!(html.contains("6 cases:"), "the merged report");
     // A shard missing, or given twice, is refused.
     let lonely = dir.path().join("lonely");
     fails_with(

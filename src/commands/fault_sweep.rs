@@ -515,12 +515,28 @@ pub fn run(args: &FaultSweepArgs) -> Result<String> {
     let csv_path = out_dir.join(format!("{name}.csv"));
     imaging::io::write_atomic(&csv_path, csv(&cases).as_bytes())
         .environment(format!("cannot write {}", csv_path.display()))?;
-    Ok(format!(
-        "{}\n  results: {} and {}",
+    let html_path = out_dir.join("report.html");
+    let console = format!(
+        "{}\n  results: {}, {} and {}",
         table(&file, &cases, &summary),
         json_path.display(),
-        csv_path.display()
-    ))
+        csv_path.display(),
+        html_path.display()
+    );
+    let page = crate::sinks::html::fault_sweep_page::page(
+        &crate::sinks::html::fault_sweep_page::FaultSweepPage {
+            name: &name,
+            description: &file.description,
+            summary: &summary,
+            verdicts: &Verdict::ALL.map(Verdict::name),
+            caught_by: caught_by(&cases),
+            missed: missed(&cases),
+            console: &console,
+            sweep_text: &text,
+        },
+    )?;
+    crate::sinks::html::write(&html_path, &crate::sinks::html::render(&page)?)?;
+    Ok(console)
 }
 
 /// Per kind and overall: counts, the share caught of those that threatened a limit, the
@@ -594,6 +610,22 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
         }
     }
     row(&mut s, "all", &summary["all"]);
+    let _ = writeln!(s, "\n  what caught or found each fault:");
+    for (k, n) in caught_by(cases) {
+        let _ = writeln!(s, "    {k:<34} {n:>4}");
+    }
+    let missed = missed(cases);
+    if !missed.is_empty() {
+        let _ = writeln!(s, "\n  missed:");
+        for line in missed {
+            let _ = writeln!(s, "    {line}");
+        }
+    }
+    s
+}
+
+/// What caught or found the faults, each with its count, by name.
+fn caught_by(cases: &[FaultCase]) -> Vec<(String, usize)> {
     let mut by: Vec<(String, usize)> = Vec::new();
     for c in cases {
         match by.iter_mut().find(|(k, _)| *k == c.caught_by) {
@@ -602,28 +634,24 @@ fn table(file: &FaultSweepFile, cases: &[FaultCase], summary: &serde_json::Value
         }
     }
     by.sort();
-    let _ = writeln!(s, "\n  what caught or found each fault:");
-    for (k, n) in by {
-        let _ = writeln!(s, "    {k:<34} {n:>4}");
-    }
-    let missed: Vec<&FaultCase> = cases
+    by
+}
+
+/// One line per fault that ended silently: its number, kind, time and why.
+fn missed(cases: &[FaultCase]) -> Vec<String> {
+    cases
         .iter()
         .filter(|c| c.verdict == Verdict::Missed)
-        .collect();
-    if !missed.is_empty() {
-        let _ = writeln!(s, "\n  missed:");
-        for c in missed {
-            let _ = writeln!(
-                s,
-                "    #{} {} at {:.2} s: {}",
+        .map(|c| {
+            format!(
+                "#{} {} at {:.2} s: {}",
                 c.index,
                 c.fault.kind.name(),
                 c.fault.at_s.unwrap_or(f64::NAN),
                 c.why
-            );
-        }
-    }
-    s
+            )
+        })
+        .collect()
 }
 
 fn csv(cases: &[FaultCase]) -> String {

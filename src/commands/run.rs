@@ -33,6 +33,8 @@ pub struct RunArgs {
     pub rrd: Option<PathBuf>,
     /// Also write the twin's time series (every step) as CSV here.
     pub csv: Option<PathBuf>,
+    /// HTML report path (default `<outputs.dir>/<scenario>.html`).
+    pub html: Option<PathBuf>,
     /// Show a progress bar.
     pub progress: bool,
     /// Open or stream the recording to a viewer.
@@ -179,6 +181,51 @@ fn hand_to_viewer(
     }
 }
 
+/// What a run's HTML page shows besides the twin's states and the summary.
+struct Html<'a> {
+    name: &'a str,
+    prep: &'a pipeline::Prepared,
+    est: &'a pipeline::Estimated,
+    report: &'a serde_json::Value,
+    violations: Vec<String>,
+}
+
+/// Where the JSON report goes: `--report`, or `<outputs.dir>/<scenario>.json`.
+fn report_path(args: &RunArgs, prep: &pipeline::Prepared, name: &str) -> PathBuf {
+    args.report
+        .clone()
+        .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.json")))
+}
+
+/// Where the HTML report goes: `--html`, or beside the JSON report with its extension `.html`.
+fn html_path(args: &RunArgs, prep: &pipeline::Prepared, name: &str) -> PathBuf {
+    args.html
+        .clone()
+        .unwrap_or_else(|| report_path(args, prep, name).with_extension("html"))
+}
+
+/// Write the run's HTML report, with the failure that ends the run (if any) as its verdict.
+fn write_html(
+    args: &RunArgs,
+    page: Html<'_>,
+    states: &[sim::TwinState],
+    summary: &str,
+    failure: Option<&Error>,
+) -> Result<()> {
+    let path = html_path(args, page.prep, page.name);
+    let built = crate::sinks::html::run_page::page(&crate::sinks::html::run_page::RunPage {
+        name: page.name,
+        prep: page.prep,
+        est: page.est,
+        report: page.report,
+        states,
+        violations: page.violations,
+        summary,
+        failure: failure.map(Error::chain),
+    })?;
+    crate::sinks::html::write(&path, &crate::sinks::html::render(&built)?)
+}
+
 /// `robossis check SCENARIO`: every stage up to the checked plan.
 pub fn check(path: Option<&Path>) -> Result<String> {
     let (prep, name) = load(path)?;
@@ -265,10 +312,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
     // Two simulations: from the images and from the true poses.
     pipeline::estimate_simulations(&prep, &plan, args.csv.is_some(), 2)
         .check("this run", args.force)?;
-    let report_path = args
-        .report
-        .clone()
-        .unwrap_or_else(|| Path::new(&prep.scenario.outputs.dir).join(format!("{name}.json")));
+    let report_path = report_path(args, &prep, &name);
     let mut report = json!({
         "scenario_name": name,
         "scenario": prep.scenario,
@@ -294,11 +338,20 @@ pub fn run(args: &RunArgs) -> Result<String> {
         });
         write(&report)?;
         let list: Vec<String> = checks.violations.iter().map(ToString::to_string).collect();
-        return Err(Error::check_failed(format!(
+        let failure = Error::check_failed(format!(
             "plan refused (report: {}):\n  {}",
             report_path.display(),
             list.join("\n  ")
-        )));
+        ));
+        let page = Html {
+            name: &name,
+            prep: &prep,
+            est: &est,
+            report: &report,
+            violations: list,
+        };
+        write_html(args, page, &[], "", Some(&failure))?;
+        return Err(failure);
     }
     // The same plan from the true poses (the twin's own share of the error) runs on the other
     // core at the same time.
@@ -555,6 +608,11 @@ pub fn run(args: &RunArgs) -> Result<String> {
     );
     let _ = writeln!(
         s,
+        "  html report: {}",
+        html_path(args, &prep, &name).display()
+    );
+    let _ = writeln!(
+        s,
         "  recording: {} (open it with the rerun viewer {RERUN_VERSION}: `pip install rerun-sdk=={RERUN_VERSION}`, then `rerun {}`)",
         rrd_path.display(),
         rrd_path.display()
@@ -562,64 +620,75 @@ pub fn run(args: &RunArgs) -> Result<String> {
     let timing: Vec<String> = t.0.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect();
     let _ = writeln!(s, "  timings: {}", timing.join(", "));
     // Last, so that a missing viewer loses nothing: the files are written and the summary shown.
-    match hand_to_viewer(
-        &args.viewer,
-        &rrd_path,
-        &name,
-        logged,
-        (&peaks.states, &peaks.events, checked.as_ref()),
-    ) {
-        Ok(Some(line)) => {
-            let _ = writeln!(s, "  {line}");
+    let outcome = (|| -> Result<()> {
+        match hand_to_viewer(
+            &args.viewer,
+            &rrd_path,
+            &name,
+            logged,
+            (&peaks.states, &peaks.events, checked.as_ref()),
+        ) {
+            Ok(Some(line)) => {
+                let _ = writeln!(s, "  {line}");
+            }
+            Ok(None) => {}
+            Err(e) => return Err(e),
         }
-        Ok(None) => {}
-        Err(e) => return Err(e.with_output(s)),
-    }
-    if let Some(e) = failure {
-        return Err(e.with_output(s));
-    }
-    if let Some(e) = stop {
-        return Err(e.with_output(s));
-    }
-    if let Some(e) = truth_failure {
-        return Err(e.with_output(s));
-    }
-    if let Some(refusal) = est.alignment_uncertainty.refusal() {
-        // The twin rehearsed the plan to show what it would do; the robot would not run it.
-        let outcome = if ok {
-            "the rehearsal ended within the tolerance all the same"
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        if let Some(e) = stop {
+            return Err(e);
+        }
+        if let Some(e) = truth_failure {
+            return Err(e);
+        }
+        if let Some(refusal) = est.alignment_uncertainty.refusal() {
+            // The twin rehearsed the plan to show what it would do; the robot would not run it.
+            let outcome = if ok {
+                "the rehearsal ended within the tolerance all the same"
+            } else {
+                "the rehearsal ended beyond the tolerance"
+            };
+            return Err(Error::check_failed(format!(
+                "refused by consequence: {refusal} ({outcome})"
+            )));
+        }
+        if let Some(c) = checked.as_ref().filter(|c| !c.confirmed) {
+            return Err(Error::check_failed(format!(
+                "the check shots do not confirm the reduction within the scenario's tolerance ({})",
+                c.shots
+                    .last()
+                    .and_then(|shot| shot.problem.clone())
+                    .unwrap_or_else(|| format!(
+                        "after {} correction(s), plan.max_corrections = {}",
+                        c.shots.len() - 1,
+                        prep.scenario.plan.max_corrections
+                    ))
+            )));
+        }
+        if ok {
+            Ok(())
         } else {
-            "the rehearsal ended beyond the tolerance"
-        };
-        return Err(
-            Error::check_failed(format!("refused by consequence: {refusal} ({outcome})"))
-                .with_output(s),
-        );
-    }
-    if let Some(c) = checked.as_ref().filter(|c| !c.confirmed) {
-        return Err(Error::check_failed(format!(
-            "the check shots do not confirm the reduction within the scenario's tolerance ({})",
-            c.shots
-                .last()
-                .and_then(|shot| shot.problem.clone())
-                .unwrap_or_else(|| format!(
-                    "after {} correction(s), plan.max_corrections = {}",
-                    c.shots.len() - 1,
-                    prep.scenario.plan.max_corrections
-                ))
-        ))
-        .with_output(s));
-    }
-    if ok {
-        Ok(s)
-    } else {
-        Err(Error::check_failed(format!(
-            "the final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
-            prep.scenario.tolerance.translation_mm,
-            prep.scenario.tolerance.angulation_deg,
-            prep.scenario.tolerance.rotation_deg,
-            prep.scenario.tolerance.length_mm
-        ))
-        .with_output(s))
+            Err(Error::check_failed(format!(
+                "the final error is beyond the scenario's tolerance ({} mm, {} deg, {} deg rotation, {} mm length)",
+                prep.scenario.tolerance.translation_mm,
+                prep.scenario.tolerance.angulation_deg,
+                prep.scenario.tolerance.rotation_deg,
+                prep.scenario.tolerance.length_mm
+            )))
+        }
+    })();
+    let page = Html {
+        name: &name,
+        prep: &prep,
+        est: &est,
+        report: &report,
+        violations: Vec::new(),
+    };
+    write_html(args, page, &peaks.states, &s, outcome.as_ref().err())?;
+    match outcome {
+        Ok(()) => Ok(s),
+        Err(e) => Err(e.with_output(s)),
     }
 }

@@ -66,6 +66,7 @@ fn check_budget(sweep: &Sweep, cases: usize, threads: usize, force: bool) -> Res
 const MANIFEST: &str = "sweep.json";
 const CASES: &str = "cases.csv";
 const SUMMARY: &str = "summary.json";
+const REPORT: &str = "report.html";
 
 fn write_json(path: &Path, value: &Value) -> Result<()> {
     let bytes = serde_json::to_vec_pretty(value).environment("cannot serialize")?;
@@ -90,7 +91,39 @@ fn write_outputs(
     }
     write_json(&out.join(SUMMARY), &summary)?;
     let plots = plots::write_all(out, table)?;
+    write_report(out, &summary, &plots)?;
     Ok((summary, plots))
+}
+
+/// The sweep's self-contained HTML report, `report.html`: the summary, the plots inline (read
+/// back from the SVG files just written), the console summary and the sweep file.
+fn write_report(out: &Path, summary: &Value, plots: &[String]) -> Result<()> {
+    let fields: Vec<String> = summary["sweep"]["fields"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|f| f.as_str().map(String::from))
+        .collect();
+    let figures = plots
+        .iter()
+        .map(|stem| {
+            let path = out.join(format!("{stem}.svg"));
+            let svg = std::fs::read_to_string(&path)
+                .environment(format!("cannot read {}", path.display()))?;
+            Ok((plots::caption(stem, &fields), svg))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let sweep_file = summary["sweep"]["sweep_file"].as_str().unwrap_or("");
+    let sweep_text = std::fs::read_to_string(sweep_file)
+        .unwrap_or_else(|e| format!("(the sweep file {sweep_file} cannot be read here: {e})"));
+    let console = describe(summary, out, plots);
+    let page = crate::sinks::html::sweep_page::page(&crate::sinks::html::sweep_page::SweepPage {
+        summary,
+        plots: figures,
+        console: &console,
+        sweep_text,
+    })?;
+    crate::sinks::html::write(&out.join(REPORT), &crate::sinks::html::render(&page)?)
 }
 
 /// The human summary of a sweep's summary JSON.
@@ -180,7 +213,7 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
     }
     let _ = write!(
         s,
-        "outputs: {}/{{{CASES}, {SUMMARY}, {MANIFEST}}} and {} plots (PNG and SVG): {}",
+        "outputs: {}/{{{CASES}, {SUMMARY}, {MANIFEST}, {REPORT}}} and {} plots (PNG and SVG): {}",
         out.display(),
         plots.len(),
         plots.join(", ")

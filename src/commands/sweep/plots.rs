@@ -18,17 +18,7 @@ const ARM_COLOURS: [RGBColor; 3] = [
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
 ];
-const FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
-
-/// Register the embedded font once (plotters' ab_glyph backend has no system fonts).
-fn register_font() -> Result<()> {
-    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
-    });
-    ok.then_some(())
-        .ok_or_else(|| Error::environment("the embedded plot font could not be loaded"))
-}
+use crate::sinks::html::plots::register_font;
 
 pub(super) type Panel<'a, DB> = DrawingArea<DB, Shift>;
 
@@ -43,9 +33,7 @@ pub(super) struct PanelSpec<'a> {
     pub(super) headroom: bool,
 }
 
-pub(super) fn err<E: std::fmt::Debug>(e: E) -> Error {
-    Error::environment(format!("drawing failed: {e:?}"))
-}
+pub(super) use crate::sinks::html::plots::drawing_failed as err;
 
 pub(super) type Chart<'a, DB> = ChartContext<
     'a,
@@ -408,6 +396,23 @@ pub(super) fn both(
             .environment(format!("cannot write {}", path.display()))?;
     }
     Ok(())
+}
+
+/// What a plot of `write_all` shows, from its file stem and the sweep's fields (the HTML
+/// report's caption).
+pub fn caption(stem: &str, fields: &[String]) -> String {
+    match stem {
+        "step_envelope" => "Per step of the plan, the largest and the median peak effort over the cases, ratings dashed.".into(),
+        "exceedance" => "The share of cases whose peak is over a candidate rating, per actuator.".into(),
+        "final_error_histograms" => "The final alignment error's distributions over the cases.".into(),
+        _ => match stem.strip_prefix("peak_vs_") {
+            Some(rest) => {
+                let field = fields.iter().find(|f| stem_of(f) == rest).map_or(rest, String::as_str);
+                format!("Each case's peak swing torque and extend force against {field}, ratings dashed.")
+            }
+            None => stem.replace('_', " "),
+        },
+    }
 }
 
 /// A file-name-safe form of a field path.

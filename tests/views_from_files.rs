@@ -1,7 +1,8 @@
 //! `[acquisition] source = "files"`: a scenario's two views read from files, through the whole
 //! chain. The views `xray render` writes, run back in as files, give the synthetic run's report
-//! to the last digit; a pair whose coin is refused is refused as such; a missing file, or one
-//! view, is bad input naming the field.
+//! to the last digit, and `export trajectory` the synthetic setpoints; a pair whose coin is refused
+//! is refused as such; a missing file, or one view, is bad input naming the field. (A DICOM pair
+//! through `run`: tests/python/test_dicom.py, whose writer is pydicom.)
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
@@ -30,19 +31,24 @@ fn run(scenario: &Path, dir: &Path, stem: &str) -> Output {
         .unwrap()
 }
 
-/// `scenario`'s text with its views taken from `view1.png` and `view2.png` beside it.
-fn from_files(scenario: &Path, dir: &Path) -> std::path::PathBuf {
-    let out = robossis()
-        .args(["xray", "render"])
-        .arg(scenario)
-        .arg("--out")
-        .arg(dir)
-        .output()
-        .unwrap();
+/// Run `command`, which must succeed (else its standard error is the failure).
+fn succeeded(command: &mut Command) {
+    let out = command.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `scenario`'s text with its views taken from `view1.png` and `view2.png` beside it.
+fn from_files(scenario: &Path, dir: &Path) -> std::path::PathBuf {
+    succeeded(
+        robossis()
+            .args(["xray", "render"])
+            .arg(scenario)
+            .arg("--out")
+            .arg(dir),
     );
     let text = std::fs::read_to_string(scenario).unwrap();
     let path = dir.join("files.toml");
@@ -97,6 +103,28 @@ fn the_rendered_views_run_back_in_as_files_give_the_same_report_to_the_last_digi
         comparable(dir.path(), "synthetic"),
         comparable(dir.path(), "files")
     );
+}
+
+#[test]
+fn the_trajectory_of_a_plan_from_files_is_the_synthetic_one() {
+    // `export trajectory` plans as `run` does, imaging included: from the files it gives the
+    // joint setpoints of the plan made from them.
+    let dir = tempfile::tempdir().unwrap();
+    let files = from_files(&shipped("default.toml"), dir.path());
+    let export = |scenario: &Path, name: &str| {
+        let path = dir.path().join(name);
+        succeeded(
+            robossis()
+                .args(["export", "trajectory"])
+                .arg(scenario)
+                .arg("--out")
+                .arg(&path),
+        );
+        std::fs::read(path).unwrap()
+    };
+    let synthetic = export(&shipped("default.toml"), "synthetic.csv");
+    assert!(synthetic.len() > 100_000, "a setpoint row per twin step");
+    assert_eq!(export(&files, "files.csv"), synthetic);
 }
 
 #[test]

@@ -63,7 +63,11 @@ fn log_run(
     states: Timeline<'_>,
 ) -> Result<()> {
     let (states, events, checked) = states;
-    rec.send_layout(&prep.robot, acq.intensifier.is_some(), checked.is_some())?;
+    rec.send_layout(
+        &prep.robot,
+        (acq.intensifier.is_some(), checked.is_some()),
+        states,
+    )?;
     rec.log_static(prep, acq, est, plan)?;
     let faulted = crate::sinks::recording::Faulted::from_events(events);
     for state in states {

@@ -3,6 +3,7 @@
 //! summaries of `xray detect` and `xray locate`. `sim`,
 //! `imaging` and `robot_model` know none of these.
 
+pub mod blueprint_axes;
 pub mod html;
 pub mod recording;
 pub mod report;

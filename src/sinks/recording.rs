@@ -232,38 +232,58 @@ impl Recording {
     }
 
     /// The default layout: the 3D scene beside the two X-rays (and the calibration-grid shot
-    /// when `grid`, the check shots' views when `checks`), with the plots below.
+    /// when `grid`, the check shots' views when `checks`), with the plots below. The effort
+    /// plots are scaled to the efforts in `states`: the monitor's limits are drawn but do not set
+    /// the scale (at about 1,400 N they would flatten 200 N forces to lines).
     pub fn send_layout(
         &self,
         robot: &robot_model::RobotModel,
-        grid: bool,
-        checks: bool,
+        (grid, checks): (bool, bool),
+        states: &[sim::TwinState],
     ) -> Result<()> {
         use rerun::blueprint::{
-            Blueprint, BlueprintActivation, Horizontal, Spatial2DView, Spatial3DView, Tabs,
-            TextLogView, TimeSeriesView, Vertical,
+            Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView,
+            Spatial3DView, Tabs, TextLogView, TimeSeriesView, Vertical,
         };
         let series =
             |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin).into();
         // One view per kind of actuator (N and N m apart), each effort with the safety
         // monitor's limits.
-        let efforts = |kind: robot_model::ActuatorKind, name: &str| {
-            let contents: Vec<String> = robot_model::ActuatorId::ALL
+        let mut ranges = Vec::new();
+        let mut efforts = |kind: robot_model::ActuatorKind, name: &str| {
+            let ids: Vec<_> = robot_model::ActuatorId::ALL
                 .iter()
                 .filter(|id| id.kind == kind)
+                .collect();
+            let values: Vec<f64> = states
+                .iter()
+                .flat_map(|s| ids.iter().map(|id| s.actuator_efforts[id.index()]))
+                .collect();
+            let contents: Vec<String> = ids
+                .iter()
                 .flat_map(|id| {
-                    let joint = &robot.actuator(*id).name;
+                    let joint = &robot.actuator(**id).name;
                     [
                         format!("+ /plots/actuators/{joint}"),
                         format!("+ /plots/actuators/limits/{joint}"),
                     ]
                 })
                 .collect();
-            TimeSeriesView::new(name)
+            let view: ContainerLike = TimeSeriesView::new(name)
                 .with_origin("plots/actuators")
                 .with_contents(contents)
-                .into()
+                .into();
+            if let Some(path) = super::blueprint_axes::view_path(&view)
+                && !values.is_empty()
+            {
+                ranges.push((path, super::html::plots::data_range([&values[..]])));
+            }
+            view
         };
+        let (extend, swing) = (
+            efforts(robot_model::ActuatorKind::Extend, "extend forces (N)"),
+            efforts(robot_model::ActuatorKind::Swing, "swing torques (N m)"),
+        );
         let layout = Vertical::new([
             Horizontal::new([
                 Spatial3DView::new("robot, bones and muscles")
@@ -287,8 +307,8 @@ impl Recording {
             .into(),
             Horizontal::new([
                 Tabs::new([
-                    efforts(robot_model::ActuatorKind::Extend, "extend forces (N)"),
-                    efforts(robot_model::ActuatorKind::Swing, "swing torques (N m)"),
+                    extend,
+                    swing,
                     series("muscles", "plots/muscles"),
                     series("joint reactions", "plots/reactions"),
                     series("ball forces, base frame", "plots/reaction_components"),
@@ -307,16 +327,15 @@ impl Recording {
             .into(),
         ])
         .with_row_shares([3.0, 2.0]);
-        Blueprint::new(layout)
-            .send(
-                &self.rec,
-                BlueprintActivation {
-                    make_active: true,
-                    make_default: true,
-                },
-            )
-            .environment("cannot send the layout")?;
-        Ok(())
+        super::blueprint_axes::send(
+            &self.rec,
+            &Blueprint::new(layout),
+            &ranges,
+            BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
     }
 
     /// What does not change: the fixed ring, the proximal fragment, the C-arm views and X-rays.

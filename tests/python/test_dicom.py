@@ -108,3 +108,35 @@ def test_a_compressed_dicom_is_refused_with_a_message(view, robossis_bin):
     done = subprocess.run([str(robossis_bin), "xray", "detect", str(path)], capture_output=True, text=True)
     assert done.returncode == 2, done.stderr
     assert "compressed" in done.stderr and "1.2.840.10008.1.2.4.90" in done.stderr, done.stderr
+
+
+def test_a_dicom_pair_goes_through_run_to_the_synthetic_plan(robossis_bin, root, tmp_path):
+    """Both of the default scenario's views stored as 16-bit DICOM (MONOCHROME2, the geometry in
+    the tags) and run with `[acquisition] source = "files"`: the run detects, registers, plans,
+    checks and simulates from them, and its plan is the synthetic run's to the last digit (the
+    tags hold the same pitch and distances, and 16 bits hold the PNG's values)."""
+    subprocess.run([str(robossis_bin), "xray", "render", "--out", str(tmp_path)], check=True, capture_output=True)
+    for k in (1, 2):
+        png = tmp_path / f"view{k}.png"
+        side = json.loads((tmp_path / f"view{k}.json").read_text())
+        stored = np.asarray(Image.open(png), dtype=np.uint16)
+        dcm = tmp_path / f"dicom{k}.dcm"
+        write(dcm, stored, side, 16, "MONOCHROME2")
+        # The sidecar beside the DICOM gives what the tags cannot (the marker, the field).
+        (tmp_path / f"dicom{k}.json").write_text(json.dumps(side))
+    scenario = tmp_path / "dicom.toml"
+    scenario.write_text((root / "scenarios" / "default.toml").read_text()
+                        + '\n[acquisition]\nsource = "files"\nviews = ["dicom1.dcm", "dicom2.dcm"]\n')
+    reports = {}
+    for name, path in (("synthetic", root / "scenarios" / "default.toml"), ("dicom", scenario)):
+        out = tmp_path / f"{name}.json"
+        done = subprocess.run([str(robossis_bin), "run", str(path), "--quiet", "--report", str(out),
+                               "--rrd", str(tmp_path / f"{name}.rrd")], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        reports[name] = json.loads(out.read_text())
+    assert reports["dicom"]["plan"] == reports["synthetic"]["plan"]
+    assert reports["dicom"]["steps"] == reports["synthetic"]["steps"]
+    assert reports["dicom"]["final_error"] == reports["synthetic"]["final_error_before_corrections"]
+    # The HTML report holds the DICOM views with their detections.
+    html = (tmp_path / "dicom.html").read_text()
+    assert html.count("data:image/png;base64,") == 2

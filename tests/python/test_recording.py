@@ -19,8 +19,9 @@ def recording(tmp_path_factory, robossis_bin):
     )
     assert done.returncode in (0, 1), done.stderr
     reader = rx.RrdReader(str(rrd))
-    assert len(list(reader.blueprints())) == 1, "the default layout travels with the recording"
-    return reader.store(), json.loads(report.read_text())
+    blueprints = list(reader.blueprints())
+    assert len(blueprints) == 1, "the default layout travels with the recording"
+    return reader.store(), json.loads(report.read_text()), reader.store(store=blueprints[0])
 
 
 def rows(summary):
@@ -35,7 +36,7 @@ def rows(summary):
 
 
 def test_scene_cameras_and_series_are_recorded(recording):
-    store, report = recording
+    store, report, _ = recording
     paths = set(store.schema().entity_paths())
     expected = {
         "/world/robot/fixed_ring", "/world/robot/moving_ring",
@@ -60,7 +61,7 @@ def test_scene_cameras_and_series_are_recorded(recording):
 
 
 def test_counts_match_the_run(recording):
-    store, report = recording
+    store, report, _ = recording
     counts = rows(store.summary())
     duration = report["steps"][-1]["end_s"]
     # Every tenth 2 ms step (20 ms), from t = 0 to the end of the hold.
@@ -74,6 +75,41 @@ def test_counts_match_the_run(recording):
         assert counts[path][1], f"{path} should be static"
     n, _ = counts["/world/bones/distal"]
     assert abs(n - (expected + 1)) <= 2, ("/world/bones/distal", n, expected)
+
+
+def blueprint_columns(blueprint, column):
+    """Entity path -> the values of one column, over the blueprint's chunks that have it."""
+    out = {}
+    for chunk in blueprint.stream():
+        batch = chunk.to_record_batch()
+        for i, field in enumerate(batch.schema):
+            if field.name == column:
+                out[chunk.entity_path] = batch.column(i).to_pylist()
+    return out
+
+
+def test_the_effort_plots_are_scaled_to_the_efforts_not_to_the_limits(recording):
+    """Regression (issue 31): the extend-force plot spanned the monitor's +-limits, about
+    1,400 N, and the drives' 200-280 N showed as flat lines. Each effort view's Y range is now
+    the efforts' own, and the limits, still logged beside them, lie outside it."""
+    store, report, blueprint = recording
+    names = blueprint_columns(blueprint, "ViewBlueprint:display_name")
+    ranges = blueprint_columns(blueprint, "ScalarAxis:range")
+    paths = set(store.schema().entity_paths())
+    for title, key in (("extend forces (N)", "peak_force_n"), ("swing torques (N m)", "peak_torque_nm")):
+        view = next(path for path, value in names.items() if value == [[title]])
+        assert f"{view}/ScalarAxis" in ranges, f"{title}: no Y range in the layout"
+        low, high = ranges[f"{view}/ScalarAxis"][0][0]  # one row, one range
+        actuators = [a for step in report["steps"] for a in step["actuators"] if key in a]
+        peak = max(a[key] for a in actuators)
+        rating = max(a["rating"] for a in actuators)
+        # The range reaches the largest |effort| (the plot logs every tenth step, the peak is
+        # over all of them) and stops well short of the limits at a large share of the rating.
+        reach = max(-low, high)
+        assert 0.97 * peak <= reach <= 1.25 * peak, (title, low, high, peak)
+        assert -0.5 * rating < low < high < 0.5 * rating, (title, low, high, rating)
+    for arm in (1, 2, 3):
+        assert f"/plots/actuators/limits/arm{arm}_extend" in paths, "the limits are still drawn"
 
 
 def free_port():

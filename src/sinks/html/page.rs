@@ -81,7 +81,7 @@ pub enum Block {
     },
     /// An image as a `data:` URL, with its caption.
     Image {
-        /// The `data:image/png;base64,...` URL.
+        /// The `data:image/png;base64,...` URL (base64 only: the template leaves it unescaped).
         src: String,
         /// What it shows.
         caption: String,

@@ -76,8 +76,9 @@ pub struct Limit {
     pub value: f64,
 }
 
-/// The y range of `values`, padded by 8 % (a flat series gets ±1 about its value).
-fn data_range<'a>(series: impl IntoIterator<Item = &'a [f64]>) -> (f64, f64) {
+/// The range of the values, padded by 8 % (a flat series gets ±1 about its value): the scale of
+/// a plot that its limits do not set.
+pub fn data_range<'a>(series: impl IntoIterator<Item = &'a [f64]>) -> (f64, f64) {
     let (lo, hi) = series
         .into_iter()
         .flatten()

@@ -733,3 +733,26 @@ fn a_distraction_that_would_pull_past_the_trip_level_keeps_the_faces_less_far_ap
         "{parted} against {kept}"
     );
 }
+
+#[test]
+fn an_html_report_that_cannot_be_written_exits_3_after_the_other_files_and_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let blocker = dir.path().join("a_file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let out = robossis()
+        .arg("run")
+        .arg(scenario("cylinder_shaft.toml"))
+        .args(["--quiet", "--report"])
+        .arg(dir.path().join("r.json"))
+        .arg("--rrd")
+        .arg(dir.path().join("r.rrd"))
+        .arg("--html")
+        .arg(blocker.join("r.html"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("a_file"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("final error:"));
+    assert!(dir.path().join("r.json").is_file() && dir.path().join("r.rrd").is_file());
+}

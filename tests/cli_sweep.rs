@@ -162,6 +162,8 @@ fn a_sweep_writes_its_table_summary_and_plots() {
         .count();
     assert_eq!(html.matches("<svg").count(), svgs);
     assert!(html.contains("trip level") && html.contains("muscles.tone_scale"));
+    // The base scenario as it ran, every default filled in.
+    assert!(html.contains("Base scenario") && html.contains("[muscles]"));
 }
 
 #[test]

@@ -533,6 +533,7 @@ pub fn run(args: &FaultSweepArgs) -> Result<String> {
             missed: missed(&cases),
             console: &console,
             sweep_text: &text,
+            base_scenario: crate::sinks::html::scenario_toml(&base),
         },
     )?;
     crate::sinks::html::write(&html_path, &crate::sinks::html::render(&page)?)?;

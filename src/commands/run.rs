@@ -690,9 +690,14 @@ pub fn run(args: &RunArgs) -> Result<String> {
         report: &report,
         violations: Vec::new(),
     };
-    write_html(args, page, &peaks.states, &s, outcome.as_ref().err())?;
-    match outcome {
-        Ok(()) => Ok(s),
-        Err(e) => Err(e.with_output(s)),
+    // The summary shows whatever fails: the run, or the HTML report after the other files.
+    let html = write_html(args, page, &peaks.states, &s, outcome.as_ref().err());
+    match (outcome, html) {
+        (Ok(()), Ok(())) => Ok(s),
+        (Ok(()), Err(e)) | (Err(e), Ok(())) => Err(e.with_output(s)),
+        (Err(e), Err(html)) => {
+            let line = format!("  html report not written: {}\n", html.chain());
+            Err(e.with_output(s + &line))
+        }
     }
 }

@@ -113,15 +113,19 @@ fn write_report(out: &Path, summary: &Value, plots: &[String]) -> Result<()> {
             Ok((plots::caption(stem, &fields), svg))
         })
         .collect::<Result<Vec<_>>>()?;
-    let sweep_file = summary["sweep"]["sweep_file"].as_str().unwrap_or("");
-    let sweep_text = std::fs::read_to_string(sweep_file)
-        .unwrap_or_else(|e| format!("(the sweep file {sweep_file} cannot be read here: {e})"));
+    let text = |key: &str| {
+        summary["sweep"][key]
+            .as_str()
+            .unwrap_or("(not recorded by the robossis that ran this sweep)")
+            .to_string()
+    };
     let console = describe(summary, out, plots);
     let page = crate::sinks::html::sweep_page::page(&crate::sinks::html::sweep_page::SweepPage {
         summary,
         plots: figures,
         console: &console,
-        sweep_text,
+        sweep_text: text("sweep_text"),
+        base_scenario: text("base_scenario"),
     })?;
     crate::sinks::html::write(&out.join(REPORT), &crate::sinks::html::render(&page)?)
 }
@@ -349,6 +353,9 @@ pub fn run(args: &SweepArgs) -> Result<String> {
         "shard": args.shard.map(|(k, n)| format!("{k}/{n}")),
         "fields": fields,
         "robossis_version": env!("CARGO_PKG_VERSION"),
+        // For the HTML report, as they were run (a merge elsewhere has neither file).
+        "sweep_text": sweep.text(),
+        "base_scenario": crate::sinks::html::scenario_toml(&sweep.base),
     });
     let (summary, plots) = write_outputs(&args.out, &manifest, &table, Some(timing))?;
     let shard = args

@@ -231,6 +231,13 @@ pub struct Sweep {
     files: Vec<PathBuf>,
 }
 
+impl Sweep {
+    /// The sweep file's text, as read when the sweep was loaded.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+}
+
 /// One case: its number and one value per axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Case {

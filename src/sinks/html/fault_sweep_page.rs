@@ -26,6 +26,8 @@ pub struct FaultSweepPage<'a> {
     pub console: &'a str,
     /// The sweep file's text.
     pub sweep_text: &'a str,
+    /// The base scenario as resolved (every default filled in), as TOML.
+    pub base_scenario: String,
 }
 
 fn row(t: &mut Table, verdicts: &[&str], name: &str, v: &Value) {
@@ -147,6 +149,9 @@ pub fn page(p: &FaultSweepPage<'_>) -> Result<Page> {
             }),
             Section::new("sweep", "Fault sweep file").with(Block::Code {
                 text: p.sweep_text.to_string(),
+            }),
+            Section::new("base", "Base scenario").with(Block::Code {
+                text: p.base_scenario.clone(),
             }),
         ],
         built_by: super::BUILT_BY.to_string(),

@@ -68,6 +68,12 @@ pub fn rgb_data_url(image: &image::RgbImage, max_px: u32) -> Result<String> {
     Ok(png_data_url(&png))
 }
 
+/// A scenario as resolved (every default filled in), as the TOML a page shows.
+pub fn scenario_toml(scenario: &sim::scenario::Scenario) -> String {
+    toml::to_string_pretty(scenario)
+        .unwrap_or_else(|e| format!("(the scenario could not be written as TOML: {e})"))
+}
+
 /// The version line of every page: the version and the commit it was built from.
 pub const BUILT_BY: &str = concat!(
     "robossis ",

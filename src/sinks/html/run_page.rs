@@ -348,8 +348,7 @@ fn views(page: &RunPage<'_>) -> Result<Vec<Block>> {
 
 /// The whole page.
 pub fn page(page: &RunPage<'_>) -> Result<Page> {
-    let scenario = toml::to_string_pretty(&page.prep.scenario)
-        .unwrap_or_else(|e| format!("(the scenario could not be written as TOML: {e})"));
+    let scenario = super::scenario_toml(&page.prep.scenario);
     let mut summary = Section::new("summary", "Summary")
         .with(Block::Text {
             text: "The final error of the reduction against the intact bone, and the run from \

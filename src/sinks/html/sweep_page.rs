@@ -17,6 +17,8 @@ pub struct SweepPage<'a> {
     pub console: &'a str,
     /// The sweep file's text, or why it is not shown.
     pub sweep_text: String,
+    /// The base scenario as resolved (every default filled in), as TOML.
+    pub base_scenario: String,
 }
 
 fn number(v: &Value, digits: usize) -> String {
@@ -185,6 +187,9 @@ pub fn page(p: &SweepPage<'_>) -> Result<Page> {
             }),
             Section::new("sweep", "Sweep file").with(Block::Code {
                 text: p.sweep_text.clone(),
+            }),
+            Section::new("base", "Base scenario").with(Block::Code {
+                text: p.base_scenario.clone(),
             }),
         ],
         built_by: super::BUILT_BY.to_string(),

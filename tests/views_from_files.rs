@@ -3,16 +3,25 @@
 //! to the last digit, and `export trajectory` the synthetic setpoints; a pair whose coin is refused
 //! is refused as such; a missing file, or one view, is bad input naming the field. (A DICOM pair
 //! through `run`: tests/python/test_dicom.py, whose writer is pydicom.)
+//!
+//! `[acquisition] fragment_meshes`: the registration reads the patient's fragments as segmented
+//! from a CT (closed STL surfaces in mm, DICOM patient coordinates) in place of the scenario's
+//! fragments. The segmentation here is the scenario's fragments resampled on the CT's voxel (so
+//! not the mesh the views were rendered from: no canal, a voxel's steps), each posed anywhere in
+//! an LPS frame and the distal one turned and moved as a fracture CT would hold it; the run must
+//! reach the scenario's tolerance from them. Bad input names the field.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 fn robossis() -> Command {
     Command::new(env!("CARGO_BIN_EXE_robossis"))
 }
 
-fn shipped(name: &str) -> std::path::PathBuf {
+fn shipped(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("scenarios")
         .join(name)
@@ -42,7 +51,7 @@ fn succeeded(command: &mut Command) {
 }
 
 /// `scenario`'s text with its views taken from `view1.png` and `view2.png` beside it.
-fn from_files(scenario: &Path, dir: &Path) -> std::path::PathBuf {
+fn from_files(scenario: &Path, dir: &Path) -> PathBuf {
     succeeded(
         robossis()
             .args(["xray", "render"])
@@ -188,4 +197,146 @@ fn a_missing_view_or_a_single_one_is_bad_input_naming_the_field() {
     let out = run(&path, dir.path(), "render");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("source = \"files\""));
+}
+
+/// The default scenario's fragments as a CT segmentation of them: resampled on the scenario's
+/// CT voxel, in LPS patient coordinates (the model's anterior x to -y, its distal z to -z,
+/// inferior), the distal fragment turned 6 deg about the CT's left-right axis (through the CT's
+/// origin, so also moved) and 8 mm left and 15 mm down. Returns the STL files' names in `dir`
+/// and their triangle counts.
+fn segmented(dir: &Path) -> ([String; 2], [usize; 2]) {
+    let (scenario, _) =
+        robossis::pipeline::scenario_file::load(Some(&shipped("default.toml"))).unwrap();
+    let voxel_m = 1e-3 * scenario.imaging.ct_voxel_mm;
+    let prep = robossis::pipeline::prepare(scenario, Some(&shipped(""))).unwrap();
+    let model = &prep.anatomy.model;
+    let lps_from_model = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+        -Vector3::y(),
+        -Vector3::x(),
+        -Vector3::z(),
+    ]));
+    let proximal = Isometry3::from_parts(
+        Translation3::new(0.12, -0.08, 0.90),
+        UnitQuaternion::from_rotation_matrix(&lps_from_model),
+    );
+    let distal = Isometry3::from_parts(
+        Translation3::new(0.008, 0.0, -0.015),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 6f64.to_radians()),
+    ) * proximal;
+    let mut names = Vec::new();
+    let mut triangles = Vec::new();
+    for (name, fragment, lps_from_fragment) in [
+        ("proximal.stl", &model.proximal, proximal),
+        ("distal.stl", &model.distal, distal),
+    ] {
+        let ct = imaging::register::ct::resample(&fragment.mesh, voxel_m, name).unwrap();
+        let posed = ct.transformed(&lps_from_fragment);
+        std::fs::write(
+            dir.join(name),
+            imaging::scene::stl_bytes_mm(&posed).unwrap(),
+        )
+        .unwrap();
+        names.push(name.to_string());
+        triangles.push(posed.triangles.len());
+    }
+    (
+        [names[0].clone(), names[1].clone()],
+        [triangles[0], triangles[1]],
+    )
+}
+
+/// The default scenario with `[acquisition]` lines appended, written as `dir/seg.toml`.
+fn scenario_with(dir: &Path, acquisition: &str) -> PathBuf {
+    let text = std::fs::read_to_string(shipped("default.toml")).unwrap();
+    let path = dir.join("seg.toml");
+    std::fs::write(&path, format!("{text}\n[acquisition]\n{acquisition}\n")).unwrap();
+    path
+}
+
+#[test]
+fn the_users_views_and_segmented_fragments_reach_the_tolerance() {
+    let dir = tempfile::tempdir().unwrap();
+    let (names, triangles) = segmented(dir.path());
+    // The user's own two views (here the default's renders) with the CT's meshes.
+    succeeded(
+        robossis()
+            .args(["xray", "render"])
+            .arg(shipped("default.toml"))
+            .arg("--out")
+            .arg(dir.path()),
+    );
+    let scenario = scenario_with(
+        dir.path(),
+        &format!(
+            "source = \"files\"\nviews = [\"view1.png\", \"view2.png\"]\nfragment_meshes = [\"{}\", \"{}\"]",
+            names[0], names[1]
+        ),
+    );
+    let out = run(&scenario, dir.path(), "r");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    // The registration posed the segmented meshes, not the scenario's fragments.
+    let used = &r["imaging"]["registration"]["triangles"];
+    assert_eq!(used, &serde_json::json!(triangles), "{used}");
+    // Each axis where the truth has it, and the reduction within the scenario's tolerance.
+    eprintln!(
+        "segmented meshes: axes {} / {}; final error {}",
+        r["imaging"]["proximal_axis_error"], r["imaging"]["distal_axis_error"], r["final_error"]
+    );
+    for side in ["proximal_axis_error", "distal_axis_error"] {
+        let e = &r["imaging"][side];
+        assert!(e["direction_deg"].as_f64().unwrap() < 0.5, "{side} {e}");
+        assert!(e["point_mm"].as_f64().unwrap() < 0.5, "{side} {e}");
+    }
+    assert_eq!(r["within_tolerance"], true, "{}", r["final_error"]);
+}
+
+#[test]
+fn fragment_meshes_that_cannot_be_read_are_bad_input_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let (names, _) = segmented(dir.path());
+    // A cube: no long axis.
+    std::fs::write(
+        dir.path().join("cube.stl"),
+        imaging::scene::stl_bytes_mm(&imaging::TriangleMesh::cuboid([0.02, 0.02, 0.02])).unwrap(),
+    )
+    .unwrap();
+    for (acquisition, expected) in [
+        (
+            format!("fragment_meshes = [\"{}\"]", names[0]),
+            "give two, [PROXIMAL, DISTAL]",
+        ),
+        (
+            format!("fragment_meshes = [\"{}\", \"nowhere.stl\"]", names[0]),
+            "acquisition.fragment_meshes[1] = \"nowhere.stl\": cannot read",
+        ),
+        (
+            format!("fragment_meshes = [\"cube.stl\", \"{}\"]", names[1]),
+            "acquisition.fragment_meshes[0] = \"cube.stl\": no shaft axis found",
+        ),
+    ] {
+        let out = run(&scenario_with(dir.path(), &acquisition), dir.path(), "r");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{acquisition}: {stderr}");
+        assert!(stderr.contains(expected), "{acquisition}: {stderr}");
+    }
+    let edges = dir.path().join("edges.toml");
+    std::fs::write(
+        &edges,
+        format!(
+            "[imaging]\nmethod = \"edges\"\n[acquisition]\nfragment_meshes = [\"{}\", \"{}\"]\n",
+            names[0], names[1]
+        ),
+    )
+    .unwrap();
+    let out = run(&edges, dir.path(), "r");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("read by the registration"));
 }

@@ -8,9 +8,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use imaging::Holder;
 use imaging::image::attenuation::Attenuation;
-use imaging::register::RigidBody;
 use nalgebra::{Isometry3, Vector3};
 use serde_json::json;
 use sim::PoseRecord;
@@ -86,39 +84,23 @@ pub fn register_meshes(
     meshes: &FragmentMeshes<'_>,
     target: &Isometry3<f64>,
 ) -> Result<serde_json::Value> {
-    let mut bodies = Vec::new();
-    let mut ct_from_fragment = Vec::new();
-    let weight =
-        imaging::Attenuator::displacing(imaging::Material::CorticalBone, imaging::Material::Muscle)
-            .mu_per_m();
-    for (path, holder) in meshes.meshes.iter().zip([Holder::Proximal, Holder::Distal]) {
-        let mesh = read_mesh(path, meshes.metres_per_unit)?;
-        // DICOM patient coordinates (LPS): y runs posterior.
-        let anterior = -Vector3::y();
-        let frame = imaging::register::frame::fragment_frame(&mesh, holder, meshes.axis_fit_m, &anterior)
-            .ok_or_else(|| {
-                Error::bad_input(format!(
-                    "{}: no shaft axis found: the {} fragment's mesh needs a long axis at least twice the axis-fit length ({:.0} mm; is --mesh-unit right?)",
-                    path.display(),
-                    holder.name(),
-                    2e3 * meshes.axis_fit_m
-                ))
-            })?;
-        ct_from_fragment.push(frame);
-        bodies.push(RigidBody {
-            parts: vec![(Arc::new(mesh), weight)],
-        });
+    let mut read = Vec::new();
+    for path in meshes.meshes {
+        read.push(Arc::new(read_mesh(path, meshes.metres_per_unit)?));
     }
-    let bodies: [RigidBody; 2] = [bodies[0].clone(), bodies[1].clone()];
-    let ct = register::CtFragments {
-        by_level: register::pyramid(
-            &bodies,
-            meshes.ct_voxel_m,
-            views[0].0.pitch_m() / views[0].0.magnification(),
-        )?,
-        bodies,
-        ct_from_fragment: [ct_from_fragment[0], ct_from_fragment[1]],
-    };
+    let ct = register::segmented_fragments(
+        [&read[0], &read[1]],
+        // The fracture is not described: leave out a shaft's width at each end.
+        (meshes.axis_fit_m, None),
+        meshes.ct_voxel_m,
+        views[0].0.pitch_m() / views[0].0.magnification(),
+    )
+    .map_err(|(k, why)| {
+        Error::bad_input(format!(
+            "{}: {why} (is --mesh-unit right?)",
+            meshes.meshes[k].display()
+        ))
+    })?;
     let attenuations: Vec<Attenuation> = views
         .iter()
         .map(|(_, d, image)| Attenuation::new(image, d.field))

@@ -134,10 +134,11 @@ pub fn estimate_from(
             );
             let clock = std::time::Instant::now();
             // Where the bone gives the rotation about the axis, the edge frames' (the patient's
-            // position) is only a guess: search it first.
+            // position) is only a guess: search it first. So too for the patient's own CT
+            // meshes, whose frame says nothing of how each fragment turns in the views.
             let start = match expected {
                 Some(frames) => *frames,
-                None if reading == RotationReading::Bone => {
+                None if reading == RotationReading::Bone || prep.fragment_meshes.is_some() => {
                     register::with_twist_searched(&ct, &rviews, &edges)?
                 }
                 None => edges,

@@ -41,6 +41,9 @@ pub struct Prepared {
     pub proximal_from_distal_target: Isometry3<f64>,
     /// The folder the scenario's relative paths start from (`None`: the working directory).
     pub scenario_dir: Option<std::path::PathBuf>,
+    /// `acquisition.fragment_meshes` as read (proximal, distal; CT patient coordinates, m):
+    /// the registration's meshes in place of the scenario's fragments.
+    pub fragment_meshes: Option<[Arc<imaging::TriangleMesh>; 2]>,
 }
 
 /// Stage 1: scenario -> models, every number checked.
@@ -163,7 +166,9 @@ pub fn prepare(scenario: Scenario, scenario_dir: Option<&Path>) -> Result<Prepar
             ));
         }
     }
+    let fragment_meshes = read_fragment_meshes(&scenario, scenario_dir)?;
     Ok(Prepared {
+        fragment_meshes,
         scenario_dir: scenario_dir.map(Path::to_path_buf),
         proximal_from_distal_target,
         check_options: CheckOptions {
@@ -198,6 +203,41 @@ pub fn true_poses(prep: &Prepared) -> (Isometry3<f64>, Isometry3<f64>) {
         marker_from_proximal,
         marker_from_proximal * prep.anatomy.proximal_from_distal_start,
     )
+}
+
+/// `acquisition.fragment_meshes`: none, or two closed STL surfaces in mm for the registration.
+fn read_fragment_meshes(
+    scenario: &Scenario,
+    scenario_dir: Option<&Path>,
+) -> Result<Option<[Arc<imaging::TriangleMesh>; 2]>> {
+    let files = &scenario.acquisition.fragment_meshes;
+    if files.is_empty() {
+        return Ok(None);
+    }
+    if files.len() != 2 {
+        return Err(Error::bad_input(format!(
+            "acquisition.fragment_meshes: {} file(s) given; give two, [PROXIMAL, DISTAL], or leave it out",
+            files.len()
+        )));
+    }
+    if scenario.imaging.method != ImagingMethod::Registration {
+        return Err(Error::bad_input(
+            "acquisition.fragment_meshes is read by the registration: set imaging.method = \"registration\" or leave fragment_meshes out",
+        ));
+    }
+    let mut meshes = Vec::new();
+    for (k, file) in files.iter().enumerate() {
+        let field = format!("acquisition.fragment_meshes[{k}]");
+        let path = crate::pipeline::scenario_file::resolve(scenario_dir, file);
+        let bytes = std::fs::read(&path).bad_input(format!(
+            "{field} = \"{file}\": cannot read {}",
+            path.display()
+        ))?;
+        let mesh = imaging::TriangleMesh::from_stl_closed(&bytes, &path.display().to_string())
+            .bad_input(format!("{field} = \"{file}\""))?;
+        meshes.push(Arc::new(mesh.scaled(1e-3)));
+    }
+    Ok(Some([meshes[0].clone(), meshes[1].clone()]))
 }
 
 /// Read a closed STL mesh named by scenario field `field` (relative to `scenario_dir`).

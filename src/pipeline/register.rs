@@ -46,6 +46,25 @@ fn frame(origin: &Vector3<f64>, axis: &Vector3<f64>, anterior: &Vector3<f64>) ->
 /// fracture level, x towards the CT's anterior.
 pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
     let s = &prep.scenario;
+    let c = &s.carm;
+    let pixel = 1e-3 * c.pixel_pitch_mm * c.source_to_isocenter_mm / c.source_to_detector_mm;
+    if let Some(meshes) = &prep.fragment_meshes {
+        // The fit leaves out the fracture face as the scenario describes it, as the
+        // anatomy's own frames do (below).
+        let face = prep.anatomy.face_reach_m() + 1e-3 * s.imaging.ct_voxel_mm;
+        return segmented_fragments(
+            [&meshes[0], &meshes[1]],
+            (1e-3 * s.femur.axis_fit_length_mm, Some(face)),
+            1e-3 * s.imaging.ct_voxel_mm,
+            pixel,
+        )
+        .map_err(|(k, why)| {
+            Error::bad_input(format!(
+                "acquisition.fragment_meshes[{k}] = \"{}\": {why} (the meshes are read in mm)",
+                s.acquisition.fragment_meshes[k]
+            ))
+        });
+    }
     let voxel = 1e-3 * s.imaging.ct_voxel_mm;
     let model = &prep.anatomy.model;
     let fit = 1e-3 * s.femur.axis_fit_length_mm;
@@ -100,9 +119,56 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
         .try_into()
         .map_err(|_| Error::check_failed("two fragments"))?;
     let bodies = [p, d];
-    let c = &s.carm;
-    let pixel = 1e-3 * c.pixel_pitch_mm * c.source_to_isocenter_mm / c.source_to_detector_mm;
     let by_level = pyramid(&bodies, voxel, pixel)?;
+    Ok(CtFragments {
+        by_level,
+        bodies,
+        ct_from_fragment: [frames[0], frames[1]],
+    })
+}
+
+/// The fragments as segmented from the patient's CT, proximal then distal (closed surfaces in
+/// the CT's patient coordinates, DICOM LPS, m): the bone alone (a segmentation has no canal),
+/// each one's anatomical frame fitted on it (`imaging::register::frame::fragment_frame`, x the
+/// patient's anterior, -y), over `axis_fit_m` from its fracture end leaving out `face_m` there
+/// (`None`: a shaft's width). The pyramid as [`pyramid`] makes it for `voxel_m` and the
+/// detector's pixel at the isocentre `pixel_m`. Which mesh cannot be used, and why, as
+/// (index, reason).
+pub fn segmented_fragments(
+    meshes: [&Arc<imaging::TriangleMesh>; 2],
+    (axis_fit_m, face_m): (f64, Option<f64>),
+    voxel_m: f64,
+    pixel_m: f64,
+) -> std::result::Result<CtFragments, (usize, String)> {
+    let weight =
+        imaging::Attenuator::displacing(imaging::Material::CorticalBone, imaging::Material::Muscle)
+            .mu_per_m();
+    // DICOM patient coordinates (LPS): y runs posterior.
+    let anterior = -Vector3::y();
+    let mut frames = Vec::new();
+    for (k, (mesh, holder)) in meshes
+        .iter()
+        .zip([imaging::Holder::Proximal, imaging::Holder::Distal])
+        .enumerate()
+    {
+        let frame =
+            imaging::register::frame::fragment_frame(mesh, holder, (axis_fit_m, face_m), &anterior)
+            .ok_or_else(|| {
+                (
+                    k,
+                    format!(
+                        "no shaft axis found: the {} fragment's mesh needs a long axis at least twice the axis-fit length, {:.0} mm",
+                        holder.name(),
+                        2e3 * axis_fit_m
+                    ),
+                )
+            })?;
+        frames.push(frame);
+    }
+    let bodies = meshes.map(|mesh| RigidBody {
+        parts: vec![(Arc::clone(mesh), weight)],
+    });
+    let by_level = pyramid(&bodies, voxel_m, pixel_m).map_err(|e| (0, e.chain()))?;
     Ok(CtFragments {
         by_level,
         bodies,

@@ -57,18 +57,26 @@ fn exit_along(mesh: &TriangleMesh, o: &Point3<f64>, d: &Vector3<f64>) -> Option<
     best.map(|t| o + d * t)
 }
 
+/// Most fits of a fragment's shaft axis, each across the last one's axis.
+const MAX_REFITS: usize = 8;
+/// A refit that turns the axis by less than this has converged, rad (a micro-radian: far below
+/// what a voxel's steps over the fit length can show).
+const REFIT_CONVERGED_RAD: f64 = 1e-6;
+
 /// The anatomical frame of a femoral fragment's closed mesh (m), `mesh_from_fragment`: its
-/// long axis is the vertices' principal direction; its fracture end is the narrower end (a
+/// long axis is first the vertices' principal direction, then the shaft axis refitted across
+/// itself until it holds; its fracture end is the narrower end (a
 /// fragment's far end is the hip's or the knee's, wider than the shaft); the shaft axis is
-/// fitted through the outlines' centroids over `fit_m` from the fracture end, leaving out a
-/// shaft's width at the end itself (the fracture surface of a cut up to atan(2), 63 deg,
-/// oblique); the origin is where that axis leaves the mesh through the fracture surface; x is
-/// `anterior` (the patient's anterior in the mesh's frame) made orthogonal to z.
+/// fitted through the outlines' centroids over `fit_m` from the fracture end, leaving out
+/// `face_m` at the end itself (the fracture surface's reach along the axis, where it is known;
+/// `None`: a shaft's width, the reach of a cut up to atan(2), 63 deg, oblique); the origin is
+/// where that axis leaves the mesh through the fracture surface; x is `anterior` (the patient's
+/// anterior in the mesh's frame) made orthogonal to z.
 /// `None` for a mesh without a long axis or shorter than the fit.
 pub fn fragment_frame(
     mesh: &TriangleMesh,
     holder: Holder,
-    fit_m: f64,
+    (fit_m, face_m): (f64, Option<f64>),
     anterior: &Vector3<f64>,
 ) -> Option<Isometry3<f64>> {
     let n = mesh.vertices.len() as f64;
@@ -88,13 +96,28 @@ pub fn fragment_frame(
     if width_between(mesh, &long, lo, lo + end) < width_between(mesh, &long, hi - end, hi) {
         long = -long;
     }
-    let (lo, hi) = mesh.extent_along(&long);
-    let shaft = width_between(mesh, &long, hi - fit_m, hi - 0.5 * fit_m);
-    let (from, to) = ((hi - fit_m - lo) / (hi - lo), (hi - shaft - lo) / (hi - lo));
-    if !(0.0..1.0).contains(&from) || to <= from {
-        return None;
+    // The principal direction leans towards the hip's or the knee's mass: slice again across
+    // the axis each fit gives, until the fit is the axis it was sliced across (the shaft's
+    // own axis over the fit length, as the anatomy defines it on the intact femur).
+    let mut fitted = None;
+    for _ in 0..MAX_REFITS {
+        let (lo, hi) = mesh.extent_along(&long);
+        let face =
+            face_m.unwrap_or_else(|| width_between(mesh, &long, hi - fit_m, hi - 0.5 * fit_m));
+        let (from, to) = ((hi - fit_m - lo) / (hi - lo), (hi - face - lo) / (hi - lo));
+        if !(0.0..1.0).contains(&from) || to <= from {
+            return None;
+        }
+        let (point, axis) = mesh.shaft_axis(&long, from, to)?;
+        let axis = if axis.dot(&long) < 0.0 { -axis } else { axis };
+        let turned = axis.angle(&long);
+        long = axis;
+        fitted = Some((point, axis));
+        if turned < REFIT_CONVERGED_RAD {
+            break;
+        }
     }
-    let (point, axis) = mesh.shaft_axis(&long, from, to)?;
+    let (point, axis) = fitted?;
     // z points distally: towards the fracture on the proximal fragment, away on the distal.
     let z = match holder {
         Holder::Proximal => axis,

@@ -77,6 +77,13 @@ pub struct AcquisitionSection {
     /// fracture (a render of it by another simulator); for other views read the plan, the
     /// forces and the alignment's bound.
     pub views: Vec<String>,
+    /// The fragments' meshes as segmented from the patient's CT, `[PROXIMAL, DISTAL]` (closed
+    /// STL surfaces in mm, in the CT's patient coordinates, DICOM LPS: x to the patient's left,
+    /// y posterior, z superior), relative to the scenario file; read by the registration
+    /// (`imaging.method = "registration"`) in place of the scenario's fragments resampled as a
+    /// CT. Each one's anatomical frame is fitted on it and its turn about the axis searched in
+    /// the views. Left out: the scenario's fragments.
+    pub fragment_meshes: Vec<String>,
 }
 
 /// `[robot]`: the URDF and overrides of its values (left out: the URDF's).

@@ -90,7 +90,8 @@ enum Command {
     /// Fault sweep: faults of every kind at random times over a scenario's plan, each run
     /// through the twin with the safety monitor; prints per kind the share the monitor caught
     /// before a rating or the bone-force limit was reached, the time from fault to stop and the
-    /// overshoot after it, and why each miss was missed; writes DIR/NAME.json and NAME.csv.
+    /// overshoot after it, and why each miss was missed; writes DIR/NAME.json, NAME.csv and the
+    /// HTML report DIR/report.html.
     FaultSweep {
         /// The fault-sweep file (TOML; see scenarios/fault_sweeps/).
         file: PathBuf,
@@ -105,7 +106,8 @@ enum Command {
         quiet: bool,
     },
     /// Force-budget sweep: many scenarios from one base, quasi-static and/or dynamic, in
-    /// parallel; writes DIR/cases.csv, summary.json, sweep.json and plots (PNG, SVG).
+    /// parallel; writes DIR/cases.csv, summary.json, sweep.json, plots (PNG, SVG) and the HTML
+    /// report DIR/report.html.
     ///
     /// Failed cases are rows with their reason; the exit code is 0 once the sweep has run.
     #[command(args_conflicts_with_subcommands = true)]

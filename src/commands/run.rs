@@ -190,8 +190,6 @@ struct Html<'a> {
     name: &'a str,
     prep: &'a pipeline::Prepared,
     est: &'a pipeline::Estimated,
-    report: &'a serde_json::Value,
-    violations: Vec<String>,
 }
 
 /// Where the JSON report goes: `--report`, or `<outputs.dir>/<scenario>.json`.
@@ -208,12 +206,13 @@ fn html_path(args: &RunArgs, prep: &pipeline::Prepared, name: &str) -> PathBuf {
         .unwrap_or_else(|| report_path(args, prep, name).with_extension("html"))
 }
 
-/// Write the run's HTML report, with the failure that ends the run (if any) as its verdict.
+/// Write the run's HTML report: the JSON report with the plan's failed checks, the twin's states
+/// with the summary, and the failure that ends the run (if any) as its verdict.
 fn write_html(
     args: &RunArgs,
-    page: Html<'_>,
-    states: &[sim::TwinState],
-    summary: &str,
+    page: &Html<'_>,
+    (report, violations): (&serde_json::Value, Vec<String>),
+    (states, summary): (&[sim::TwinState], &str),
     failure: Option<&Error>,
 ) -> Result<()> {
     let path = html_path(args, page.prep, page.name);
@@ -221,9 +220,9 @@ fn write_html(
         name: page.name,
         prep: page.prep,
         est: page.est,
-        report: page.report,
+        report,
         states,
-        violations: page.violations,
+        violations,
         summary,
         failure: failure.map(Error::chain),
     })?;
@@ -317,6 +316,11 @@ pub fn run(args: &RunArgs) -> Result<String> {
     pipeline::estimate_simulations(&prep, &plan, args.csv.is_some(), 2)
         .check("this run", args.force)?;
     let report_path = report_path(args, &prep, &name);
+    let page = Html {
+        name: &name,
+        prep: &prep,
+        est: &est,
+    };
     let mut report = json!({
         "scenario_name": name,
         "scenario": prep.scenario,
@@ -347,14 +351,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
             report_path.display(),
             list.join("\n  ")
         ));
-        let page = Html {
-            name: &name,
-            prep: &prep,
-            est: &est,
-            report: &report,
-            violations: list,
-        };
-        write_html(args, page, &[], "", Some(&failure))?;
+        write_html(args, &page, (&report, list), (&[], ""), Some(&failure))?;
         return Err(failure);
     }
     // The same plan from the true poses (the twin's own share of the error) runs on the other
@@ -378,6 +375,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
         Err(e) => {
             report["simulation_error"] = json!(e.chain());
             write(&report)?;
+            write_html(args, &page, (&report, Vec::new()), (&[], ""), Some(&e))?;
             return Err(e);
         }
     };
@@ -683,15 +681,14 @@ pub fn run(args: &RunArgs) -> Result<String> {
             )))
         }
     })();
-    let page = Html {
-        name: &name,
-        prep: &prep,
-        est: &est,
-        report: &report,
-        violations: Vec::new(),
-    };
     // The summary shows whatever fails: the run, or the HTML report after the other files.
-    let html = write_html(args, page, &peaks.states, &s, outcome.as_ref().err());
+    let html = write_html(
+        args,
+        &page,
+        (&report, Vec::new()),
+        (&peaks.states, &s),
+        outcome.as_ref().err(),
+    );
     match (outcome, html) {
         (Ok(()), Ok(())) => Ok(s),
         (Ok(()), Err(e)) | (Err(e), Ok(())) => Err(e.with_output(s)),

@@ -123,7 +123,9 @@ fn twin_figures(page: &RunPage<'_>) -> Result<Vec<Block>> {
     let states = page.states;
     if states.is_empty() {
         return Ok(vec![Block::Text {
-            text: "The twin did not run: the plan was refused before it.".into(),
+            text: "The twin did not run to the end: the plan was refused before it, or the twin \
+                   failed while settling (see the refusals and the verdict)."
+                .into(),
         }]);
     }
     let t: Vec<f64> = states.iter().map(|s| s.time_s).collect();

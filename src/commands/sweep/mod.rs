@@ -79,7 +79,7 @@ fn write_outputs(
     manifest: &Value,
     table: &Table,
     timing: Option<Value>,
-) -> Result<(Value, Vec<String>)> {
+) -> Result<(Value, Vec<plots::Plot>)> {
     std::fs::create_dir_all(out).environment(format!("cannot create {}", out.display()))?;
     imaging::io::write_atomic(&out.join(CASES), &table.to_csv()?)
         .environment(format!("cannot write {}", out.join(CASES).display()))?;
@@ -95,24 +95,13 @@ fn write_outputs(
     Ok((summary, plots))
 }
 
-/// The sweep's self-contained HTML report, `report.html`: the summary, the plots inline (read
-/// back from the SVG files just written), the console summary and the sweep file.
-fn write_report(out: &Path, summary: &Value, plots: &[String]) -> Result<()> {
-    let fields: Vec<String> = summary["sweep"]["fields"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|f| f.as_str().map(String::from))
-        .collect();
+/// The sweep's self-contained HTML report, `report.html`: the summary, the plots inline, the
+/// console summary, the sweep file and the base scenario.
+fn write_report(out: &Path, summary: &Value, plots: &[plots::Plot]) -> Result<()> {
     let figures = plots
         .iter()
-        .map(|stem| {
-            let path = out.join(format!("{stem}.svg"));
-            let svg = std::fs::read_to_string(&path)
-                .environment(format!("cannot read {}", path.display()))?;
-            Ok((plots::caption(stem, &fields), svg))
-        })
-        .collect::<Result<Vec<_>>>()?;
+        .map(|p| (p.caption.clone(), p.svg.clone()))
+        .collect();
     let text = |key: &str| {
         summary["sweep"][key]
             .as_str()
@@ -131,7 +120,7 @@ fn write_report(out: &Path, summary: &Value, plots: &[String]) -> Result<()> {
 }
 
 /// The human summary of a sweep's summary JSON.
-fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
+fn describe(summary: &Value, out: &Path, plots: &[plots::Plot]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -220,7 +209,11 @@ fn describe(summary: &Value, out: &Path, plots: &[String]) -> String {
         "outputs: {}/{{{CASES}, {SUMMARY}, {MANIFEST}, {REPORT}}} and {} plots (PNG and SVG): {}",
         out.display(),
         plots.len(),
-        plots.join(", ")
+        plots
+            .iter()
+            .map(|p| p.stem.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     s
 }

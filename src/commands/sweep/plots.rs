@@ -373,13 +373,13 @@ fn exceedance<DB: DrawingBackend>(root: Panel<'_, DB>, table: &Table) -> Result<
     root.present().map_err(err)
 }
 
-/// Draw one figure to `stem.png` and `stem.svg`, each written atomically.
+/// Draw one figure to `stem.png` and `stem.svg`, each written atomically; returns the SVG.
 pub(super) fn both(
     dir: &Path,
     stem: &str,
     draw_png: impl Fn(Panel<'_, BitMapBackend<'_>>) -> Result<()>,
     draw_svg: impl Fn(Panel<'_, SVGBackend<'_>>) -> Result<()>,
-) -> Result<()> {
+) -> Result<String> {
     let mut svg = String::new();
     draw_svg(SVGBackend::with_string(&mut svg, SIZE).into_drawing_area())?;
     let mut rgb = vec![255u8; (SIZE.0 * SIZE.1 * 3) as usize];
@@ -395,24 +395,17 @@ pub(super) fn both(
         imaging::io::write_atomic(&path, bytes)
             .environment(format!("cannot write {}", path.display()))?;
     }
-    Ok(())
+    Ok(svg)
 }
 
-/// What a plot of `write_all` shows, from its file stem and the sweep's fields (the HTML
-/// report's caption).
-pub fn caption(stem: &str, fields: &[String]) -> String {
-    match stem {
-        "step_envelope" => "Per step of the plan, the largest and the median peak effort over the cases, ratings dashed.".into(),
-        "exceedance" => "The share of cases whose peak is over a candidate rating, per actuator.".into(),
-        "final_error_histograms" => "The final alignment error's distributions over the cases.".into(),
-        _ => match stem.strip_prefix("peak_vs_") {
-            Some(rest) => {
-                let field = fields.iter().find(|f| stem_of(f) == rest).map_or(rest, String::as_str);
-                format!("Each case's peak swing torque and extend force against {field}, ratings dashed.")
-            }
-            None => stem.replace('_', " "),
-        },
-    }
+/// One plot `write_all` wrote: its file stem, what it shows, and its SVG.
+pub struct Plot {
+    /// `DIR/<stem>.png` and `.svg`.
+    pub stem: String,
+    /// What it shows (the HTML report's caption).
+    pub caption: String,
+    /// The SVG document.
+    pub svg: String,
 }
 
 /// A file-name-safe form of a field path.
@@ -425,45 +418,66 @@ fn stem_of(field: &str) -> String {
         .to_string()
 }
 
-/// Every plot of a table into `dir`; returns the file stems written.
-pub fn write_all(dir: &Path, table: &Table) -> Result<Vec<String>> {
+/// Every plot of a table into `dir`; returns each one written.
+pub fn write_all(dir: &Path, table: &Table) -> Result<Vec<Plot>> {
     register_font()?;
     let mut written = Vec::new();
+    let mut plot = |stem: String, caption: String, svg: String| {
+        written.push(Plot { stem, caption, svg });
+    };
     for field in table.fields() {
         if table.numbers(field).iter().all(Option::is_none) {
             continue; // a list of files or names: no numeric axis to plot against
         }
         let stem = format!("peak_vs_{}", stem_of(field));
-        both(
+        let svg = both(
             dir,
             &stem,
             |a| peak_vs(a, table, field),
             |a| peak_vs(a, table, field),
         )?;
-        written.push(stem);
+        plot(
+            stem,
+            format!(
+                "Each case's peak swing torque and extend force against {field}, ratings dashed."
+            ),
+            svg,
+        );
     }
-    both(
+    let svg = both(
         dir,
         "step_envelope",
         |a| envelope(a, table),
         |a| envelope(a, table),
     )?;
-    written.push("step_envelope".into());
-    both(
+    plot(
+        "step_envelope".into(),
+        "Per step of the plan, the largest and the median peak effort over the cases, ratings dashed.".into(),
+        svg,
+    );
+    let svg = both(
         dir,
         "exceedance",
         |a| exceedance(a, table),
         |a| exceedance(a, table),
     )?;
-    written.push("exceedance".into());
+    plot(
+        "exceedance".into(),
+        "The share of cases whose peak is over a candidate rating, per actuator.".into(),
+        svg,
+    );
     if super::accuracy::has_final_errors(table) {
-        both(
+        let svg = both(
             dir,
             "final_error_histograms",
             |a| histograms(a, table),
             |a| histograms(a, table),
         )?;
-        written.push("final_error_histograms".into());
+        plot(
+            "final_error_histograms".into(),
+            "The final alignment error's distributions over the cases.".into(),
+            svg,
+        );
     }
     Ok(written)
 }

@@ -92,15 +92,15 @@ pub fn register_meshes(
         [&read[0], &read[1]],
         // The fracture is not described: leave out a shaft's width at each end.
         (meshes.axis_fit_m, None),
-        meshes.ct_voxel_m,
-        views[0].0.pitch_m() / views[0].0.magnification(),
-    )
-    .map_err(|(k, why)| {
-        Error::bad_input(format!(
-            "{}: {why} (is --mesh-unit right?)",
-            meshes.meshes[k].display()
-        ))
-    })?;
+        (
+            meshes.ct_voxel_m,
+            views[0].0.pitch_m() / views[0].0.magnification(),
+        ),
+        (
+            &|k| meshes.meshes[k].display().to_string(),
+            "is --mesh-unit right?",
+        ),
+    )?;
     let attenuations: Vec<Attenuation> = views
         .iter()
         .map(|(_, d, image)| Attenuation::new(image, d.field))

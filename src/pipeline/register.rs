@@ -52,18 +52,18 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
         // The fit leaves out the fracture face as the scenario describes it, as the
         // anatomy's own frames do (below).
         let face = prep.anatomy.face_reach_m() + 1e-3 * s.imaging.ct_voxel_mm;
+        let named = |k: usize| {
+            format!(
+                "acquisition.fragment_meshes[{k}] = \"{}\"",
+                s.acquisition.fragment_meshes[k]
+            )
+        };
         return segmented_fragments(
             [&meshes[0], &meshes[1]],
             (1e-3 * s.femur.axis_fit_length_mm, Some(face)),
-            1e-3 * s.imaging.ct_voxel_mm,
-            pixel,
-        )
-        .map_err(|(k, why)| {
-            Error::bad_input(format!(
-                "acquisition.fragment_meshes[{k}] = \"{}\": {why} (the meshes are read in mm)",
-                s.acquisition.fragment_meshes[k]
-            ))
-        });
+            (1e-3 * s.imaging.ct_voxel_mm, pixel),
+            (&named, "the meshes are read in mm"),
+        );
     }
     let voxel = 1e-3 * s.imaging.ct_voxel_mm;
     let model = &prep.anatomy.model;
@@ -132,14 +132,14 @@ pub fn ct_fragments(prep: &Prepared) -> Result<CtFragments> {
 /// each one's anatomical frame fitted on it (`imaging::register::frame::fragment_frame`, x the
 /// patient's anterior, -y), over `axis_fit_m` from its fracture end leaving out `face_m` there
 /// (`None`: a shaft's width). The pyramid as [`pyramid`] makes it for `voxel_m` and the
-/// detector's pixel at the isocentre `pixel_m`. Which mesh cannot be used, and why, as
-/// (index, reason).
+/// detector's pixel at the isocentre `pixel_m`. A mesh that cannot be framed is bad input
+/// named by `named(index)` (its field or file), with `unit_hint` on the meshes' unit.
 pub fn segmented_fragments(
     meshes: [&Arc<imaging::TriangleMesh>; 2],
     (axis_fit_m, face_m): (f64, Option<f64>),
-    voxel_m: f64,
-    pixel_m: f64,
-) -> std::result::Result<CtFragments, (usize, String)> {
+    (voxel_m, pixel_m): (f64, f64),
+    (named, unit_hint): (&dyn Fn(usize) -> String, &str),
+) -> Result<CtFragments> {
     let weight =
         imaging::Attenuator::displacing(imaging::Material::CorticalBone, imaging::Material::Muscle)
             .mu_per_m();
@@ -154,21 +154,19 @@ pub fn segmented_fragments(
         let frame =
             imaging::register::frame::fragment_frame(mesh, holder, (axis_fit_m, face_m), &anterior)
             .ok_or_else(|| {
-                (
-                    k,
-                    format!(
-                        "no shaft axis found: the {} fragment's mesh needs a long axis at least twice the axis-fit length, {:.0} mm",
-                        holder.name(),
-                        2e3 * axis_fit_m
-                    ),
-                )
+                Error::bad_input(format!(
+                    "{}: no shaft axis found: the {} fragment's mesh needs a long axis at least twice the axis-fit length, {:.0} mm ({unit_hint})",
+                    named(k),
+                    holder.name(),
+                    2e3 * axis_fit_m
+                ))
             })?;
         frames.push(frame);
     }
     let bodies = meshes.map(|mesh| RigidBody {
         parts: vec![(Arc::clone(mesh), weight)],
     });
-    let by_level = pyramid(&bodies, voxel_m, pixel_m).map_err(|e| (0, e.chain()))?;
+    let by_level = pyramid(&bodies, voxel_m, pixel_m)?;
     Ok(CtFragments {
         by_level,
         bodies,

@@ -144,15 +144,9 @@ pub fn page(p: &FaultSweepPage<'_>) -> Result<Page> {
                 })
                 .with(Block::Table(by)),
             refusals,
-            Section::new("console", "Console summary").with(Block::Code {
-                text: p.console.to_string(),
-            }),
-            Section::new("sweep", "Fault sweep file").with(Block::Code {
-                text: p.sweep_text.to_string(),
-            }),
-            Section::new("base", "Base scenario").with(Block::Code {
-                text: p.base_scenario.clone(),
-            }),
+            Section::code("console", "Console summary", p.console.to_string()),
+            Section::code("sweep", "Fault sweep file", p.sweep_text.to_string()),
+            Section::code("base", "Base scenario", p.base_scenario.clone()),
         ],
         built_by: super::BUILT_BY.to_string(),
     })

@@ -49,6 +49,11 @@ impl Section {
         }
     }
 
+    /// A section of one preformatted text (a console summary, a scenario file).
+    pub fn code(id: &str, heading: &str, text: impl Into<String>) -> Self {
+        Section::new(id, heading).with(Block::Code { text: text.into() })
+    }
+
     /// Add a block.
     pub fn with(mut self, block: Block) -> Self {
         self.blocks.push(block);

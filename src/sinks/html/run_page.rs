@@ -131,16 +131,16 @@ fn twin_figures(page: &RunPage<'_>) -> Result<Vec<Block>> {
     let t: Vec<f64> = states.iter().map(|s| s.time_s).collect();
     let actuators = page.prep.robot.actuators();
     let mut blocks = Vec::new();
-    for (kind, title, unit) in [
+    for (kind, title, (label, unit)) in [
         (
             robot_model::ActuatorKind::Extend,
             "Extend forces",
-            "force, N",
+            ("force, N", "N"),
         ),
         (
             robot_model::ActuatorKind::Swing,
             "Swing torques",
-            "torque, N m",
+            ("torque, N m", "N m"),
         ),
     ] {
         let ids: Vec<_> = robot_model::ActuatorId::ALL
@@ -174,11 +174,11 @@ fn twin_figures(page: &RunPage<'_>) -> Result<Vec<Block>> {
             .iter()
             .flat_map(|&r| [r, -r])
             .map(|r| Limit {
-                name: format!("rating {r:+.0} {}", unit.rsplit(", ").next().unwrap_or("")),
+                name: format!("rating {r:+.0} {unit}"),
                 value: r,
             })
             .collect();
-        let (svg, off) = plots::time_series(title, unit, &t, &series, &limits)?;
+        let (svg, off) = plots::time_series(title, label, &t, &series, &limits)?;
         blocks.push(Block::Figure {
             svg,
             caption: caption(title, &off),
@@ -392,10 +392,8 @@ pub fn page(page: &RunPage<'_>) -> Result<Page> {
             twin,
             refused,
             xray,
-            Section::new("console", "Console summary").with(Block::Code {
-                text: page.summary.to_string(),
-            }),
-            Section::new("scenario", "Scenario").with(Block::Code { text: scenario }),
+            Section::code("console", "Console summary", page.summary.to_string()),
+            Section::code("scenario", "Scenario", scenario),
         ],
         built_by: super::BUILT_BY.to_string(),
     })

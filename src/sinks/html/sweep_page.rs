@@ -182,15 +182,9 @@ pub fn page(p: &SweepPage<'_>) -> Result<Page> {
             summary,
             refusals,
             plots,
-            Section::new("console", "Console summary").with(Block::Code {
-                text: p.console.to_string(),
-            }),
-            Section::new("sweep", "Sweep file").with(Block::Code {
-                text: p.sweep_text.clone(),
-            }),
-            Section::new("base", "Base scenario").with(Block::Code {
-                text: p.base_scenario.clone(),
-            }),
+            Section::code("console", "Console summary", p.console.to_string()),
+            Section::code("sweep", "Sweep file", p.sweep_text.clone()),
+            Section::code("base", "Base scenario", p.base_scenario.clone()),
         ],
         built_by: super::BUILT_BY.to_string(),
     })

@@ -340,3 +340,99 @@ fn fragment_meshes_that_cannot_be_read_are_bad_input_naming_the_field() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("read by the registration"));
 }
+
+/// `femur.size_from = "views"`: views of the template femur scaled by 1.1 and by 0.9 (length
+/// and canal: the rendered femur is the truth), read back with the template at its own 450 mm.
+/// The sized femur must have the rendered one's length, and with it the twin's masses and
+/// muscle paths; the plan from it must reach the tolerance against the rendered femur's truth.
+/// (A femur that is not the template scaled, its canal the template's: README, "Sizing the
+/// femur to the views".)
+#[test]
+fn the_template_femur_is_sized_to_views_of_a_larger_and_a_smaller_femur() {
+    use robossis::pipeline;
+    let base = std::fs::read_to_string(shipped("default.toml")).unwrap();
+    for scale in [1.1, 0.9] {
+        let dir = tempfile::tempdir().unwrap();
+        let truth_path = dir.path().join("truth.toml");
+        std::fs::write(
+            &truth_path,
+            format!(
+                "{base}\n[femur]\nlength_mm = {}\ncanal_diameter_mm = {}\n",
+                450.0 * scale,
+                11.0 * scale
+            ),
+        )
+        .unwrap();
+        succeeded(
+            robossis()
+                .args(["xray", "render"])
+                .arg(&truth_path)
+                .arg("--out")
+                .arg(dir.path()),
+        );
+        let sized_path = dir.path().join("sized.toml");
+        std::fs::write(
+            &sized_path,
+            format!(
+                "{base}\n[femur]\nsize_from = \"views\"\n\n[acquisition]\nsource = \"files\"\nviews = [\"view1.png\", \"view2.png\"]\n"
+            ),
+        )
+        .unwrap();
+        let prepared = |path: &Path| {
+            let (s, _) = pipeline::scenario_file::load(Some(path)).unwrap();
+            pipeline::prepare(s, Some(dir.path())).unwrap()
+        };
+        let truth = prepared(&truth_path);
+        let template = prepared(&sized_path);
+        let acq = pipeline::acquire(&template).unwrap();
+        let sized = pipeline::estimate_sized(template, acq).unwrap();
+        let z = sized.est.sizing.clone().unwrap();
+        let length_error = z.length_mm / (450.0 * scale) - 1.0;
+        eprintln!(
+            "scale {scale}: sized {:.2} mm ({:+.3} %), {:.4} ± {:.4}, {} passes, ratios {:?}",
+            z.length_mm,
+            100.0 * length_error,
+            z.scale,
+            z.scale_sigma,
+            z.passes,
+            z.ratios
+        );
+        assert!(z.converged, "{z:?}");
+        // Half a per cent of the length is 1.5 % of a fragment's mass (about 1 kg: 0.15 N of
+        // gravity against the muscles' 500 N); measured: under 0.1 %.
+        assert!(length_error.abs() < 0.005, "{z:?}");
+        assert_eq!(sized.prep.scenario.femur.length_mm, z.length_mm);
+        let a = &sized.prep.anatomy;
+        let t = &truth.anatomy;
+        for (got, want) in [
+            (a.proximal.mass_kg, t.proximal.mass_kg),
+            (a.distal.mass_kg, t.distal.mass_kg),
+        ] {
+            assert!(
+                (got / want - 1.0).abs() < 3.0 * 0.005,
+                "{got} kg, {want} kg"
+            );
+        }
+        for (got, want) in a.muscles.muscles.iter().zip(&t.muscles.muscles) {
+            assert!(
+                (got.rest_length_m / want.rest_length_m - 1.0).abs() < 0.005 + 1e-3,
+                "{}: {} m, {} m",
+                got.name,
+                got.rest_length_m,
+                want.rest_length_m
+            );
+        }
+        let (plan, checks) = pipeline::plan(
+            &sized.prep,
+            &sized.est.marker_from_proximal,
+            &sized.est.marker_from_distal,
+        )
+        .unwrap();
+        assert!(checks.passed(), "{:?}", checks.violations);
+        let end = truth
+            .anatomy
+            .alignment_error(&pipeline::planned_end(&truth, &plan));
+        eprintln!("  the plan's end against the rendered femur's truth: {end:?}");
+        assert!(pipeline::within_tolerance(&truth.scenario, &end), "{end:?}");
+    }
+}

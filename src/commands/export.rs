@@ -46,7 +46,7 @@ pub fn mjcf(scenario: Option<&Path>, out: &Path, substeps: usize) -> Result<Stri
 pub fn trajectory(scenario: Option<&Path>, out: &Path) -> Result<String> {
     let (prep, name) = crate::commands::run::load(scenario)?;
     let acq = pipeline::acquire(&prep)?;
-    let est = pipeline::estimate(&prep, &acq)?;
+    let pipeline::Sized { prep, est, .. } = pipeline::estimate_sized(prep, acq)?;
     let (plan, _) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
     let trajectory = ActuatorTrajectory::from_plan(&plan).check_failed("the plan's setpoints")?;
     let dt = prep.twin_options.dt_s;

@@ -233,7 +233,7 @@ fn write_html(
 pub fn check(path: Option<&Path>) -> Result<String> {
     let (prep, name) = load(path)?;
     let acq = pipeline::acquire(&prep)?;
-    let est = pipeline::estimate(&prep, &acq)?;
+    let pipeline::Sized { prep, est, .. } = pipeline::estimate_sized(prep, acq)?;
     let (plan, report) = pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)?;
     if let Some(refusal) = est.alignment_uncertainty.refusal() {
         return Err(Error::check_failed(format!(
@@ -308,6 +308,10 @@ pub fn run(args: &RunArgs) -> Result<String> {
     let acq = t.time("acquisition", || pipeline::acquire(&prep))?;
     let est = t.time("detection and triangulation", || {
         pipeline::estimate(&prep, &acq)
+    })?;
+    // With femur.size_from = "views": the femur scaled to the views, and estimated again.
+    let pipeline::Sized { prep, acq, est } = t.time("sizing the femur to the views", || {
+        pipeline::size(prep, acq, est)
     })?;
     let (plan, checks) = t.time("planning and checks", || {
         pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)
@@ -584,6 +588,23 @@ pub fn run(args: &RunArgs) -> Result<String> {
             d.marker.theta_deg,
             prep.scenario.carm.view_angles_deg[k],
             d.marker.theta_paper_deg
+        );
+    }
+    if let Some(z) = &est.sizing {
+        let _ = writeln!(
+            s,
+            "  femur sized from the views: {:.3} ± {:.3} times the scenario's {:.1} mm, so {:.1} mm ({} pass{}{})",
+            z.scale,
+            z.scale_sigma,
+            z.template_length_mm,
+            z.length_mm,
+            z.passes,
+            if z.passes == 1 { "" } else { "es" },
+            if z.converged {
+                ""
+            } else {
+                "; NOT converged within the shaft widths' spread"
+            }
         );
     }
     let img = &report["imaging"];

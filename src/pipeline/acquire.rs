@@ -21,10 +21,30 @@ pub fn phantom(
     let base_from_marker = scenario.base_from_marker(&anatomy.base_from_proximal);
     let marker_from_proximal = base_from_marker.inverse() * anatomy.base_from_proximal;
     let marker_from_distal = marker_from_proximal * anatomy.proximal_from_distal_start;
+    (
+        phantom_at(
+            scenario,
+            anatomy,
+            (&marker_from_proximal, &marker_from_distal),
+        ),
+        Point3::from(marker_from_proximal.translation.vector),
+        marker_from_proximal,
+        marker_from_distal,
+    )
+}
+
+/// The phantom of the anatomy with its fragments at the given poses (marker frame, m): the
+/// scenario's coin, thigh and pins with them.
+pub fn phantom_at(
+    scenario: &Scenario,
+    anatomy: &Anatomy,
+    (marker_from_proximal, marker_from_distal): (&Isometry3<f64>, &Isometry3<f64>),
+) -> Phantom {
+    let (marker_from_proximal, marker_from_distal) = (*marker_from_proximal, *marker_from_distal);
     let normal = anatomy.fracture.plane_normal();
     let z = |pose: &Isometry3<f64>| pose.rotation * Vector3::z();
     let origin = |pose: &Isometry3<f64>| Point3::from(pose.translation.vector);
-    let phantom = Phantom {
+    Phantom {
         fragments: [
             FragmentShape {
                 end_in_marker: origin(&marker_from_proximal),
@@ -83,13 +103,7 @@ pub fn phantom(
                 marker_from_fragment: pose,
             })
         }),
-    };
-    (
-        phantom,
-        origin(&marker_from_proximal),
-        marker_from_proximal,
-        marker_from_distal,
-    )
+    }
 }
 
 /// The sidecar geometry of view `k` of a scenario.
@@ -227,6 +241,20 @@ pub fn spectrum(c: &sim::scenario::CarmSection) -> imaging::Spectrum {
     }
 }
 
+/// How view `k` is rendered: the scenario's photons, blur, scatter, spectrum and seed (an
+/// undistorted intensifier).
+pub fn render_options(c: &sim::scenario::CarmSection, k: usize) -> RenderOptions {
+    RenderOptions {
+        photons_per_pixel: c.photons_per_pixel,
+        blur_sigma_px: c.blur_px,
+        scatter_to_primary: c.scatter_to_primary,
+        scatter_sigma_mm: c.scatter_sigma_mm,
+        spectrum: spectrum(c),
+        seed: c.seed.wrapping_add(k as u64),
+        ..RenderOptions::default()
+    }
+}
+
 /// Stage 2: render both views, or read them from the scenario's files.
 pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     let (phantom, isocenter, marker_from_proximal, marker_from_distal) =
@@ -261,14 +289,8 @@ pub fn acquire(prep: &Prepared) -> Result<Acquired> {
     for k in 0..2 {
         let (geometry, pose) = view(&prep.scenario, &isocenter, k)?;
         let options = RenderOptions {
-            photons_per_pixel: c.photons_per_pixel,
-            blur_sigma_px: c.blur_px,
-            scatter_to_primary: c.scatter_to_primary,
-            scatter_sigma_mm: c.scatter_sigma_mm,
-            spectrum: spectrum(c),
-            seed: c.seed.wrapping_add(k as u64),
             distortion: distortion(c, &geometry),
-            ..RenderOptions::default()
+            ..render_options(c, k)
         };
         out.images
             .push(imaging::render(&scene, &geometry, &pose, &options));

@@ -6,6 +6,7 @@
 //! | acquire | [`acquire()`] | `&Prepared` | [`Acquired`]: two views and their geometry (+ a grid shot) |
 //! | intensifier | [`detector_views`] | `&Prepared`, `&Acquired` | [`DetectorViews`]: corrected views |
 //! | estimate | [`estimate()`] | `&Prepared`, `&Acquired` | [`Estimated`]: detections, axes, fragment poses |
+//! | size | [`size()`] | `Prepared`, `Acquired`, `Estimated` | [`Sized`]: the three again, of the femur scaled to the views (`femur.size_from = "views"`) |
 //! | plan | [`plan()`] | `&Prepared`, fragment poses | `Plan` and its `CheckReport` |
 //! | simulate | [`simulate()`] | `&Prepared`, `&Plan` | [`Simulated`]: end, peaks, summary |
 //! | check | [`check()`] | `&Prepared`, `&Simulated` | [`Checked`]: check shots, corrections, end |
@@ -23,6 +24,7 @@ pub mod prepare;
 pub mod register;
 pub mod scenario_file;
 pub mod simulate;
+pub mod size;
 pub mod timings;
 
 pub use acquire::{Acquired, acquire};
@@ -34,4 +36,5 @@ pub use prepare::{Prepared, prepare, true_poses};
 pub use simulate::{
     Ended, Peaks, Simulated, estimate_simulations, simulate, supervision, within_tolerance,
 };
+pub use size::{Sized, Sizing, estimate_sized, size};
 pub use timings::Timings;

@@ -4,6 +4,7 @@
 //! twin's, [`crate::twin::spec`]) and turns into the SI models of the pipeline. Parsing (TOML)
 //! and error reporting live in the root crate.
 
+pub mod femur_section;
 pub mod imaging_section;
 pub mod ranges;
 pub mod sections;
@@ -11,6 +12,7 @@ pub mod sections;
 pub use crate::twin::spec::{
     ActuatorChoice, FaultEntry, FaultKindChoice, PushTarget, SafetySection, StopCategory,
 };
+pub use femur_section::*;
 pub use imaging_section::*;
 pub use ranges::RANGES;
 pub use sections::*;

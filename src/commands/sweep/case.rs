@@ -113,15 +113,19 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
     let prep = pipeline::prepare(scenario, sweep.base_dir.as_deref()).map_err(|e| reason(&e))?;
     r.ratings = Some(prep.robot.actuators().map(|j| j.effort_rating));
     let mut refusal = None;
-    let (proximal, distal) = match sweep.file.estimate_from {
-        EstimateFrom::Truth => pipeline::true_poses(&prep),
+    let (prep, proximal, distal) = match sweep.file.estimate_from {
+        EstimateFrom::Truth => {
+            let (proximal, distal) = pipeline::true_poses(&prep);
+            (prep, proximal, distal)
+        }
         EstimateFrom::Imaging => {
             let acq = pipeline::acquire(&prep).map_err(|e| reason(&e))?;
-            let est = pipeline::estimate(&prep, &acq).map_err(|e| reason(&e))?;
+            let pipeline::Sized { prep, acq, est } =
+                pipeline::estimate_sized(prep, acq).map_err(|e| reason(&e))?;
             let [(a, b), (c, d)] = pipeline::axis_errors(&acq, &est);
             r.imaging = Some([a, b, c, d]);
             refusal = est.alignment_uncertainty.refusal();
-            (est.marker_from_proximal, est.marker_from_distal)
+            (prep, est.marker_from_proximal, est.marker_from_distal)
         }
     };
     let (plan, checks) = pipeline::plan(&prep, &proximal, &distal).map_err(|e| reason(&e))?;

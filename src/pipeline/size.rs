@@ -1,0 +1,194 @@
+//! Stage 3b, size: with `femur.size_from = "views"`, the scenario's femur taken as a template
+//! and scaled to the views. The measure is the shaft's half-width as detection reads it in each
+//! view (`Centreline::half_width_px`), over the same measure on renders of the template at the
+//! estimated poses in the same views: a ratio of like with like, so the half-maximum reading's
+//! own bias (cortex, canal, blur) cancels. The femur is rescaled, the models prepared again,
+//! and the fragments estimated again with the scaled femur (the registration matches the
+//! fragments' size to the views; a template of the wrong size pulls its depth), until the
+//! views agree with the femur within the ratios' 95 % interval.
+
+use nalgebra::Point3;
+use serde::Serialize;
+use sim::scenario::{FemurSize, Scenario};
+
+use crate::error::{Error, Result};
+use crate::pipeline::acquire::{Acquired, phantom, phantom_at, render_options};
+use crate::pipeline::estimate::{Estimated, estimate};
+use crate::pipeline::prepare::{Prepared, prepare};
+
+/// At most this many passes of measure, rescale and estimate: each pass's ratio is the last
+/// one's error in the scale, shrunk by the registration's re-estimate (a second pass is
+/// normally within the spread; the third is a margin).
+const MAX_PASSES: usize = 3;
+
+/// Student's t at 97.5 % with three degrees of freedom: the two-sided 95 % interval of the
+/// mean of four ratios in their standard errors.
+const T_95_THREE_DOF: f64 = 3.182;
+
+/// How the views sized the femur.
+#[derive(Debug, Clone, Serialize)]
+pub struct Sizing {
+    /// The template's femur length as the scenario gave it, mm.
+    pub template_length_mm: f64,
+    /// The scale the views show: the sized femur over the template.
+    pub scale: f64,
+    /// The scale's standard uncertainty: the last pass's four ratios' standard error, times the
+    /// scale.
+    pub scale_sigma: f64,
+    /// The sized femur's length, mm.
+    pub length_mm: f64,
+    /// The last pass's ratios, per view (proximal, distal): the shaft's half-width in the view
+    /// over the sized femur's rendered at the estimated poses.
+    pub ratios: [[f64; 2]; 2],
+    /// The passes of measure, rescale and estimate made.
+    pub passes: usize,
+    /// Whether the last pass's ratios' 95 % interval held 1 (else the passes ran out).
+    pub converged: bool,
+}
+
+/// Stage 3b's output: the models, the acquisition's truth and the estimate, all of the sized
+/// femur (unchanged with `femur.size_from = "scenario"`).
+pub struct Sized {
+    /// The models of the sized femur.
+    pub prep: Prepared,
+    /// The views, with the twin's truth (the fragments' true poses) of the sized femur.
+    pub acq: Acquired,
+    /// The estimate made with the sized femur, with its [`Sizing`].
+    pub est: Estimated,
+}
+
+/// The ratios of one pass: per view (proximal, distal), the half-width in the views over the
+/// half-width in renders of `prep`'s femur at `est`'s poses.
+fn ratios(prep: &Prepared, est: &Estimated) -> Result<[[f64; 2]; 2]> {
+    let phantom = phantom_at(
+        &prep.scenario,
+        &prep.anatomy,
+        (&est.marker_from_proximal, &est.marker_from_distal),
+    );
+    let scene = phantom.scene();
+    let c = &prep.scenario.carm;
+    let renders: Vec<imaging::Image16> = (0..2)
+        .map(|k| {
+            imaging::render(
+                &scene,
+                &est.views.geometries[k],
+                &est.detections[k].marker.pose,
+                &render_options(c, k),
+            )
+        })
+        .collect();
+    let options = imaging::DetectOptions {
+        axis_fit_length_mm: prep.scenario.femur.axis_fit_length_mm,
+        ..imaging::DetectOptions::default()
+    };
+    let origin = |pose: &nalgebra::Isometry3<f64>| Point3::from(pose.translation.vector);
+    let found = imaging::detect::both_views::detect_both_expecting(
+        [
+            (&renders[0], &est.views.geometries[0]),
+            (&renders[1], &est.views.geometries[1]),
+        ],
+        &options,
+        Some([
+            origin(&est.marker_from_proximal),
+            origin(&est.marker_from_distal),
+        ]),
+    );
+    let mut out = [[f64::NAN; 2]; 2];
+    for (k, template) in found.into_iter().enumerate() {
+        let template = template.map_err(|e| {
+            Error::check_failed(format!(
+                "femur.size_from = \"views\": the femur rendered at the estimated poses in view {} \
+                 could not be measured ({e}): size the femur in the scenario (femur.size_from = \
+                 \"scenario\", femur.length_mm)",
+                k + 1
+            ))
+        })?;
+        let seen = &est.detections[k];
+        out[k] = [
+            seen.proximal.half_width_px / template.proximal.half_width_px,
+            seen.distal.half_width_px / template.distal.half_width_px,
+        ];
+    }
+    Ok(out)
+}
+
+/// The mean of the four ratios and its standard error.
+fn mean_and_error(ratios: &[[f64; 2]; 2]) -> (f64, f64) {
+    let all: Vec<f64> = ratios.iter().flatten().copied().collect();
+    let n = all.len() as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let variance = all.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (variance / n).sqrt())
+}
+
+/// `scenario` with its femur scaled by `scale` (its length and both diameters; the pins, the
+/// coin and the thigh are the patient's and stay), its ranges checked.
+fn scaled(scenario: &Scenario, scale: f64) -> Result<Scenario> {
+    let mut out = scenario.clone();
+    let f = &mut out.femur;
+    f.length_mm *= scale;
+    f.shaft_diameter_mm *= scale;
+    f.canal_diameter_mm *= scale;
+    if let Some(e) = out.out_of_range() {
+        return Err(Error::bad_input(format!(
+            "femur.size_from = \"views\": the views show the femur at {scale:.3} times the \
+             scenario's, which puts {e}: check the views' pixel pitch and the coin's size \
+             (marker.diameter_mm), or size the femur in the scenario (femur.size_from = \
+             \"scenario\")"
+        )));
+    }
+    Ok(out)
+}
+
+/// Stage 3b: size the femur to the views when the scenario asks (`femur.size_from = "views"`),
+/// else hand the stages' outputs on as they are.
+pub fn size(prep: Prepared, mut acq: Acquired, est: Estimated) -> Result<Sized> {
+    if prep.scenario.femur.size_from == FemurSize::Scenario {
+        return Ok(Sized { prep, acq, est });
+    }
+    let template = prep.scenario.clone();
+    let dir = prep.scenario_dir.clone();
+    let (mut prep, mut est) = (prep, est);
+    let mut scale = 1.0;
+    for pass in 1..=MAX_PASSES {
+        let r = ratios(&prep, &est)?;
+        let (mean, error) = mean_and_error(&r);
+        if !(mean.is_finite() && mean > 0.0) {
+            return Err(Error::check_failed(format!(
+                "femur.size_from = \"views\": the shaft's widths gave no scale (ratios {r:?}): \
+                 size the femur in the scenario (femur.size_from = \"scenario\")"
+            )));
+        }
+        // Within the ratios' 95 % interval of 1: the views do not tell the femur from the one
+        // sized.
+        let converged = (mean - 1.0).abs() <= T_95_THREE_DOF * error;
+        scale *= mean;
+        prep = prepare(scaled(&template, scale)?, dir.as_deref())?;
+        let (_, _, marker_from_proximal, marker_from_distal) =
+            phantom(&prep.scenario, &prep.anatomy);
+        acq.marker_from_proximal = marker_from_proximal;
+        acq.marker_from_distal = marker_from_distal;
+        if !converged {
+            est = estimate(&prep, &acq)?;
+        }
+        if converged || pass == MAX_PASSES {
+            est.sizing = Some(Sizing {
+                template_length_mm: template.femur.length_mm,
+                scale,
+                scale_sigma: error * scale,
+                length_mm: prep.scenario.femur.length_mm,
+                ratios: r,
+                passes: pass,
+                converged,
+            });
+            break;
+        }
+    }
+    Ok(Sized { prep, acq, est })
+}
+
+/// Stages 3 and 3b: estimate, then size the femur to the views when the scenario asks.
+pub fn estimate_sized(prep: Prepared, acq: Acquired) -> Result<Sized> {
+    let est = estimate(&prep, &acq)?;
+    size(prep, acq, est)
+}

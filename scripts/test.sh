@@ -35,9 +35,26 @@ setup_environment >"$setup_log" 2>&1 &
 setup_pid=$!
 trap 'kill "$setup_pid" 2>/dev/null || true; rm -f "$setup_log"' EXIT
 
-echo "== format and lints"
+echo "== format"
 cargo fmt --all -- --check
-cargo clippy --workspace --all-targets --release -- -D warnings
+
+# The lints run inside the release build: clippy-driver wraps the compiler for the workspace's
+# own crates only (as `cargo clippy` runs it, but building instead of checking), so the
+# dependencies are compiled once, for the tests, and not a second time for a check-only lint
+# pass (that pass was 7 of CI's 41 minutes). Every target is built (`--all-targets`: the
+# benches too), with every warning an error; the same environment stays set for the test run so
+# that nothing is rebuilt. (A workspace crate built here differs from `cargo build --release`'s
+# only in MIR optimisation, which clippy turns off for its analysis; LLVM's optimisation is the
+# same.) `cargo clippy --workspace --all-targets --release -- -D warnings` is the same check.
+echo "== Rust build with the lints (release, every target)"
+clippy_driver="$(command -v clippy-driver || true)"
+if [ -z "$clippy_driver" ]; then
+  echo "error: clippy-driver is not on the PATH: install clippy (rustup component add clippy)" >&2
+  exit 3
+fi
+export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+cargo test --workspace --release --all-targets --no-run
 
 echo "== Rust tests (release)"
 cargo test --workspace --release

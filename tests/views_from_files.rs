@@ -386,7 +386,7 @@ fn the_template_femur_is_sized_to_views_of_a_larger_and_a_smaller_femur() {
         let template = prepared(&sized_path);
         let acq = pipeline::acquire(&template).unwrap();
         let sized = pipeline::estimate_sized(template, acq).unwrap();
-        let z = sized.est.sizing.clone().unwrap();
+        let z = sized.sizing.clone().unwrap();
         let length_error = z.length_mm / (450.0 * scale) - 1.0;
         eprintln!(
             "scale {scale}: sized {:.2} mm ({:+.3} %), {:.4} ± {:.4}, {} passes, ratios {:?}",

@@ -310,7 +310,12 @@ pub fn run(args: &RunArgs) -> Result<String> {
         pipeline::estimate(&prep, &acq)
     })?;
     // With femur.size_from = "views": the femur scaled to the views, and estimated again.
-    let pipeline::Sized { prep, acq, est } = t.time("sizing the femur to the views", || {
+    let pipeline::Sized {
+        prep,
+        acq,
+        est,
+        sizing,
+    } = t.time("sizing the femur to the views", || {
         pipeline::size(prep, acq, est)
     })?;
     let (plan, checks) = t.time("planning and checks", || {
@@ -329,6 +334,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
         "scenario_name": name,
         "scenario": prep.scenario,
         "imaging": report::imaging_json(&acq, &est, &prep),
+        "sizing": sizing,
         "plan": plan.record().steps,
         "checks": report::checks_json(&checks),
         "refused_by_consequence": est.alignment_uncertainty.refusal(),
@@ -590,7 +596,7 @@ pub fn run(args: &RunArgs) -> Result<String> {
             d.marker.theta_paper_deg
         );
     }
-    if let Some(z) = &est.sizing {
+    if let Some(z) = &sizing {
         let _ = writeln!(
             s,
             "  femur sized from the views: {:.3} ± {:.3} times the scenario's {:.1} mm, so {:.1} mm ({} pass{}{})",

@@ -31,8 +31,6 @@ pub struct Estimated {
     pub alignment_uncertainty: AlignmentUncertainty,
     /// How the registration went (`imaging.method = "registration"`).
     pub registration: Option<RegistrationReport>,
-    /// How the views sized the femur (`femur.size_from = "views"`; set by the size stage).
-    pub sizing: Option<crate::pipeline::size::Sizing>,
 }
 
 /// How the registration went.
@@ -187,7 +185,6 @@ pub fn estimate_from(
         marker_from_distal,
         alignment_uncertainty,
         registration,
-        sizing: None,
     })
 }
 

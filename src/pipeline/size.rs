@@ -53,8 +53,10 @@ pub struct Sized {
     pub prep: Prepared,
     /// The views, with the twin's truth (the fragments' true poses) of the sized femur.
     pub acq: Acquired,
-    /// The estimate made with the sized femur, with its [`Sizing`].
+    /// The estimate made with the sized femur.
     pub est: Estimated,
+    /// How the views sized the femur (`None` with `femur.size_from = "scenario"`).
+    pub sizing: Option<Sizing>,
 }
 
 /// The ratios of one pass: per view (proximal, distal), the half-width in the views over the
@@ -144,12 +146,18 @@ fn scaled(scenario: &Scenario, scale: f64) -> Result<Scenario> {
 /// else hand the stages' outputs on as they are.
 pub fn size(prep: Prepared, mut acq: Acquired, est: Estimated) -> Result<Sized> {
     if prep.scenario.femur.size_from == FemurSize::Scenario {
-        return Ok(Sized { prep, acq, est });
+        return Ok(Sized {
+            prep,
+            acq,
+            est,
+            sizing: None,
+        });
     }
     let template = prep.scenario.clone();
     let dir = prep.scenario_dir.clone();
     let (mut prep, mut est) = (prep, est);
     let mut scale = 1.0;
+    let mut sizing = None;
     for pass in 1..=MAX_PASSES {
         let r = ratios(&prep, &est)?;
         let (mean, error) = mean_and_error(&r);
@@ -172,7 +180,7 @@ pub fn size(prep: Prepared, mut acq: Acquired, est: Estimated) -> Result<Sized> 
             est = estimate(&prep, &acq)?;
         }
         if converged || pass == MAX_PASSES {
-            est.sizing = Some(Sizing {
+            sizing = Some(Sizing {
                 template_length_mm: template.femur.length_mm,
                 scale,
                 scale_sigma: error * scale,
@@ -184,7 +192,12 @@ pub fn size(prep: Prepared, mut acq: Acquired, est: Estimated) -> Result<Sized> 
             break;
         }
     }
-    Ok(Sized { prep, acq, est })
+    Ok(Sized {
+        prep,
+        acq,
+        est,
+        sizing,
+    })
 }
 
 /// Stages 3 and 3b: estimate, then size the femur to the views when the scenario asks.

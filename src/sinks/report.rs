@@ -35,7 +35,6 @@ pub fn imaging_json(acq: &Acquired, est: &Estimated, prep: &Prepared) -> serde_j
         "method": prep.scenario.imaging.method,
         "triangulation": est.triangulation.method,
         "registration": est.registration,
-        "sizing": est.sizing,
         "views": views,
         "proximal_axis_error": proximal,
         "distal_axis_error": distal,

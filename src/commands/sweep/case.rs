@@ -120,7 +120,7 @@ fn run(sweep: &Sweep, r: &mut CaseResult) -> Result<(), String> {
         }
         EstimateFrom::Imaging => {
             let acq = pipeline::acquire(&prep).map_err(|e| reason(&e))?;
-            let pipeline::Sized { prep, acq, est } =
+            let pipeline::Sized { prep, acq, est, .. } =
                 pipeline::estimate_sized(prep, acq).map_err(|e| reason(&e))?;
             let [(a, b), (c, d)] = pipeline::axis_errors(&acq, &est);
             r.imaging = Some([a, b, c, d]);

@@ -315,9 +315,13 @@ pub fn run(args: &RunArgs) -> Result<String> {
         acq,
         est,
         sizing,
-    } = t.time("sizing the femur to the views", || {
-        pipeline::size(prep, acq, est)
-    })?;
+    } = if prep.scenario.femur.size_from == sim::scenario::FemurSize::Views {
+        t.time("sizing the femur to the views", || {
+            pipeline::size(prep, acq, est)
+        })?
+    } else {
+        pipeline::size(prep, acq, est)?
+    };
     let (plan, checks) = t.time("planning and checks", || {
         pipeline::plan(&prep, &est.marker_from_proximal, &est.marker_from_distal)
     })?;

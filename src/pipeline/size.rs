@@ -205,3 +205,34 @@ pub fn estimate_sized(prep: Prepared, acq: Acquired) -> Result<Sized> {
     let est = estimate(&prep, &acq)?;
     size(prep, acq, est)
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_scale_is_the_ratios_mean_with_its_standard_error_by_hand() {
+        // Mean 2.5; deviations ±1.5 and ±0.5, so a sample variance of 5/3 and a standard
+        // error of sqrt(5/12).
+        let (mean, error) = mean_and_error(&[[1.0, 2.0], [3.0, 4.0]]);
+        assert_eq!(mean, 2.5);
+        assert!((error - (5.0_f64 / 12.0).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_scale_that_puts_the_femur_out_of_its_range_is_bad_input_naming_the_field() {
+        let scenario = Scenario::default();
+        let ok = scaled(&scenario, 1.1).unwrap();
+        assert!((ok.femur.length_mm - 1.1 * scenario.femur.length_mm).abs() < 1e-9);
+        assert!((ok.femur.canal_diameter_mm - 1.1 * scenario.femur.canal_diameter_mm).abs() < 1e-9);
+        assert_eq!(ok.pins, scenario.pins);
+        let e = scaled(&scenario, 2.0).unwrap_err();
+        assert_eq!(e.kind, crate::error::ErrorKind::BadInput);
+        let text = e.to_string();
+        assert!(
+            text.contains("femur.length_mm") && text.contains("2.000 times"),
+            "{text}"
+        );
+    }
+}

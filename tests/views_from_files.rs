@@ -50,8 +50,8 @@ fn succeeded(command: &mut Command) {
     );
 }
 
-/// `scenario`'s text with its views taken from `view1.png` and `view2.png` beside it.
-fn from_files(scenario: &Path, dir: &Path) -> PathBuf {
+/// `xray render SCENARIO --out DIR`: its two views, `view1.png` and `view2.png`, in `dir`.
+fn render_views(scenario: &Path, dir: &Path) {
     succeeded(
         robossis()
             .args(["xray", "render"])
@@ -59,6 +59,11 @@ fn from_files(scenario: &Path, dir: &Path) -> PathBuf {
             .arg("--out")
             .arg(dir),
     );
+}
+
+/// `scenario`'s text with its views taken from `view1.png` and `view2.png` beside it.
+fn from_files(scenario: &Path, dir: &Path) -> PathBuf {
+    render_views(scenario, dir);
     let text = std::fs::read_to_string(scenario).unwrap();
     let path = dir.join("files.toml");
     std::fs::write(
@@ -341,8 +346,9 @@ fn fragment_meshes_that_cannot_be_read_are_bad_input_naming_the_field() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("read by the registration"));
 }
 
-/// `femur.size_from = "views"`: views of the template femur scaled by 1.1 and by 0.9 (length
-/// and canal: the rendered femur is the truth), read back with the template at its own 450 mm.
+/// `femur.size_from = "views"`: views of the template femur scaled by 1.1 (at -45 and 45 deg)
+/// and by 0.9 (AP and 80 deg; length and canal: the rendered femur is the truth), read back with
+/// the template at its own 450 mm.
 /// The sized femur must have the rendered one's length, and with it the twin's masses and
 /// muscle paths; the plan from it must reach the tolerance against the rendered femur's truth.
 /// (A femur that is not the template scaled, its canal the template's: README, "Sizing the
@@ -350,8 +356,24 @@ fn fragment_meshes_that_cannot_be_read_are_bad_input_naming_the_field() {
 #[test]
 fn the_template_femur_is_sized_to_views_of_a_larger_and_a_smaller_femur() {
     use robossis::pipeline;
-    let base = std::fs::read_to_string(shipped("default.toml")).unwrap();
-    for scale in [1.1, 0.9] {
+    // The larger femur in the default's views at -45 and 45 deg; the smaller one seen AP and at
+    // 80 deg (the C-arm's reach either side of the usual pair).
+    for (scale, base) in [
+        (
+            1.1,
+            std::fs::read_to_string(shipped("default.toml")).unwrap(),
+        ),
+        (
+            0.9,
+            std::fs::read_to_string(shipped("ap_view.toml"))
+                .unwrap()
+                .replace(
+                    "view_angles_deg = [0.0, 70.0]",
+                    "view_angles_deg = [0.0, 80.0]",
+                ),
+        ),
+    ] {
+        assert!(scale > 1.0 || base.contains("view_angles_deg = [0.0, 80.0]"));
         let dir = tempfile::tempdir().unwrap();
         let truth_path = dir.path().join("truth.toml");
         std::fs::write(
@@ -363,13 +385,7 @@ fn the_template_femur_is_sized_to_views_of_a_larger_and_a_smaller_femur() {
             ),
         )
         .unwrap();
-        succeeded(
-            robossis()
-                .args(["xray", "render"])
-                .arg(&truth_path)
-                .arg("--out")
-                .arg(dir.path()),
-        );
+        render_views(&truth_path, dir.path());
         let sized_path = dir.path().join("sized.toml");
         std::fs::write(
             &sized_path,

@@ -12,9 +12,9 @@ use serde::Serialize;
 use sim::scenario::{FemurSize, Scenario};
 
 use crate::error::{Error, Result};
-use crate::pipeline::acquire::{Acquired, phantom, phantom_at, render_options};
+use crate::pipeline::acquire::{Acquired, phantom_at, render_options};
 use crate::pipeline::estimate::{Estimated, estimate};
-use crate::pipeline::prepare::{Prepared, prepare};
+use crate::pipeline::prepare::{Prepared, prepare, true_poses};
 
 /// At most this many passes of measure, rescale and estimate: each pass's ratio is the last
 /// one's error in the scale, shrunk by the registration's re-estimate (a second pass is
@@ -172,10 +172,7 @@ pub fn size(prep: Prepared, mut acq: Acquired, est: Estimated) -> Result<Sized> 
         let converged = (mean - 1.0).abs() <= T_95_THREE_DOF * error;
         scale *= mean;
         prep = prepare(scaled(&template, scale)?, dir.as_deref())?;
-        let (_, _, marker_from_proximal, marker_from_distal) =
-            phantom(&prep.scenario, &prep.anatomy);
-        acq.marker_from_proximal = marker_from_proximal;
-        acq.marker_from_distal = marker_from_distal;
+        (acq.marker_from_proximal, acq.marker_from_distal) = true_poses(&prep);
         if !converged {
             est = estimate(&prep, &acq)?;
         }
